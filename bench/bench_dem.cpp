@@ -2,7 +2,8 @@
 // periodic box (random non-overlapping initial positions, random velocities, no gravity, so
 // the contact count stays at the level the solid fraction sets), 1k / 10k / 100k particles at
 // 1 % and 10 % solid fraction, for each contact model. The cost per particle sub-step must not
-// grow with N (linked cells): the last column compares with the 1k figure.
+// grow with N (Verlet list built from linked cells): the "vs N=1k" columns compare with the 1k
+// figure, for particles stored in random order and in cell order (memory locality).
 // Usage: bench_dem [--quick] [--model NAME]...   (default models: every model this build has)
 #include <chrono>
 #include <cmath>
@@ -22,7 +23,7 @@ struct Row {
   double contacts_per_particle = 0;
 };
 
-Row measure(const std::string& model, int n, double phi, bool quick) {
+Row measure(const std::string& model, int n, double phi, bool quick, bool cell_order) {
   const double r = 2.5e-6, rho = 1400;  // 5 um coal particles (the paper's Table 4)
   const double box = std::cbrt(n * (4.0 / 3.0) * std::numbers::pi * r * r * r / phi);
   dem::DemSetup s;
@@ -53,6 +54,9 @@ Row measure(const std::string& model, int n, double phi, bool quick) {
   std::vector<int> sites(std::size_t(per_axis) * per_axis * per_axis);
   for (std::size_t i = 0; i < sites.size(); ++i) sites[i] = int(i);
   std::shuffle(sites.begin(), sites.end(), rng);
+  // cell_order: the chosen sites are added in the order of their linear index (z, y, x), so that
+  // particles near in space are near in memory; otherwise in random order (the worst case).
+  if (cell_order) std::sort(sites.begin(), sites.begin() + std::min<std::ptrdiff_t>(n, std::ptrdiff_t(sites.size())));
   const double h = box / per_axis;
   // m/s: random speeds that bring neighbours into contact within the run (a shearing
   // suspension); adhesive pairs stay bonded, so the contact count grows with time.
@@ -92,16 +96,19 @@ int main(int argc, char** argv) {
   if (models.empty())
     for (const auto& m : dem::DemSystem::available_contact_models()) models.push_back(m.name);
   std::printf("DEM particle sub-steps per second, one core (serial force loop)\n");
-  std::printf("%-8s %8s %6s %16s %14s %12s\n", "model", "N", "phi", "sub-steps/s", "contacts/part", "vs N=1k");
+  std::printf("%-8s %8s %6s %16s %14s %12s %18s %12s\n", "model", "N", "phi", "sub-steps/s", "contacts/part",
+              "vs N=1k", "cell-ordered: s/s", "vs N=1k");
   for (const auto& model : models)
     for (double phi : {0.01, 0.10}) {
-      double base = 0;
+      double base = 0, base_ordered = 0;
       for (int n : {1000, 10000, 100000}) {
         if (quick && n > 10000) continue;
-        const Row row = measure(model, n, phi, quick);
-        if (n == 1000) base = row.substeps_per_second;
-        std::printf("%-8s %8d %6.2f %16.3e %14.3f %11.2f\n", model.c_str(), n, phi, row.substeps_per_second,
-                    row.contacts_per_particle, row.substeps_per_second / base);
+        const Row row = measure(model, n, phi, quick, false);
+        const Row ordered = measure(model, n, phi, quick, true);
+        if (n == 1000) base = row.substeps_per_second, base_ordered = ordered.substeps_per_second;
+        std::printf("%-8s %8d %6.2f %16.3e %14.3f %11.2f %18.3e %11.2f\n", model.c_str(), n, phi,
+                    row.substeps_per_second, row.contacts_per_particle, row.substeps_per_second / base,
+                    ordered.substeps_per_second, ordered.substeps_per_second / base_ordered);
         std::fflush(stdout);
       }
     }

@@ -46,24 +46,41 @@ std::string str(const Vec3& v) {
 
 }  // namespace
 
-// Contacts between particle pairs, in CSR form by owner: the contacts of particle i (the smaller
-// index of the pair) are [row_start[i], row_start[i+1]). The partner is stored by index (stable
-// within one advance()) and by id, and the history is looked up by id, so it is keyed by the id
-// pair; DemSystem::Impl::sync_history re-keys it when particles are re-ordered or appended.
+// Verlet list of candidate pairs, in CSR form by owner: the candidates of particle i (the smaller
+// index of the pair) are [row_start[i], row_start[i+1]), each row sorted by partner index, so the
+// order in which contact loads are summed is the same whenever the list was built (a run restarted
+// from a checkpoint gives the same bits). A candidate is a pair whose gap was at most
+// hold_margin + skin when the list was built; `in_contact` marks those in contact at the last force
+// evaluation, and `history` holds their springs (relative to the partner). The partner is stored
+// by index (stable until the caller re-orders particles) and by id, the key of the history;
+// DemSystem::Impl::sync_history re-keys it when particles are re-ordered or appended.
 struct PairContacts {
   std::vector<std::uint32_t> row_start{0};
   std::vector<std::uint32_t> partner;
   std::vector<std::int64_t> partner_id;
-  std::vector<ContactHistory> history;  // springs of the owner relative to the partner
+  std::vector<ContactHistory> history;
+  std::vector<std::uint8_t> in_contact;
+
+  // Grows the arrays for `count` candidates with headroom, so that the rare rebuilds of a
+  // fluctuating list stop allocating after the first few.
+  void reserve(std::size_t count) {
+    if (partner.capacity() >= count) return;
+    const std::size_t want = count + count / 2 + 64;
+    partner.reserve(want);
+    partner_id.reserve(want);
+    history.reserve(want);
+    in_contact.reserve(want);
+  }
 
   void clear_rows(std::size_t n_particles) {
     row_start.assign(n_particles + 1, 0);
     partner.clear();
     partner_id.clear();
     history.clear();
+    in_contact.clear();
   }
 
-  // Index of the contact of `owner` with `partner_id` in this list, or -1.
+  // Index of the candidate pair of `owner` with `partner_id` in this list, or -1.
   std::ptrdiff_t find(std::uint32_t owner, std::int64_t partner_id_wanted) const {
     if (owner + 1 >= row_start.size()) return -1;
     for (std::uint32_t q = row_start[owner]; q < row_start[owner + 1]; ++q) {
@@ -91,9 +108,20 @@ struct DemSystem::Impl {
   double max_radius = 0;
   std::unordered_set<std::int64_t> ids;
 
-  // Contact history. `contacts` holds the contacts of the last force evaluation; the next one
-  // swaps it into `previous`, finds the new contacts and copies xi of those that persist.
+  // Verlet list with the contact history. `contacts` is rebuilt from the linked cells when a
+  // particle has moved more than skin / 2 since the last build (then no pair outside the list can
+  // have come within hold_margin of touching); a rebuild swaps it into `previous` and copies the
+  // history of the pairs in contact.
   PairContacts contacts, previous;
+  double skin = 0;                    // [m]
+  // false: rebuild before the next force evaluation. Cleared by prepare() and by a sub-step in
+  // which some particle has moved more than skin / 2 since the build (two particles that each
+  // moved at most skin / 2 closed their gap by at most skin, so the list still holds every pair
+  // that can be in contact).
+  bool list_valid = false;
+  std::vector<Vec3> build_position;   // positions at the last build
+  std::size_t list_builds = 0;        // diagnostics (rebuild count)
+  std::size_t pair_contacts = 0;      // pairs in contact at the last force evaluation
   std::vector<std::int64_t> history_ids;  // particle ids, by index, that `contacts` refers to
   std::vector<ContactHistory> wall_history;  // per (particle, wall): [i * walls + w]
   std::vector<std::uint8_t> wall_in_contact;
@@ -103,7 +131,6 @@ struct DemSystem::Impl {
 
   // Scratch buffers (kept to avoid allocation in the sub-step loop).
   std::vector<std::pair<std::uint32_t, std::uint32_t>> found;
-  std::vector<std::uint32_t> row_fill;
 
   // Diagnostics of the last force evaluation.
   double elastic_energy = 0;
@@ -123,8 +150,7 @@ struct DemSystem::Impl {
   }
 
   void sync_history(const Particles& p);
-  template <class Model>
-  void find_pair_contacts(const Model& model, const Particles& p);
+  void build_pair_list(const Particles& p);
 
   template <class Model>
   void pair_forces(const Model& model, Particles& p, double history_dt);
@@ -317,9 +343,13 @@ void DemSystem::prepare() {
   m.hold_margin = std::visit(
       [&](const auto& model) { return model.break_separation(m.max_radius, m.pair_surface_energy); },
       m.model);
+  // Skin of the Verlet list: a fifth of the largest radius (tuned with bench/bench_dem: a thicker
+  // skin rebuilds less often but carries more candidates that are not in contact).
+  m.skin = 0.2 * m.max_radius;
   m.grid.configure(setup_.domain_lo, setup_.domain_hi, setup_.periodic,
-                   2.0 * m.max_radius + m.hold_margin, n);
+                   2.0 * m.max_radius + m.hold_margin + m.skin, n);
   m.sync_history(p);
+  m.list_valid = false;
   // Cached per-contact constants (JKR a0) are recomputed: the radii may have changed.
   for (ContactHistory& h : m.contacts.history) h.zero_load_radius = 0;
   for (ContactHistory& h : m.wall_history) h.zero_load_radius = 0;
@@ -348,28 +378,21 @@ void DemSystem::advance(std::int64_t substeps) {
   const double dt = setup_.substep, half = 0.5 * dt;
   const Vec3 g = setup_.gravity;
 
-  auto first_kick = [&]() {
+  // First kick and drift in one pass over the particles (one sweep of the arrays instead of
+  // two: at 100k particles a sub-step is bound by memory traffic), which also measures the
+  // largest displacement since the Verlet list was built.
+  const double limit2 = 0.25 * m.skin * m.skin;
+  auto first_kick_and_drift = [&]() {
+    double moved2 = 0;
     for (std::size_t i = 0; i < n; ++i) {
-      if (m.inv_mass[i] == 0) continue;  // fixed
-      const Vec3 dv = half * ((p.contact_force[i] + p.external_force[i]) * m.inv_mass[i] +
-                              m.buoyancy_factor[i] * g);
-      p.velocity[i] += dv;
-      m.predicted_velocity[i] = p.velocity[i] + dv;
-      p.angular_velocity[i] +=
-          half * m.inv_inertia[i] * (p.contact_torque[i] + p.external_torque[i]);
-    }
-  };
-  auto kick = [&]() {
-    for (std::size_t i = 0; i < n; ++i) {
-      if (m.inv_mass[i] == 0) continue;  // fixed
-      p.velocity[i] += half * ((p.contact_force[i] + p.external_force[i]) * m.inv_mass[i] +
-                               m.buoyancy_factor[i] * g);
-      p.angular_velocity[i] +=
-          half * m.inv_inertia[i] * (p.contact_torque[i] + p.external_torque[i]);
-    }
-  };
-  auto drift = [&]() {
-    for (std::size_t i = 0; i < n; ++i) {
+      if (m.inv_mass[i] != 0) {  // free
+        const Vec3 dv = half * ((p.contact_force[i] + p.external_force[i]) * m.inv_mass[i] +
+                                m.buoyancy_factor[i] * g);
+        p.velocity[i] += dv;
+        m.predicted_velocity[i] = p.velocity[i] + dv;
+        p.angular_velocity[i] +=
+            half * m.inv_inertia[i] * (p.contact_torque[i] + p.external_torque[i]);
+      }
       if (p.motion[i] == Motion::kFixed) continue;  // free and prescribed particles move
       Vec3& x = p.position[i];
       x += dt * p.velocity[i];
@@ -386,12 +409,21 @@ void DemSystem::advance(std::int64_t substeps) {
           if (!(x[a] < hi)) x[a] = lo;
         }
       }
+      if (m.list_valid) moved2 = std::max(moved2, m.minimum_image(x - m.build_position[i]).squaredNorm());
+    }
+    if (moved2 > limit2) m.list_valid = false;  // some pair may have come within reach
+  };
+  auto kick = [&]() {
+    for (std::size_t i = 0; i < n; ++i) {
+      if (m.inv_mass[i] == 0) continue;  // fixed
+      p.velocity[i] += half * ((p.contact_force[i] + p.external_force[i]) * m.inv_mass[i] +
+                               m.buoyancy_factor[i] * g);
+      p.angular_velocity[i] +=
+          half * m.inv_inertia[i] * (p.contact_torque[i] + p.external_torque[i]);
     }
   };
-
   for (std::int64_t s = 0; s < substeps; ++s) {
-    first_kick();
-    drift();
+    first_kick_and_drift();
     compute_forces(dt);
     kick();
     ++substep_count_;
@@ -433,6 +465,7 @@ void DemSystem::Impl::sync_history(const Particles& p) {
     const auto owner = index.find(history_ids[r]);
     if (owner == index.end()) continue;
     for (std::uint32_t k = contacts.row_start[r]; k < contacts.row_start[r + 1]; ++k) {
+      if (!contacts.in_contact[k]) continue;  // only pairs in contact carry history
       const auto partner = index.find(contacts.partner_id[k]);
       if (partner == index.end()) continue;
       Entry e{owner->second, partner->second, contacts.history[k]};
@@ -451,6 +484,7 @@ void DemSystem::Impl::sync_history(const Particles& p) {
     contacts.partner.push_back(e.partner);
     contacts.partner_id.push_back(p.id[e.partner]);
     contacts.history.push_back(e.history);
+    contacts.in_contact.push_back(1);
   }
   for (std::size_t i = 0; i < n; ++i) contacts.row_start[i + 1] += contacts.row_start[i];
 
@@ -469,65 +503,84 @@ void DemSystem::Impl::sync_history(const Particles& p) {
   history_ids = p.id;
 }
 
-// Finds the pairs in contact (at least one of them free) with the linked cells and builds
-// `contacts` in CSR order by owner, copying the history of the pairs that were in contact before.
-// A pair is in contact when the spheres overlap, or, for a contact formed earlier, while the gap
-// is at most the model's break_separation (adhesive models: delta >= -delta_C).
-template <class Model>
-void DemSystem::Impl::find_pair_contacts(const Model& model, const Particles& p) {
+// Builds `contacts` from the linked cells: every pair (at least one of them free) whose gap is at
+// most hold_margin + skin, in CSR order by owner, rows sorted by partner; the pairs in contact in
+// the previous list keep their history and their in-contact mark.
+void DemSystem::Impl::build_pair_list(const Particles& p) {
   const std::size_t n = p.size();
   grid.bin(p.position);
   found.clear();
+  const double extra = hold_margin + skin;
   grid.for_each_candidate_pair([&](std::uint32_t i, std::uint32_t j) {
     if (inv_mass[i] == 0 && inv_mass[j] == 0) return;  // two fixed particles: no effect
     const Vec3 d = minimum_image(p.position[i] - p.position[j]);
-    const double reach = p.radius[i] + p.radius[j];
-    const double dist2 = d.squaredNorm();
-    if (dist2 < reach * reach) {
-      found.emplace_back(std::min(i, j), std::max(i, j));
-    } else if (hold_margin > 0 && dist2 <= (reach + hold_margin) * (reach + hold_margin)) {
-      // `contacts` still holds the last evaluation here (indices re-keyed by sync_history).
-      const std::uint32_t owner = std::min(i, j), other = std::max(i, j);
-      if (contacts.find(owner, p.id[other]) < 0) return;  // not formed: no contact at a gap
-      const double r_eff = p.radius[i] * p.radius[j] / reach;
-      const double gap = std::sqrt(dist2) - reach;
-      if (gap <= model.break_separation(r_eff, pair_surface_energy)) {
-        found.emplace_back(owner, other);
-      }
-    }
+    const double range = p.radius[i] + p.radius[j] + extra;
+    if (d.squaredNorm() <= range * range) found.emplace_back(std::min(i, j), std::max(i, j));
   });
+  std::sort(found.begin(), found.end());
+  if (found.capacity() < found.size() + found.size() / 2) found.reserve(found.size() * 2 + 64);
 
   std::swap(contacts, previous);
   contacts.row_start.assign(n + 1, 0);
   for (const auto& [i, j] : found) ++contacts.row_start[i + 1];
   for (std::size_t i = 0; i < n; ++i) contacts.row_start[i + 1] += contacts.row_start[i];
-  row_fill.assign(contacts.row_start.begin(), contacts.row_start.end() - 1);
   const std::size_t count = found.size();
+  contacts.reserve(count);
   contacts.partner.resize(count);
   contacts.partner_id.resize(count);
   contacts.history.resize(count);
-  for (const auto& [i, j] : found) {  // counting sort, stable in discovery order
-    const std::uint32_t k = row_fill[i]++;
+  contacts.in_contact.resize(count);
+  for (std::size_t k = 0; k < count; ++k) {  // `found` is sorted: k is the CSR slot
+    const auto [i, j] = found[k];
     const std::int64_t partner_id = p.id[j];
     contacts.partner[k] = j;
     contacts.partner_id[k] = partner_id;
     const std::ptrdiff_t q = previous.find(i, partner_id);
-    // A new contact starts with unstretched springs.
-    contacts.history[k] = q >= 0 ? previous.history[q] : ContactHistory{};
+    const bool touching = q >= 0 && previous.in_contact[static_cast<std::size_t>(q)];
+    contacts.in_contact[k] = touching ? 1 : 0;
+    contacts.history[k] = touching ? previous.history[static_cast<std::size_t>(q)] : ContactHistory{};
   }
-  // Pairs of `previous` not found again are dropped with it at the next swap.
+  build_position = p.position;
+  list_valid = true;
+  ++list_builds;
 }
 
 template <class Model>
 void DemSystem::Impl::pair_forces(const Model& model, Particles& p, double history_dt) {
   const std::size_t n = p.size();
+  pair_contacts = 0;
   for (std::uint32_t i = 0; i < n; ++i) {
     const double ri = p.radius[i];
+    const Vec3 xi = p.position[i];
     for (std::uint32_t k = contacts.row_start[i]; k < contacts.row_start[i + 1]; ++k) {
       const std::uint32_t j = contacts.partner[k];
       const double rj = p.radius[j];
-      const Vec3 d = minimum_image(p.position[i] - p.position[j]);
-      const double dist = d.norm();
+      const Vec3 d = minimum_image(xi - p.position[j]);
+      const double reach = ri + rj;
+      const double dist2 = d.squaredNorm();
+      // In contact when the spheres overlap, or, for a contact formed earlier, while the gap is
+      // at most the model's break_separation (adhesive models: delta >= -delta_C).
+      if (!(dist2 < reach * reach)) {
+        bool holds = false;
+        if (contacts.in_contact[k] && hold_margin > 0 &&
+            dist2 <= (reach + hold_margin) * (reach + hold_margin)) {
+          const double gap = std::sqrt(dist2) - reach;
+          holds = gap <= model.break_separation(ri * rj / reach, pair_surface_energy);
+        }
+        if (!holds) {
+          if (contacts.in_contact[k]) {  // the contact ends: its springs are dropped
+            contacts.in_contact[k] = 0;
+            contacts.history[k] = ContactHistory{};
+          }
+          continue;
+        }
+      }
+      if (!contacts.in_contact[k]) {  // a new contact starts with unstretched springs
+        contacts.in_contact[k] = 1;
+        contacts.history[k] = ContactHistory{};
+      }
+      ++pair_contacts;
+      const double dist = std::sqrt(dist2);
       const Vec3 normal = dist > 0 ? Vec3(d / dist) : Vec3::UnitZ();  // from j towards i
       ContactKinematics c;
       c.normal = normal;
@@ -613,7 +666,7 @@ void DemSystem::compute_forces(double history_dt) {
   m.wall_contacts = 0;
   std::visit(
       [&](const auto& model) {
-        m.find_pair_contacts(model, p);
+        if (!m.list_valid) m.build_pair_list(p);
         m.pair_forces(model, p, history_dt);
         m.wall_forces(model, p, history_dt);
       },
@@ -648,16 +701,16 @@ double DemSystem::potential_energy() const {
 double DemSystem::elastic_energy() const { return impl_->elastic_energy; }
 double DemSystem::max_overlap_ratio() const { return impl_->max_overlap_ratio; }
 std::size_t DemSystem::contact_count() const {
-  return impl_->contacts.partner.size() + impl_->wall_contacts;
+  return impl_->pair_contacts + impl_->wall_contacts;
 }
 
 std::vector<std::pair<std::int64_t, std::int64_t>> DemSystem::contact_pairs() const {
   const PairContacts& c = impl_->contacts;
   const std::vector<std::int64_t>& ids = impl_->history_ids;
   std::vector<std::pair<std::int64_t, std::int64_t>> pairs;
-  pairs.reserve(c.partner.size());
   for (std::size_t i = 0; i + 1 < c.row_start.size(); ++i) {
     for (std::uint32_t k = c.row_start[i]; k < c.row_start[i + 1]; ++k) {
+      if (!c.in_contact[k]) continue;
       pairs.emplace_back(std::min(ids[i], c.partner_id[k]), std::max(ids[i], c.partner_id[k]));
     }
   }

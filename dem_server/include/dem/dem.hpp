@@ -18,7 +18,8 @@
 //  - Integration: velocity Verlet (kick-drift-kick), second order for position-dependent forces;
 //    the tangential springs and dashpots use the half-step velocity, the normal dashpot the
 //    predicted full-step velocity v(n) + dt a(n) (see DemSystem::advance in dem.cpp).
-//  - Neighbour search: linked cells rebuilt every sub-step (dem_server/src/neighbor_grid.hpp).
+//  - Neighbour search: a Verlet list of candidate pairs (skin R_max / 5), rebuilt from linked cells
+//    (dem_server/src/neighbor_grid.hpp) when a particle has moved more than half the skin.
 //  - Contact history (tangential, rolling and twisting springs, JKR contact radius) keyed by
 //    particle ids, or (particle id, wall index).
 #pragma once
