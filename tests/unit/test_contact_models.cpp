@@ -345,6 +345,40 @@ TEST(ContactModelLoop, SubStepsDoNotAllocate) {
   }
 }
 
+// The Verlet list (candidates within the skin, rebuilt after half a skin of displacement) must
+// find exactly the overlapping pairs that a brute-force search over all pairs finds, at every
+// sub-step, while the particles travel many skins (linear model: in contact iff overlapping).
+TEST(ContactModelLoop, VerletListFindsExactlyTheOverlappingPairs) {
+  DemSystem sys = adhesive_suspension("linear");
+  for (Vec3& v : sys.mutable_particles().velocity) v *= 50;  // ~10 m/s: a skin every ~100 sub-steps
+  const std::vector<Vec3> start = sys.particles().position;
+  const Vec3 box = sys.setup().domain_hi - sys.setup().domain_lo;
+  auto image = [&](Vec3 d) {
+    for (int a = 0; a < 3; ++a) d[a] -= box[a] * std::round(d[a] / box[a]);
+    return d;
+  };
+  std::size_t checked = 0;
+  double travelled = 0;
+  for (int step = 0; step < 3000; ++step) {
+    sys.advance(1);
+    const dem::Particles& p = sys.particles();
+    std::vector<std::pair<std::int64_t, std::int64_t>> brute;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      for (std::size_t j = i + 1; j < p.size(); ++j) {
+        const double reach = p.radius[i] + p.radius[j];
+        if (image(p.position[i] - p.position[j]).squaredNorm() < reach * reach)
+          brute.emplace_back(std::min(p.id[i], p.id[j]), std::max(p.id[i], p.id[j]));
+      }
+    std::sort(brute.begin(), brute.end());
+    ASSERT_EQ(sys.contact_pairs(), brute) << "sub-step " << step;
+    checked += brute.size();
+  }
+  const dem::Particles& p = sys.particles();
+  for (std::size_t i = 0; i < p.size(); ++i) travelled = std::max(travelled, image(p.position[i] - start[i]).norm());
+  EXPECT_GT(checked, 1000u);               // contacts did occur
+  EXPECT_GT(travelled, 10 * 0.2 * 5e-6);  // at least ten skins (R / 5) of travel
+}
+
 TEST(ContactModelLoop, JkrRunsAndCopiesAreBitIdentical) {
   DemSystem a = adhesive_suspension("jkr"), b = adhesive_suspension("jkr");
   a.advance(3000);
