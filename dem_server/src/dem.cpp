@@ -310,6 +310,15 @@ std::vector<ContactModelInfo> DemSystem::available_contact_models() {
 // through mutable_particles()), re-keys the contact history by id and evaluates the forces of the
 // current state without accumulating tangential displacement.
 void DemSystem::prepare() {
+  refresh_derived();
+  // Cached per-contact constants (JKR a0) are recomputed: the radii may have changed.
+  for (ContactHistory& h : impl_->contacts.history) h.zero_load_radius = 0;
+  for (ContactHistory& h : impl_->wall_history) h.zero_load_radius = 0;
+  compute_forces(0.0);
+  forces_valid_ = true;
+}
+
+void DemSystem::refresh_derived() {
   Impl& m = *impl_;
   Particles& p = particles_;
   const std::size_t n = p.size();
@@ -350,10 +359,114 @@ void DemSystem::prepare() {
                    2.0 * m.max_radius + m.hold_margin + m.skin, n);
   m.sync_history(p);
   m.list_valid = false;
-  // Cached per-contact constants (JKR a0) are recomputed: the radii may have changed.
-  for (ContactHistory& h : m.contacts.history) h.zero_load_radius = 0;
-  for (ContactHistory& h : m.wall_history) h.zero_load_radius = 0;
-  compute_forces(0.0);
+}
+
+namespace {
+
+SpringState to_spring(const ContactHistory& h) {
+  return {h.tangential_displacement, h.rolling_displacement, h.twist_angle, h.contact_radius_root,
+          h.zero_load_radius};
+}
+
+ContactHistory from_spring(const SpringState& s) {
+  ContactHistory h;
+  h.tangential_displacement = s.tangential;
+  h.rolling_displacement = s.rolling;
+  h.twist_angle = s.twist;
+  h.contact_radius_root = s.contact_radius_root;
+  h.zero_load_radius = s.zero_load_radius;
+  return h;
+}
+
+}  // namespace
+
+DemState DemSystem::state() const {
+  const Impl& m = *impl_;
+  DemState out;
+  out.particles = particles_;
+  out.substep_count = substep_count_;
+  const PairContacts& c = m.contacts;
+  for (std::size_t i = 0; i + 1 < c.row_start.size() && i < m.history_ids.size(); ++i) {
+    for (std::uint32_t k = c.row_start[i]; k < c.row_start[i + 1]; ++k) {
+      if (c.in_contact[k]) out.pairs.push_back({m.history_ids[i], c.partner_id[k], to_spring(c.history[k])});
+    }
+  }
+  const std::size_t nw = m.walls.size();
+  for (std::size_t i = 0; i < m.history_ids.size() && nw > 0; ++i) {
+    for (std::size_t w = 0; w < nw; ++w) {
+      if (m.wall_in_contact[i * nw + w]) {
+        out.walls.push_back({m.history_ids[i], static_cast<std::uint32_t>(w), to_spring(m.wall_history[i * nw + w])});
+      }
+    }
+  }
+  return out;
+}
+
+void DemSystem::restore(const DemState& s) {
+  const Particles& p = s.particles;
+  const std::size_t n = p.size();
+  auto same = [n](const auto& v) { return v.size() == n; };
+  if (!(same(p.radius) && same(p.mass) && same(p.inertia) && same(p.position) && same(p.velocity) &&
+        same(p.angular_velocity) && same(p.external_force) && same(p.external_torque) &&
+        same(p.contact_force) && same(p.contact_torque) && same(p.motion))) {
+    fail("restore: the particle arrays of the state differ in length");
+  }
+  std::unordered_map<std::int64_t, std::uint32_t> index;
+  index.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!index.emplace(p.id[i], static_cast<std::uint32_t>(i)).second) fail("restore: particle id ", p.id[i], " appears twice");
+  }
+  auto lookup = [&](std::int64_t id) {
+    const auto it = index.find(id);
+    if (it == index.end()) fail("restore: contact refers to unknown particle id ", id);
+    return it->second;
+  };
+  const std::size_t nw = setup_.walls.size();
+  for (const DemState::Wall& w : s.walls) {
+    lookup(w.particle);
+    if (w.wall >= nw) fail("restore: wall contact of particle ", w.particle, " names wall ", w.wall, " of ", nw);
+  }
+  struct Entry {
+    std::uint32_t owner, partner;
+    ContactHistory history;
+  };
+  std::vector<Entry> entries;
+  entries.reserve(s.pairs.size());
+  for (const DemState::Pair& e : s.pairs) {
+    Entry entry{lookup(e.owner), lookup(e.partner), from_spring(e.spring)};
+    if (entry.owner > entry.partner) {
+      std::swap(entry.owner, entry.partner);
+      entry.history = entry.history.seen_from_partner();
+    }
+    entries.push_back(entry);
+  }
+  // Validated: replace the state.
+  Impl& m = *impl_;
+  particles_ = p;
+  substep_count_ = s.substep_count;
+  m.ids.clear();
+  for (std::size_t i = 0; i < n; ++i) m.ids.insert(p.id[i]);
+  std::stable_sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.owner < b.owner; });
+  m.contacts.clear_rows(n);
+  for (const Entry& e : entries) {
+    ++m.contacts.row_start[e.owner + 1];
+    m.contacts.partner.push_back(e.partner);
+    m.contacts.partner_id.push_back(p.id[e.partner]);
+    m.contacts.history.push_back(e.history);
+    m.contacts.in_contact.push_back(1);
+  }
+  for (std::size_t i = 0; i < n; ++i) m.contacts.row_start[i + 1] += m.contacts.row_start[i];
+  m.wall_history.assign(n * nw, ContactHistory{});
+  m.wall_in_contact.assign(n * nw, 0);
+  for (const DemState::Wall& w : s.walls) {
+    const std::size_t slot = index[w.particle] * nw + w.wall;
+    m.wall_history[slot] = from_spring(w.spring);
+    m.wall_in_contact[slot] = 1;
+  }
+  m.history_ids = p.id;
+  m.pair_contacts = entries.size();
+  m.wall_contacts = s.walls.size();
+  refresh_derived();  // ids already match: the history just built is kept as it is
   forces_valid_ = true;
 }
 

@@ -379,6 +379,72 @@ TEST(ContactModelLoop, VerletListFindsExactlyTheOverlappingPairs) {
   EXPECT_GT(travelled, 10 * 0.2 * 5e-6);  // at least ten skins (R / 5) of travel
 }
 
+// Checkpoints: a fresh system restored from state() continues bit for bit like the original
+// (contact forces, springs, JKR warm starts and wall contacts included), for every model.
+TEST(ContactModelLoop, RestoredStateContinuesBitForBit) {
+  for (const char* model : {"linear", "hertz-mindlin", "jkr"}) {
+    DemSystem a = adhesive_suspension(model);
+    a.advance(3000);
+    const dem::DemState saved = a.state();
+    ASSERT_GT(saved.pairs.size(), 0u) << model;
+    DemSystem b(a.setup());
+    b.restore(saved);
+    EXPECT_EQ(b.contact_count(), a.contact_count()) << model;
+    a.advance(2000);
+    b.advance(2000);
+    EXPECT_EQ(a.particles().position, b.particles().position) << model;
+    EXPECT_EQ(a.particles().velocity, b.particles().velocity) << model;
+    EXPECT_EQ(a.particles().angular_velocity, b.particles().angular_velocity) << model;
+    EXPECT_EQ(a.particles().contact_force, b.particles().contact_force) << model;
+    EXPECT_EQ(a.contact_pairs(), b.contact_pairs()) << model;
+  }
+}
+
+TEST(ContactModelLoop, RestoredStateKeepsWallContacts) {
+  DemSetup s;
+  s.contact_model = "jkr";
+  s.domain_hi = Vec3(60e-6, 60e-6, 60e-6);
+  s.periodic = {true, true, false};
+  s.gravity = Vec3(0, 0, -9.81);
+  s.contact.youngs_modulus = 1e7;
+  s.contact.surface_energy = 3e-3;
+  s.contact.restitution = 0.6;
+  s.contact.friction = 0.3;
+  s.substep = 2e-9;
+  dem::PlaneWall floor;
+  s.walls.push_back(floor);
+  DemSystem a(s);
+  for (int i = 0; i < 6; ++i)
+    a.add_particle(make_particle(i, 5e-6, 1400, Vec3(8e-6 + 9e-6 * i, 30e-6, 5.0e-6 + 1e-8 * i),
+                                 Vec3(0.01 * (i % 3), 0, -0.02)));
+  a.advance(4000);
+  const dem::DemState saved = a.state();
+  ASSERT_GT(saved.walls.size(), 0u);
+  DemSystem b(s);
+  b.restore(saved);
+  a.advance(3000);
+  b.advance(3000);
+  EXPECT_EQ(a.particles().position, b.particles().position);
+  EXPECT_EQ(a.particles().angular_velocity, b.particles().angular_velocity);
+  EXPECT_EQ(a.contact_count(), b.contact_count());
+}
+
+TEST(ContactModelLoop, RestoreRefusesAnInconsistentStateAndKeepsItsOwn) {
+  DemSystem a = adhesive_suspension("jkr");
+  a.advance(500);
+  const auto before = a.particles().position;
+  dem::DemState bad = a.state();
+  bad.particles.velocity.pop_back();
+  dem_test::expect_invalid([&] { a.restore(bad); }, "differ in length");
+  bad = a.state();
+  bad.pairs.push_back({0, 123456, {}});
+  dem_test::expect_invalid([&] { a.restore(bad); }, "unknown particle id 123456");
+  bad = a.state();
+  bad.walls.push_back({0, 7, {}});
+  dem_test::expect_invalid([&] { a.restore(bad); }, "names wall 7");
+  EXPECT_EQ(a.particles().position, before);
+}
+
 TEST(ContactModelLoop, JkrRunsAndCopiesAreBitIdentical) {
   DemSystem a = adhesive_suspension("jkr"), b = adhesive_suspension("jkr");
   a.advance(3000);

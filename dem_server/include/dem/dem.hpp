@@ -125,6 +125,33 @@ struct Particles {
   std::size_t size() const { return id.size(); }
 };
 
+// The springs of one contact (the contact history), as DemState carries them.
+struct SpringState {
+  Vec3 tangential{0, 0, 0};  // sliding spring xi_s of the owner relative to the partner [m]
+  Vec3 rolling{0, 0, 0};     // rolling spring xi_R [m]
+  double twist = 0;          // twist angle [rad]
+  double contact_radius_root = 0;  // JKR: sqrt(a / a0) of the last evaluation (solver warm start)
+  double zero_load_radius = 0;     // JKR: a0 [m] (0: not computed yet)
+};
+
+// The complete dynamic state of a DemSystem (for checkpoints): with the same setup, restore()
+// of a state() gives a system that continues bit for bit as the original would have.
+struct DemState {
+  Particles particles;  // every array, in the system's order (contact forces of the last evaluation)
+  std::int64_t substep_count = 0;
+  struct Pair {  // a particle-particle contact; springs of `owner` relative to `partner`
+    std::int64_t owner = 0, partner = 0;  // ids
+    SpringState spring;
+  };
+  struct Wall {  // a particle-wall contact
+    std::int64_t particle = 0;  // id
+    std::uint32_t wall = 0;     // index into DemSetup::walls
+    SpringState spring;
+  };
+  std::vector<Pair> pairs;
+  std::vector<Wall> walls;
+};
+
 class DemSystem {
  public:
   // Throws std::invalid_argument naming the parameter for a bad setup (non-positive step, ...).
@@ -172,6 +199,13 @@ class DemSystem {
   // Ids of the particle pairs in contact, each pair once as (smaller id, larger id), sorted.
   std::vector<std::pair<std::int64_t, std::int64_t>> contact_pairs() const;
 
+  // Checkpoints. restore() replaces the particles, clock and contact history; it throws
+  // std::invalid_argument (leaving the system unchanged) for arrays of unequal length, duplicate
+  // or unknown ids, or a wall index beyond the setup's walls. The contact forces in the state are
+  // taken as they are (no re-evaluation), so the next advance() starts from exactly them.
+  DemState state() const;
+  void restore(const DemState& state);
+
   // Largest stable step for the linear model: sqrt(m_min / k_N) (the caller asks for a fifth of it).
   static double contact_time_scale(double min_mass, double normal_stiffness);
 
@@ -180,6 +214,7 @@ class DemSystem {
 
  private:
   void prepare();  // refresh derived data and forces after construction or state changes
+  void refresh_derived();  // the derived per-particle data, grid and history keys of prepare()
   void compute_forces(double history_dt);
 
   DemSetup setup_;
