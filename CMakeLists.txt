@@ -103,3 +103,13 @@ endif()
 enable_testing()
 add_subdirectory(tests)
 add_subdirectory(bench)
+
+# ---- fuzzing (clang, libFuzzer): scripts/fuzz.sh configures build-fuzz with this on -----------------
+option(LBMDEM_FUZZ "Build the libFuzzer targets in tests/fuzz (needs clang)" OFF)
+if(LBMDEM_FUZZ)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    add_subdirectory(tests/fuzz)
+  else()
+    message(WARNING "LBMDEM_FUZZ needs clang (configure with CC=clang CXX=clang++); fuzz targets skipped")
+  endif()
+endif()

@@ -1,0 +1,104 @@
+// Shared pieces of the libFuzzer targets (tests/fuzz/README.md).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <cstdlib>
+#include <exception>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <google/protobuf/stubs/logging.h>
+
+#include "transport.hpp"
+
+namespace lbmdem_fuzz {
+
+namespace pb = lbmdem::pb;
+
+// Protobuf logs every string field with invalid UTF-8 it refuses; a fuzzer makes many.
+inline const bool kQuietProtobuf = [] {
+  google::protobuf::SetLogHandler(nullptr);
+  return true;
+}();
+
+// LBMDEM_FUZZ_NO_LIMITS=1 in the environment turns off the work limits the targets put on
+// requests (lattice size, step counts, ...), to replay an input exactly as a server would see it.
+inline bool limits_on() {
+  static const bool on = [] {
+    const char* v = std::getenv("LBMDEM_FUZZ_NO_LIMITS");
+    return !(v && *v && std::string_view(v) != "0");
+  }();
+  return on;
+}
+
+// A fuzz input is a session: up to `max_messages` messages, each a 2-byte little-endian length
+// followed by that many bytes (the last one takes whatever is left). The first message of a
+// one-message input is therefore the raw bytes after the 2-byte length.
+inline std::vector<std::string_view> split_messages(const std::uint8_t* data, std::size_t size,
+                                                    std::size_t max_messages = 8) {
+  std::vector<std::string_view> out;
+  const char* p = reinterpret_cast<const char*>(data);
+  while (size >= 2 && out.size() < max_messages) {
+    std::size_t len = std::size_t(data[0]) | (std::size_t(data[1]) << 8);
+    data += 2, p += 2, size -= 2;
+    if (len > size) len = size;
+    out.emplace_back(p, len);
+    data += len, p += len, size -= len;
+  }
+  return out;
+}
+
+// Encodes a session in the format split_messages reads (for the seed generator).
+inline std::string join_messages(const std::vector<std::string>& messages) {
+  std::string out;
+  for (const auto& m : messages) {
+    const std::size_t len = m.size() > 0xffff ? 0xffff : m.size();
+    out.push_back(static_cast<char>(len & 0xff));
+    out.push_back(static_cast<char>(len >> 8));
+    out.append(m, 0, len);
+  }
+  return out;
+}
+
+// What the server loop (lbmdem::serve, common/transport.cpp) does with one received message,
+// step for step: decode, refuse a wrong protocol version, run the handler inside the same
+// try/catch (a throwing handler becomes an error reply), fill in version, sequence, step and
+// status, serialise. serve() owns a ZeroMQ socket and loops until shutdown, so the step is not
+// reachable as a function; keep this in step with it.
+//
+// `admit(request)` is called on a decoded request before the handler: returning false skips the
+// message (a request within the protocol but too much work for a fuzzer, see limits_on()).
+// Returns false when the message was skipped.
+template <class Handler, class Admit>
+bool serve_one(std::string_view bytes, Handler&& handler, Admit&& admit, lbmdem::ServeResult& result,
+               pb::Envelope* reply_out = nullptr) {
+  pb::Envelope request, reply;
+  if (!request.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+    reply = lbmdem::error_reply(request, "malformed message: " + std::to_string(bytes.size()) +
+                                             " bytes do not decode as an Envelope");
+  } else if (request.protocol_version() != lbmdem::kProtocolVersion) {
+    reply = lbmdem::error_reply(request, "protocol version " + std::to_string(request.protocol_version()) +
+                                             " not supported, this server speaks " +
+                                             std::to_string(lbmdem::kProtocolVersion));
+  } else {
+    if (!admit(request)) return false;
+    try {
+      reply = handler(request, result);
+      reply.set_protocol_version(lbmdem::kProtocolVersion);
+      reply.set_sequence(request.sequence());
+      if (reply.step() == 0) reply.set_step(request.step());
+      if (!reply.has_status()) reply.mutable_status()->set_code(pb::Status::OK);
+    } catch (const std::exception& e) {
+      reply = lbmdem::error_reply(request, e.what());
+    }
+  }
+  reply.set_protocol_version(lbmdem::kProtocolVersion);
+  std::string out;
+  reply.SerializeToString(&out);
+  if (reply_out) *reply_out = std::move(reply);
+  return true;
+}
+
+}  // namespace lbmdem_fuzz
