@@ -8,9 +8,20 @@
 // 2. Lattice updates: periodic box 128^3 and duct 200 x 60 x 60 (walls on y and z), float and
 //    double, 1 and 2 threads. MLUPS, roofline MLUPS = bandwidth / (304 B double, 152 B float per
 //    cell update: 19 populations read + 19 written), the fraction of it, and the parallel
-//    efficiency MLUPS(2) / (2 MLUPS(1)).
-// Usage: bench_fluid [--quick]   (--quick: small sizes, for a smoke run)
+//    efficiency MLUPS(2) / (2 MLUPS(1)). The in-place AA kernel moves exactly those bytes (each
+//    cell writes the lines it has just read: no write-allocate stream).
+// 3. Memory: bytes per fluid cell of a solver of each case and precision, from the process's own
+//    peak memory: a child process is forked per measurement (before any OpenMP team exists in
+//    the parent), builds the solver, runs two steps (both layouts of the AA pattern) and reports
+//    its peak resident set (VmHWM of /proc/self/status) minus its resident set before building,
+//    divided by the cells; next to it the solver's own bytes_allocated() per cell.
+// Usage: bench_fluid [--quick] [--json FILE]
+//   --quick      small sizes, for a smoke run
+//   --json FILE  also write the rows as a JSON array of objects {name, precision, threads,
+//                mlups, roofline_fraction, bytes_per_cell, ...}
 #include <omp.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -53,19 +64,76 @@ double copy_bandwidth(std::size_t n, int threads) {
   return 2.0 * sizeof(double) * static_cast<double>(n) / best * 1e-9;
 }
 
+// A "VmXXX:   1234 kB" line of /proc/self/status, in bytes; -1 if missing.
+double proc_status_bytes(const char* key) {
+  std::FILE* f = std::fopen("/proc/self/status", "r");
+  if (!f) return -1;
+  char line[256];
+  double value = -1;
+  const std::size_t n = std::strlen(key);
+  while (std::fgets(line, sizeof line, f))
+    if (std::strncmp(line, key, n) == 0 && line[n] == ':') {
+      value = std::strtod(line + n + 1, nullptr) * 1024.0;
+      break;
+    }
+  std::fclose(f);
+  return value;
+}
+
+struct Memory {
+  double peak_per_cell = -1;       // (VmHWM after - VmRSS before) / cells
+  double allocated_per_cell = -1;  // bytes_allocated() / cells
+};
+
+// Peak memory of a solver for `setup`, measured in a forked child (see the header).
+Memory measure_memory(const fluid::FluidSetup& setup, fluid::Precision precision) {
+  int fd[2];
+  if (pipe(fd) != 0) return {};
+  const pid_t pid = fork();
+  if (pid < 0) return {};
+  if (pid == 0) {
+    close(fd[0]);
+    const double before = proc_status_bytes("VmRSS");
+    double out[2] = {-1, -1};
+    {
+      auto solver = fluid::make_fluid_solver(setup, precision);
+      solver->advance(2);
+      (void)solver->health();
+      out[1] = static_cast<double>(solver->bytes_allocated());
+      const double peak = proc_status_bytes("VmHWM");
+      if (before >= 0 && peak >= 0) out[0] = peak - before;
+    }
+    const ssize_t w = write(fd[1], out, sizeof out);
+    _exit(w == static_cast<ssize_t>(sizeof out) ? 0 : 1);
+  }
+  close(fd[1]);
+  double in[2] = {-1, -1};
+  const ssize_t r = read(fd[0], in, sizeof in);
+  close(fd[0]);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  if (r != static_cast<ssize_t>(sizeof in) || !WIFEXITED(status) || WEXITSTATUS(status) != 0) return {};
+  const double cells = static_cast<double>(setup.nx) * setup.ny * setup.nz;  // all fluid here
+  Memory m;
+  if (in[0] >= 0) m.peak_per_cell = in[0] / cells;
+  m.allocated_per_cell = in[1] / cells;
+  return m;
+}
+
 struct Case {
   std::string name;
   fluid::FluidSetup setup;
 };
 
-// MLUPS of one set-up: a warm-up, then enough steps for about `target_s` seconds, best of 3.
+// MLUPS of one set-up: a warm-up, then enough (an even number of) steps for about `target_s` seconds, best of 3.
 double measure_mlups(const fluid::FluidSetup& setup, fluid::Precision precision, double target_s) {
   auto solver = fluid::make_fluid_solver(setup, precision);
   solver->advance(2);
   auto t0 = Clock::now();
-  solver->advance(3);
-  const double per_step = seconds_since(t0) / 3;
-  const auto steps = std::max<std::int64_t>(3, static_cast<std::int64_t>(target_s / 3 / per_step));
+  solver->advance(4);
+  const double per_step = seconds_since(t0) / 4;
+  // An even count: the AA kernel alternates a local and a neighbour step.
+  const auto steps = std::max<std::int64_t>(2, static_cast<std::int64_t>(target_s / 3 / per_step) / 2 * 2);
   double best = 1e30;
   for (int rep = 0; rep < 3; ++rep) {
     t0 = Clock::now();
@@ -82,25 +150,17 @@ double measure_mlups(const fluid::FluidSetup& setup, fluid::Precision precision,
 
 int main(int argc, char** argv) {
   bool quick = false;
+  const char* json_path = nullptr;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
       quick = true;
+    } else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) {
+      json_path = argv[++i];
     } else {
-      std::fprintf(stderr, "usage: %s [--quick]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--quick] [--json FILE]\n", argv[0]);
       return 2;
     }
   }
-  const std::size_t copy_n = quick ? (std::size_t{1} << 23) : (std::size_t{1} << 26);  // 64 MB / 512 MB per array
-  const double target_s = quick ? 0.3 : 1.5;
-
-  std::printf(
-      "Copy bandwidth (b[i] = a[i], %zu MB per array, best of 20; read + write counted, "
-      "write-allocate not)\n",
-      copy_n * sizeof(double) >> 20);
-  const double bw[3] = {0, copy_bandwidth(copy_n, 1), copy_bandwidth(copy_n, 2)};
-  std::printf("  1 thread : %7.1f GB/s  (%.1f GB/s with write-allocate)\n", bw[1], 1.5 * bw[1]);
-  std::printf("  2 threads: %7.1f GB/s  (%.1f GB/s with write-allocate)\n\n", bw[2], 1.5 * bw[2]);
-
   std::vector<Case> cases;
   {
     fluid::FluidSetup s;
@@ -119,10 +179,45 @@ int main(int argc, char** argv) {
     cases.push_back({"duct " + std::to_string(s.nx) + "x" + std::to_string(s.ny) + "x" + std::to_string(s.nz), s});
   }
 
+  // Memory first: the children are forked before this process has started any OpenMP team.
+  std::printf("Memory per fluid cell (peak resident set of a child process running the solver)\n");
+  std::printf("%-20s %-6s %16s %20s\n", "case", "real", "peak B/cell", "bytes_allocated/cell");
+  std::vector<Memory> memory;
+  for (const Case& c : cases)
+    for (fluid::Precision p : {fluid::Precision::kDouble, fluid::Precision::kFloat}) {
+      fluid::FluidSetup s = c.setup;
+      s.threads = 2;
+      memory.push_back(measure_memory(s, p));
+      std::printf("%-20s %-6s %16.1f %20.1f\n", c.name.c_str(), p == fluid::Precision::kDouble ? "double" : "float",
+                  memory.back().peak_per_cell, memory.back().allocated_per_cell);
+      std::fflush(stdout);
+    }
+  std::printf("\n");
+
+  const std::size_t copy_n = quick ? (std::size_t{1} << 23) : (std::size_t{1} << 26);  // 64 MB / 512 MB per array
+  const double target_s = quick ? 0.3 : 1.5;
+
+  std::printf(
+      "Copy bandwidth (b[i] = a[i], %zu MB per array, best of 20; read + write counted, "
+      "write-allocate not)\n",
+      copy_n * sizeof(double) >> 20);
+  const double bw[3] = {0, copy_bandwidth(copy_n, 1), copy_bandwidth(copy_n, 2)};
+  std::printf("  1 thread : %7.1f GB/s  (%.1f GB/s with write-allocate)\n", bw[1], 1.5 * bw[1]);
+  std::printf("  2 threads: %7.1f GB/s  (%.1f GB/s with write-allocate)\n\n", bw[2], 1.5 * bw[2]);
+
   std::printf("%-20s %-6s %7s %9s %14s %9s %11s\n", "case", "real", "threads", "MLUPS", "roofline MLUPS", "fraction",
               "eff. 1->2");
+  struct Row {
+    std::string name;
+    const char* precision;
+    int threads;
+    double mlups, roofline_mlups, bytes_per_cell, allocated_per_cell;
+  };
+  std::vector<Row> rows;
+  std::size_t mem_index = 0;
   for (const Case& c : cases) {
     for (fluid::Precision p : {fluid::Precision::kDouble, fluid::Precision::kFloat}) {
+      const Memory& mem = memory[mem_index++];
       const double bytes = p == fluid::Precision::kDouble ? 304.0 : 152.0;
       double mlups[3] = {0, 0, 0};
       for (int t = 1; t <= 2; ++t) {
@@ -136,9 +231,30 @@ int main(int argc, char** argv) {
                     p == fluid::Precision::kDouble ? "double" : "float", t, mlups[t], roof, 100.0 * mlups[t] / roof,
                     eff);
         std::fflush(stdout);
+        rows.push_back({c.name, p == fluid::Precision::kDouble ? "double" : "float", t, mlups[t], roof,
+                        mem.peak_per_cell, mem.allocated_per_cell});
       }
     }
   }
   std::printf("\nroofline MLUPS = STREAM copy bandwidth with the same thread count / (304 B double, 152 B float)\n");
+  if (json_path) {
+    std::FILE* f = std::fopen(json_path, "w");
+    if (!f) {
+      std::fprintf(stderr, "cannot write %s\n", json_path);
+      return 1;
+    }
+    std::fprintf(f, "[\n");
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const Row& r = rows[i];
+      std::fprintf(f,
+                   "  {\"name\": \"fluid %s\", \"precision\": \"%s\", \"threads\": %d, \"mlups\": %.2f, "
+                   "\"roofline_fraction\": %.4f, \"bytes_per_cell\": %.1f, \"roofline_mlups\": %.2f, "
+                   "\"copy_bandwidth_gbs\": %.2f, \"allocated_bytes_per_cell\": %.1f}%s\n",
+                   r.name.c_str(), r.precision, r.threads, r.mlups, r.mlups / r.roofline_mlups, r.bytes_per_cell,
+                   r.roofline_mlups, bw[r.threads], r.allocated_per_cell, i + 1 < rows.size() ? "," : "");
+    }
+    std::fprintf(f, "]\n");
+    std::fclose(f);
+  }
   return 0;
 }

@@ -28,6 +28,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "aa_layout.hpp"
 #include "bgk_guo.hpp"
 #include "coverage.hpp"
 #include "d3q19.hpp"
@@ -126,40 +127,53 @@ inline void collide_imb_textbook(const double* fin, double* fout, double tau, co
   }
 }
 
-// Pulls the streamed populations of covered cell c from src (as the fast kernel's dirty path).
-template <class Real>
-inline void gather_streamed(const Geometry& g, const CoveredCell& c, const Real* src, std::int64_t stride,
-                            double (&fin)[D3Q19::kQ]) {
-  for (int q = 0; q < D3Q19::kQ; ++q) {
-    if (c.link_mask & (1u << q)) {
-      fin[q] = static_cast<double>(src[D3Q19::opposite(q) * stride + c.cell]);
-    } else {
-      // One step off the lattice at most: a conditional wrap, no modulo.
-      auto wrap = [](int i, int n) { return i < 0 ? i + n : (i >= n ? i - n : i); };
-      const int xs = wrap(c.x - D3Q19::kC[q][0], g.nx), ys = wrap(c.y - D3Q19::kC[q][1], g.ny),
-                zs = wrap(c.z - D3Q19::kC[q][2], g.nz);
-      fin[q] = static_cast<double>(
-          src[q * stride + xs + static_cast<std::int64_t>(g.nx) * (ys + static_cast<std::int64_t>(g.ny) * zs)]);
-    }
-  }
-}
+// One covered cell's IMB collision, out of line (imb.cpp): the fast pass and the bit-for-bit
+// oracle (pull_oracle.hpp) run the same compiled code, so their bits agree.
+void collide_covered_cell(const ImbCollision& imb, const double* fin, double* fout, const CoveredCell& c,
+                          Exchange& exchange);
 
-// Second pass of a fast step: after stream_collide_fast has written every fluid cell of dst
-// (covered ones with plain BGK), recomputes the covered cells from src with the IMB collision.
+// The covered cells in place (AA pattern, stream_collide.hpp): a covered cell's input slots are
+// overwritten by the plain fast sweep, so a fast step with particles is
+//   1. imb_collide_covered: before the sweep, read each covered cell's 19 input slots (the
+//      same slots, with the same link rules, as the sweep reads for it at this layout), run the
+//      IMB collision in double, keep the 19 results (as Real) in `out`;
+//   2. the plain sweep over every fluid cell (covered ones with plain BGK, overwritten next);
+//   3. imb_scatter_covered: write each covered cell's results over its slots (fout_opp(p) into
+//      input slot p, as the sweep does). A cell's slots belong to it alone, so the
+//      scatter touches no other cell and the covered cells are independent.
 // Uncovered cells are untouched, so without particles a step is exactly the plain one.
-// \pre exchange.size() == coverage.cells.size(); \post exchange[k] holds X of cell k's entries.
+// \pre exchange.size() == coverage.cells.size(), out.size() >= 19 coverage.cells.size();
+// \post exchange[k] holds X of cell k's entries.
 template <class Real>
-void imb_pass_fast(const Geometry& g, const Coverage& coverage, const Real* __restrict src, Real* __restrict dst,
-                   std::int64_t stride, const ImbCollision& imb, std::vector<Exchange>& exchange, int threads) {
+void imb_collide_covered(const Geometry& g, const Coverage& coverage, AaLayout layout, const Real* a,
+                         std::int64_t stride, const ImbCollision& imb, std::vector<Exchange>& exchange,
+                         std::vector<Real>& out, int threads) {
+  constexpr int kQ = D3Q19::kQ;
   const std::int64_t n = static_cast<std::int64_t>(coverage.cells.size());
   constexpr std::int64_t kMinCellsForThreads = 2048;  // below this the fork/join costs more
 #pragma omp parallel for schedule(static) num_threads(threads) if (n >= kMinCellsForThreads)
   for (std::int64_t k = 0; k < n; ++k) {
     const CoveredCell& c = coverage.cells[static_cast<std::size_t>(k)];
-    double fin[D3Q19::kQ], fout[D3Q19::kQ];
-    gather_streamed(g, c, src, stride, fin);
-    imb(fin, fout, c, exchange[static_cast<std::size_t>(k)]);
-    for (int q = 0; q < D3Q19::kQ; ++q) dst[q * stride + c.cell] = static_cast<Real>(fout[q]);
+    double fin[kQ], fout[kQ];
+    for (int p = 0; p < kQ; ++p)
+      fin[p] = static_cast<double>(a[input_slot(g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask)]);
+    collide_covered_cell(imb, fin, fout, c, exchange[static_cast<std::size_t>(k)]);
+    for (int q = 0; q < kQ; ++q) out[static_cast<std::size_t>(k * kQ + q)] = static_cast<Real>(fout[q]);
+  }
+}
+
+template <class Real>
+void imb_scatter_covered(const Geometry& g, const Coverage& coverage, AaLayout layout, Real* a, std::int64_t stride,
+                         const std::vector<Real>& out, int threads) {
+  constexpr int kQ = D3Q19::kQ;
+  const std::int64_t n = static_cast<std::int64_t>(coverage.cells.size());
+  constexpr std::int64_t kMinCellsForThreads = 2048;
+#pragma omp parallel for schedule(static) num_threads(threads) if (n >= kMinCellsForThreads)
+  for (std::int64_t k = 0; k < n; ++k) {
+    const CoveredCell& c = coverage.cells[static_cast<std::size_t>(k)];
+    for (int p = 0; p < kQ; ++p)
+      a[input_slot(g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask)] =
+          out[static_cast<std::size_t>(k * kQ + D3Q19::opposite(p))];
   }
 }
 

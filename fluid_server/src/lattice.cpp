@@ -11,7 +11,6 @@
 #include <string>
 #include <utility>
 
-#include "stream_collide.hpp"
 
 namespace fluid {
 
@@ -56,6 +55,7 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
       collision_(setup.tau, as_array(setup.body_force)),
       force_{setup.body_force[0], setup.body_force[1], setup.body_force[2]},
       threads_(setup.threads > 0 ? setup.threads : omp_get_max_threads()),
+      segments_(build_fluid_segments(geometry_)),
       imb_(setup.tau, as_array(setup.body_force)) {
   // A step on a small lattice is shorter than the cost of waking and joining threads (and a
   // shared, busy machine makes the barrier far worse): run small lattices on one thread. The
@@ -65,48 +65,67 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
   constexpr std::int64_t per_line = kAlignBytes / static_cast<std::int64_t>(sizeof(Real));
   // Round to a cache line, then add 3 lines so block q starts 192 q bytes (mod 4 KiB) from block 0.
   stride_ = (geometry_.cells + per_line - 1) / per_line * per_line + 3 * per_line;
-  const std::size_t bytes = static_cast<std::size_t>(2 * D3Q19::kQ * stride_) * sizeof(Real);
+  const std::size_t bytes = static_cast<std::size_t>(D3Q19::kQ * stride_) * sizeof(Real);
   void* p = std::aligned_alloc(kAlignBytes, bytes);
   if (!p) throw std::bad_alloc();
   storage_.reset(static_cast<Real*>(p));
-  current_ = storage_.get();
-  next_ = current_ + D3Q19::kQ * stride_;
-  // Uniform initial state; the parallel write places the pages next to the threads that stream them.
-  Fields init;
-  init.density.assign(static_cast<std::size_t>(geometry_.cells), setup.initial_density);
-  init.velocity.resize(static_cast<std::size_t>(3 * geometry_.cells));
-  for (std::int64_t c = 0; c < geometry_.cells; ++c)
-    for (int a = 0; a < 3; ++a) init.velocity[3 * c + a] = setup.initial_velocity[a];
-  set_equilibrium(init);
+  // Uniform initial state, as set_equilibrium() of uniform fields would set it (without building
+  // the fields: they would be 32 B per cell at the peak); the parallel write places the pages
+  // next to the threads that stream them.
+  double feq_fluid[D3Q19::kQ], feq_solid[D3Q19::kQ];
+  {
+    const double rho = setup.initial_density, zero[3] = {0, 0, 0};
+    double u[3];
+    for (int a = 0; a < 3; ++a) u[a] = setup.initial_velocity[a] + 0.5 * force_[a] / rho;
+    for (int q = 0; q < D3Q19::kQ; ++q) {
+      feq_fluid[q] = equilibrium_textbook<double>(q, rho, u);
+      feq_solid[q] = equilibrium_textbook<double>(q, rho, zero);
+    }
+  }
+  write_canonical([&](int q, std::int64_t c) { return geometry_.solid[c] ? feq_solid[q] : feq_fluid[q]; });
 }
 
-// A step is the fast kernel over every fluid cell, then (with particles) the IMB pass that redoes
-// the covered cells from the same source populations. Without particles: the plain step only.
+// A step is the in-place fast kernel over every fluid cell; with particles the covered cells are
+// collided before it (from their input slots, which the sweep then overwrites) and their results
+// written over their slots after it (imb.hpp). Without particles: the plain step only.
 template <class Real>
 void LatticeSolver<Real>::advance(std::int64_t steps) {
   const bool imb = !coverage_.cells.empty();
+  Real* a = storage_.get();
   for (std::int64_t n = 0; n < steps; ++n) {
-    stream_collide_fast<Real>(geometry_, current_, next_, stride_, collision_, threads_);
+    if (imb) imb_collide_covered<Real>(geometry_, coverage_, layout_, a, stride_, imb_, exchange_, imb_out_, threads_);
+    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_);
     if (imb) {
-      imb_pass_fast<Real>(geometry_, coverage_, current_, next_, stride_, imb_, exchange_, threads_);
+      imb_scatter_covered<Real>(geometry_, coverage_, layout_, a, stride_, imb_out_, threads_);
       accumulate_loads();
     }
-    std::swap(current_, next_);
+    layout_ = layout_ == AaLayout::kCollided ? AaLayout::kStreamed : AaLayout::kCollided;
     ++steps_;
   }
   finish_loads(steps);
 }
 
+// The oracle runs the two-array pull kernel on a canonical copy (scratch arrays that live only
+// while it runs), then stores the result back in layout kCollided.
 template <class Real>
 void LatticeSolver<Real>::advance_reference(std::int64_t steps) {
   const bool imb = !coverage_.cells.empty();
-  for (std::int64_t n = 0; n < steps; ++n) {
-    stream_collide_reference<Real>(geometry_, current_, next_, stride_, setup_.tau, force_, imb ? &coverage_ : nullptr,
+  const std::size_t n = static_cast<std::size_t>(D3Q19::kQ * stride_);
+  std::vector<Real> scratch(2 * n);
+  Real* current = scratch.data();
+  Real* next = current + n;
+  read_canonical([&](int q, std::int64_t c, Real f) {
+    current[q * stride_ + c] = f;
+    next[q * stride_ + c] = f;  // solid cells keep a defined value in both arrays
+  });
+  for (std::int64_t k = 0; k < steps; ++k) {
+    stream_collide_reference<Real>(geometry_, current, next, stride_, setup_.tau, force_, imb ? &coverage_ : nullptr,
                                    &exchange_);
     if (imb) accumulate_loads();
-    std::swap(current_, next_);
+    std::swap(current, next);
     ++steps_;
   }
+  write_canonical([&](int q, std::int64_t c) { return current[q * stride_ + c]; });
   finish_loads(steps);
 }
 
@@ -116,6 +135,7 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
   particles_ = particles;
   build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage_);
   exchange_.assign(coverage_.cells.size(), Exchange{});
+  imb_out_.assign(coverage_.cells.size() * D3Q19::kQ, Real(0));
   load_sum_.assign(particles_.size(), HydroLoad{});
   loads_.assign(particles_.size(), HydroLoad{});
 }
@@ -153,15 +173,60 @@ void LatticeSolver<Real>::finish_loads(std::int64_t steps) {
   }
 }
 
+namespace {
+
+// Calls f(x, y, z, cell, link_mask) for every fluid cell of row r (runs, then the dirty cells).
+template <class F>
+inline void for_each_fluid_cell(const Geometry& g, std::int64_t r, F&& f) {
+  const int y = static_cast<int>(r % g.ny), z = static_cast<int>(r / g.ny);
+  const std::int64_t row = r * g.nx;
+  for (std::int64_t k = g.run_begin[r]; k < g.run_begin[r + 1]; ++k)
+    for (int x = g.runs[k].x0; x < g.runs[k].x1; ++x) f(x, y, z, row + x, g.runs[k].link_mask);
+  for (std::int64_t k = g.dirty_begin[r]; k < g.dirty_begin[r + 1]; ++k)
+    f(g.dirty[k].x, y, z, row + g.dirty[k].x, g.dirty[k].link_mask);
+}
+
+}  // namespace
+
+template <class Real>
+template <class Put>
+void LatticeSolver<Real>::read_canonical(Put&& put) const {
+  const Real* a = storage_.get();
+  const std::int64_t rows = geometry_.rows(), nx = geometry_.nx;
+  const AaLayout layout = layout_;
+#pragma omp parallel for schedule(static) num_threads(threads_)
+  for (std::int64_t r = 0; r < rows; ++r) {
+    for (std::int64_t c = r * nx; c < (r + 1) * nx; ++c)
+      if (layout == AaLayout::kCollided || geometry_.solid[c])
+        for (int q = 0; q < D3Q19::kQ; ++q) put(q, c, a[D3Q19::opposite(q) * stride_ + c]);
+    if (layout == AaLayout::kStreamed)
+      for_each_fluid_cell(geometry_, r, [&](int x, int y, int z, std::int64_t c, std::uint32_t mask) {
+        for (int q = 0; q < D3Q19::kQ; ++q) put(q, c, a[state_slot(geometry_, layout, stride_, x, y, z, c, q, mask)]);
+      });
+  }
+}
+
+template <class Real>
+template <class Get>
+void LatticeSolver<Real>::write_canonical(Get&& get) {
+  Real* a = storage_.get();
+  const std::int64_t cells = geometry_.cells;
+#pragma omp parallel for schedule(static) num_threads(threads_)
+  for (std::int64_t c = 0; c < cells; ++c)
+    for (int q = 0; q < D3Q19::kQ; ++q) a[D3Q19::opposite(q) * stride_ + c] = static_cast<Real>(get(q, c));
+  layout_ = AaLayout::kCollided;
+}
+
 // Moments of the stored post-collision populations f*. BGK + Guo conserves mass and adds exactly
 // F to the momentum (sum_i (f_i - f_eq_i) c_i = -F/2 relaxed by 1/tau, plus (1 - 1/(2 tau)) F
 // from the source), so rho = sum f*, rho u = sum f* c - F/2 equal the pre-collision Guo moments
 // rho u = sum f c + F/2 of the streamed populations of the same step, without streaming.
 template <class Real>
-void LatticeSolver<Real>::cell_moments(std::int64_t cell, double& rho, double (&u)[3]) const {
-  const Real* f = current_;
+void LatticeSolver<Real>::cell_moments(int x, int y, int z, std::int64_t cell, std::uint32_t mask, double& rho,
+                                       double (&u)[3]) const {
+  const Real* f = storage_.get();
   Real fin[D3Q19::kQ];
-  for (int q = 0; q < D3Q19::kQ; ++q) fin[q] = f[q * stride_ + cell];
+  for (int q = 0; q < D3Q19::kQ; ++q) fin[q] = f[state_slot(geometry_, layout_, stride_, x, y, z, cell, q, mask)];
   Real r = fin[0];
   for (int q = 1; q < D3Q19::kQ; ++q) r += fin[q];
   Real jx, jy, jz;
@@ -175,17 +240,24 @@ void LatticeSolver<Real>::cell_moments(std::int64_t cell, double& rho, double (&
 template <class Real>
 Fields LatticeSolver<Real>::fields() const {
   Fields out;
-  const std::int64_t cells = geometry_.cells;
+  const std::int64_t cells = geometry_.cells, rows = geometry_.rows();
   out.density.resize(static_cast<std::size_t>(cells));
   out.velocity.resize(static_cast<std::size_t>(3 * cells));
   out.solid_fraction.resize(static_cast<std::size_t>(cells));
 #pragma omp parallel for schedule(static) num_threads(threads_)
-  for (std::int64_t c = 0; c < cells; ++c) {
-    double rho = setup_.initial_density, u[3] = {0, 0, 0};
-    if (!geometry_.solid[c]) cell_moments(c, rho, u);
-    out.density[c] = rho;
-    for (int a = 0; a < 3; ++a) out.velocity[3 * c + a] = u[a];
-    out.solid_fraction[c] = geometry_.solid[c] ? 1.0 : 0.0;
+  for (std::int64_t r = 0; r < rows; ++r) {
+    for (std::int64_t c = r * geometry_.nx; c < (r + 1) * geometry_.nx; ++c) {
+      // Solid cells (and, overwritten below, fluid ones).
+      out.density[c] = setup_.initial_density;
+      for (int a = 0; a < 3; ++a) out.velocity[3 * c + a] = 0;
+      out.solid_fraction[c] = geometry_.solid[c] ? 1.0 : 0.0;
+    }
+    for_each_fluid_cell(geometry_, r, [&](int x, int y, int z, std::int64_t c, std::uint32_t mask) {
+      double rho, u[3];
+      cell_moments(x, y, z, c, mask, rho, u);
+      out.density[c] = rho;
+      for (int a = 0; a < 3; ++a) out.velocity[3 * c + a] = u[a];
+    });
   }
   for (const CoveredCell& c : coverage_.cells) out.solid_fraction[c.cell] = std::min(c.eps_total, 1.0);
   return out;
@@ -193,7 +265,7 @@ Fields LatticeSolver<Real>::fields() const {
 
 template <class Real>
 Health LatticeSolver<Real>::health() const {
-  const std::int64_t cells = geometry_.cells;
+  const std::int64_t rows = geometry_.rows();
   const double cs = std::sqrt(D3Q19::kCs2);
   double min_rho = std::numeric_limits<double>::infinity(), max_rho = -min_rho, max_u2 = 0;
   double sum_ux = 0, sum_uy = 0, sum_uz = 0;
@@ -202,22 +274,23 @@ Health LatticeSolver<Real>::health() const {
 #pragma omp parallel for schedule(static) num_threads(threads_) \
     reduction(min : min_rho, first_bad) reduction(max : max_rho, max_u2) reduction(&& : all_finite) \
     reduction(+ : sum_ux, sum_uy, sum_uz)
-  for (std::int64_t c = 0; c < cells; ++c) {
-    if (geometry_.solid[c]) continue;
-    double rho, u[3];
-    cell_moments(c, rho, u);
-    const double u2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
-    const bool finite = std::isfinite(rho) && std::isfinite(u2);
-    if (!finite) all_finite = 0;
-    if (!finite || !(rho > 0) || !(u2 < cs * cs)) first_bad = std::min(first_bad, c);
-    if (finite) {
-      min_rho = std::min(min_rho, rho);
-      max_rho = std::max(max_rho, rho);
-      max_u2 = std::max(max_u2, u2);
-      sum_ux += u[0];
-      sum_uy += u[1];
-      sum_uz += u[2];
-    }
+  for (std::int64_t r = 0; r < rows; ++r) {
+    for_each_fluid_cell(geometry_, r, [&](int x, int y, int z, std::int64_t c, std::uint32_t mask) {
+      double rho, u[3];
+      cell_moments(x, y, z, c, mask, rho, u);
+      const double u2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+      const bool finite = std::isfinite(rho) && std::isfinite(u2);
+      if (!finite) all_finite = 0;
+      if (!finite || !(rho > 0) || !(u2 < cs * cs)) first_bad = std::min(first_bad, c);
+      if (finite) {
+        min_rho = std::min(min_rho, rho);
+        max_rho = std::max(max_rho, rho);
+        max_u2 = std::max(max_u2, u2);
+        sum_ux += u[0];
+        sum_uy += u[1];
+        sum_uz += u[2];
+      }
+    });
   }
   Health h;
   if (geometry_.fluid_cells > 0 && min_rho <= max_rho) {
@@ -235,14 +308,17 @@ Health LatticeSolver<Real>::health() const {
 
 template <class Real>
 double LatticeSolver<Real>::total_mass() const {
-  const std::int64_t cells = geometry_.cells;
+  const std::int64_t rows = geometry_.rows();
+  const Real* f = storage_.get();
   double mass = 0;
 #pragma omp parallel for schedule(static) num_threads(threads_) reduction(+ : mass)
-  for (std::int64_t c = 0; c < cells; ++c) {
-    if (geometry_.solid[c]) continue;
-    double rho = 0;
-    for (int q = 0; q < D3Q19::kQ; ++q) rho += static_cast<double>(current_[q * stride_ + c]);
-    mass += rho;
+  for (std::int64_t r = 0; r < rows; ++r) {
+    for_each_fluid_cell(geometry_, r, [&](int x, int y, int z, std::int64_t c, std::uint32_t mask) {
+      double rho = 0;
+      for (int q = 0; q < D3Q19::kQ; ++q)
+        rho += static_cast<double>(f[state_slot(geometry_, layout_, stride_, x, y, z, c, q, mask)]);
+      mass += rho;
+    });
   }
   return mass;
 }
@@ -254,8 +330,9 @@ Precision LatticeSolver<Real>::precision() const {
 
 template <class Real>
 std::size_t LatticeSolver<Real>::bytes_allocated() const {
-  return static_cast<std::size_t>(2 * D3Q19::kQ * stride_) * sizeof(Real) + geometry_.table_bytes() +
-         coverage_.bytes() + exchange_.capacity() * sizeof(Exchange);
+  return static_cast<std::size_t>(D3Q19::kQ * stride_) * sizeof(Real) + geometry_.table_bytes() + segments_.bytes() +
+         setup_.solid.capacity() * sizeof(std::uint8_t) + coverage_.bytes() +
+         exchange_.capacity() * sizeof(Exchange) + imb_out_.capacity() * sizeof(Real);
 }
 
 template <class Real>
@@ -271,27 +348,21 @@ void LatticeSolver<Real>::set_equilibrium(const Fields& fields) {
     if (!geometry_.solid[c] && !(fields.density[c] > 0))
       throw std::invalid_argument("Fields.density must be > 0 in fluid cells (cell " + std::to_string(c) + ")");
   const double rho0 = setup_.initial_density;
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (std::int64_t c = 0; c < cells; ++c) {
+  write_canonical([&](int q, std::int64_t c) {
     double rho = rho0, u[3] = {0, 0, 0};
     if (!geometry_.solid[c]) {
       rho = fields.density[c];
       for (int a = 0; a < 3; ++a) u[a] = fields.velocity[3 * c + a] + 0.5 * force_[a] / rho;
     }
-    for (int q = 0; q < D3Q19::kQ; ++q) {
-      const Real feq = static_cast<Real>(equilibrium_textbook<double>(q, rho, u));
-      current_[q * stride_ + c] = feq;
-      next_[q * stride_ + c] = feq;  // solid cells keep a defined value in both arrays
-    }
-  }
+    return equilibrium_textbook<double>(q, rho, u);
+  });
 }
 
 template <class Real>
 std::vector<double> LatticeSolver<Real>::populations() const {
   const std::int64_t cells = geometry_.cells;
   std::vector<double> f(static_cast<std::size_t>(D3Q19::kQ * cells));
-  for (int q = 0; q < D3Q19::kQ; ++q)
-    for (std::int64_t c = 0; c < cells; ++c) f[q * cells + c] = static_cast<double>(current_[q * stride_ + c]);
+  read_canonical([&](int q, std::int64_t c, Real v) { f[q * cells + c] = static_cast<double>(v); });
   return f;
 }
 
@@ -301,8 +372,7 @@ void LatticeSolver<Real>::set_populations(const std::vector<double>& f) {
   if (static_cast<std::int64_t>(f.size()) != D3Q19::kQ * cells)
     throw std::invalid_argument("populations must hold 19*nx*ny*nz = " + std::to_string(D3Q19::kQ * cells) +
                                 " values, got " + std::to_string(f.size()));
-  for (int q = 0; q < D3Q19::kQ; ++q)
-    for (std::int64_t c = 0; c < cells; ++c) current_[q * stride_ + c] = static_cast<Real>(f[q * cells + c]);
+  write_canonical([&](int q, std::int64_t c) { return f[q * cells + c]; });
 }
 
 template class LatticeSolver<float>;

@@ -1,11 +1,14 @@
 // The FluidSolver implementation: a class template over the floating-point type of the
 // populations (Real = float or double), chosen at run time by make_fluid_solver.
 //
-// Memory layout (structure of arrays): two population arrays A and B, each kQ blocks of `stride`
-// values, block q holding f_q of all cells in C order; stride = cells rounded up to 64 bytes plus
-// a small pad that staggers the 38 streams across 4 KiB pages (no aliasing between the blocks).
-// 2 x 19 x sizeof(Real) per cell now (304 B double); the q-major layout is the one an in-place
-// AA-pattern kernel (one array, 152 B + flags) would keep, so that change stays in the kernel.
+// Memory layout (structure of arrays): ONE population array A, kQ blocks of `stride` values,
+// block p holding slot p of all cells in C order; stride = cells rounded up to 64 bytes plus a
+// small pad that staggers the 19 streams across 4 KiB pages (no aliasing between the blocks).
+// Streaming is in place (AA pattern, stream_collide.hpp), so the array alternates between two
+// layouts (layout_); populations(), fields() and the other readers turn it into the canonical
+// f*_q of the latest step. 19 x sizeof(Real) per cell (152 B double, 76 B float) plus the
+// geometry tables (about 1.5 B per cell) and, with particles, the coverage (4 B per cell plus
+// the covered cells).
 #pragma once
 
 #include <cstdint>
@@ -18,6 +21,7 @@
 #include "fluid/fluid.hpp"
 #include "geometry.hpp"
 #include "imb.hpp"
+#include "stream_collide.hpp"
 
 namespace fluid {
 
@@ -45,8 +49,16 @@ class LatticeSolver final : public FluidSolver {
   struct FreeDeleter {
     void operator()(Real* p) const;
   };
-  // rho and u (Guo-shifted) of fluid cell `cell` from the stored post-collision populations.
-  void cell_moments(std::int64_t cell, double& rho, double (&u)[3]) const;
+  // rho and u (Guo-shifted) of fluid cell (x, y, z) with link mask `mask` from the stored
+  // post-collision populations.
+  void cell_moments(int x, int y, int z, std::int64_t cell, std::uint32_t mask, double& rho, double (&u)[3]) const;
+  // Calls put(q, cell, f*_q) for every cell and direction (fluid cells in the current layout,
+  // solid cells from the kCollided slots they keep); parallel over rows.
+  template <class Put>
+  void read_canonical(Put&& put) const;
+  // Stores the canonical populations get(q, cell) of every cell in layout kCollided.
+  template <class Get>
+  void write_canonical(Get&& get);
   // Adds -X and -r x X of this step's exchanges to the load sums (serial, in covered-cell order,
   // so the loads do not depend on the thread count).
   void accumulate_loads();
@@ -59,9 +71,9 @@ class LatticeSolver final : public FluidSolver {
   double force_[3];
   int threads_;
   std::int64_t stride_;
-  std::unique_ptr<Real[], FreeDeleter> storage_;
-  Real* current_;  // post-collision populations of the latest step
-  Real* next_;
+  FluidSegments segments_;  // fluid stretches per row (the local step)
+  std::unique_ptr<Real[], FreeDeleter> storage_;  // the one population array A
+  AaLayout layout_ = AaLayout::kCollided;
   std::int64_t steps_ = 0;
 
   // Immersed moving boundary state (set_particles()); all empty without particles.
@@ -69,6 +81,7 @@ class LatticeSolver final : public FluidSolver {
   std::vector<ParticleState> particles_;
   Coverage coverage_;
   std::vector<Exchange> exchange_;   // per covered cell, this step's X of its entries
+  std::vector<Real> imb_out_;        // per covered cell, its 19 post-collision populations
   std::vector<HydroLoad> load_sum_;  // Eq. 12-13 sums over the steps of the current advance
   std::vector<HydroLoad> loads_;
 };

@@ -1,22 +1,43 @@
-// One lattice Boltzmann time step, fused pull-stream + BGK/Guo collision, lattice units.
+// One lattice Boltzmann time step, fused stream + BGK/Guo collision, lattice units.
 //
-// Implements Eq. 1 of Wang et al. 2023 (with bgk_guo.hpp for the collision) on populations in a
-// structure-of-arrays layout f[q * stride + cell], two arrays (src holds the post-collision
-// populations of step n, dst receives those of step n + 1):
-//   f_q(x, n+1) = f*_q(x - c_q, n)          (pull streaming)
+// Implements Eq. 1 of Wang et al. 2023 (with bgk_guo.hpp for the collision):
+//   f_q(x, n+1) = f*_q(x - c_q, n)          (streaming)
 //   f_q(x, n+1) = f*_opp(q)(x, n)            (link: source solid or beyond a wall; half-way
 //                                             bounce-back, wall half a cell from the centres)
 //   f*(x, n+1)  = collide(f(x, n+1))
-// \pre src and dst do not overlap; solid cells of dst are never written (no work on solids).
+//
+// Storage: ONE set of populations A in a structure-of-arrays layout A[p * stride + cell], updated
+// in place with the AA pattern (Bailey et al. 2009). The array alternates between two layouts:
+//   AaLayout::kCollided  A[x][opp(q)] = f*_q(x): the post-collision populations of each cell,
+//                        swapped into the opposite slots of the cell itself (not streamed yet);
+//   AaLayout::kStreamed  A[x][q] = f_q(x, n+1): the streamed (pre-collision) populations of the
+//                        next step, bounce-back already applied.
+// A step reads 19 slots, collides, and writes the 19 results back into THE SAME slots:
+//   from kCollided (the "neighbour" step, result kStreamed): input slot of direction p of cell x
+//       S_p(x) = A[x - c_p][opp(p)], or A[x][p] when (x, p) is a link;
+//     fin_p = A[S_p(x)] (= f*_p(x - c_p), or the bounced-back f*_opp(p)(x)), and fout_opp(p) goes
+//     to S_p(x): A[x - c_p][opp(p)] = A[x + c_opp(p)][opp(p)] is where cell x + c_opp(p) reads its
+//     streamed f_opp(p) at the next step, and for a link A[x][p] is where x itself reads the
+//     bounced-back f_p (the destination x + c_opp(p) = x - c_p is solid: link (x, p)).
+//   from kStreamed (the "local" step, result kCollided): L_p(x) = A[x][p];
+//     fin_p = A[L_p(x)], fout_opp(p) goes to L_p(x) (= A[x][opp(q)] for q = opp(p)).
+// Each slot belongs to exactly one cell's set at a given layout, and a cell writes only the slots
+// it has read, so cells are independent: no second array, no race between rows, and the
+// bytes moved are 19 reads + 19 writes of lines the cell has just read (no write-allocate).
+// The canonical post-collision populations f*_q(x) of the latest step are at L_opp(q)(x) in
+// kCollided and at S_opp(q)(x) in kStreamed; solid cells are never written and keep their
+// values in kCollided order.
 // The kernels are free functions over plain arrays and the Geometry tables, no virtual calls.
-// Cells covered by particles: the fast step is this kernel followed by imb_pass_fast (imb.hpp),
-// which recomputes them with the IMB collision; the reference kernel does them in place.
+// Cells covered by particles: see imb.hpp (their inputs are gathered and collided before the
+// fast sweep, and the results scattered over their slots after it).
 #pragma once
 
+#include <array>
 #include <cstdint>
-
+#include <utility>
 #include <vector>
 
+#include "aa_layout.hpp"
 #include "bgk_guo.hpp"
 #include "coverage.hpp"
 #include "d3q19.hpp"
@@ -25,45 +46,111 @@
 
 namespace fluid {
 
-// One run of n cells: the 19 source rows are passed as separate pointer arguments (not an
+// Maximal runs of fluid cells per row, masks ignored: the local step needs no neighbour, so it
+// streams whole fluid stretches, x = 0 and nx - 1 included.
+struct FluidSegments {
+  std::vector<std::int64_t> begin;                 // per row, CSR into seg (rows + 1)
+  std::vector<std::array<std::int32_t, 2>> seg;    // [x0, x1)
+  std::size_t bytes() const {
+    return begin.capacity() * sizeof(std::int64_t) + seg.capacity() * sizeof(std::array<std::int32_t, 2>);
+  }
+};
+
+inline FluidSegments build_fluid_segments(const Geometry& g) {
+  FluidSegments s;
+  s.begin.reserve(static_cast<std::size_t>(g.rows() + 1));
+  for (std::int64_t r = 0; r < g.rows(); ++r) {
+    s.begin.push_back(static_cast<std::int64_t>(s.seg.size()));
+    const std::uint8_t* solid = g.solid.data() + r * g.nx;
+    for (int x = 0; x < g.nx;) {
+      if (solid[x]) {
+        ++x;
+        continue;
+      }
+      int x1 = x;
+      while (x1 < g.nx && !solid[x1]) ++x1;
+      s.seg.push_back({x, x1});
+      x = x1;
+    }
+  }
+  s.begin.push_back(static_cast<std::int64_t>(s.seg.size()));
+  s.seg.shrink_to_fit();
+  return s;
+}
+
+// n consecutive cells whose slot of direction Q is p_Q[i]: read the 19 slots, collide, write
+// fout_opp(Q) into slot Q. The 19 slot rows are passed as separate pointer arguments (not an
 // array), so the compiler sees loop-invariant bases and vectorises the x loop with plain loads.
-template <class Real, class... Src>
-[[gnu::always_inline]] inline void run_body(const BgkGuoCollision<Real>& collide, Real* __restrict dst,
-                                            std::int64_t stride, int n, const Src* __restrict... s) {
+// The pointers point into the same array, but the slots of different cells are distinct and
+// each cell's stores depend on all of its loads, so there is no dependence between iterations.
+template <class Real, int... Q, class... P>
+[[gnu::always_inline]] inline void aa_run_body(const BgkGuoCollision<Real>& collide, int n,
+                                               std::integer_sequence<int, Q...>, P... p) {
   constexpr int kQ = D3Q19::kQ;
   // Not `omp simd`: GCC 12 turns the fin/fout arrays of an omp-simd body into per-lane arrays it
   // then fails to vectorise; with ivdep, -O3 scalarises them and vectorises the x loop.
 #pragma GCC ivdep
   for (int i = 0; i < n; ++i) {
-    const Real fin[kQ] = {s[i]...};
+    const Real fin[kQ] = {p[i]...};
     Real fout[kQ];
     collide(fin, fout);
-#pragma GCC unroll 19
-    for (int q = 0; q < kQ; ++q) dst[q * stride + i] = fout[q];
+    ((p[i] = fout[D3Q19::opposite(Q)]), ...);
   }
 }
 
-// Source row of direction q for a run starting at x0: the shifted row, or (link) the run's own
-// opposite population.
+// Local step (layout kStreamed -> kCollided): every fluid stretch of a row, own slots only.
 template <class Real, int... Q>
-[[gnu::always_inline]] inline void stream_collide_run(const BgkGuoCollision<Real>& collide, Real* dst,
-                                                      std::int64_t stride, int n, const Real* src, std::int64_t x0,
-                                                      std::int64_t row, const std::int64_t* src_row, std::uint32_t mask,
-                                                      std::integer_sequence<int, Q...>) {
-  run_body<Real>(
-      collide, dst + row + x0, stride, n,
-      (mask & (1u << Q) ? src + D3Q19::opposite(Q) * stride + row + x0 : src + src_row[Q] + x0 - D3Q19::kC[Q][0])...);
+[[gnu::always_inline]] inline void aa_local_run(const BgkGuoCollision<Real>& collide, Real* a, std::int64_t stride,
+                                                std::int64_t first, int n, std::integer_sequence<int, Q...> seq) {
+  aa_run_body<Real>(collide, n, seq, (a + Q * stride + first)...);
 }
 
-// Fast kernel: OpenMP over rows; runs are contiguous loads in a SIMD loop, dirty cells gather
-// with their link mask. Both paths use the same BgkGuoCollision, so a cell gives the
-// same bits whichever path it takes.
+// Neighbour step, one run starting at cell `first` = row + x0: slot row of direction Q is the
+// shifted row's opposite block, or (link) the run's own block Q.
+template <class Real, int... Q>
+[[gnu::always_inline]] inline void aa_neighbour_run(const BgkGuoCollision<Real>& collide, Real* a,
+                                                    std::int64_t stride, std::int64_t first, int n,
+                                                    const std::int64_t* src_first, std::uint32_t mask,
+                                                    std::integer_sequence<int, Q...> seq) {
+  aa_run_body<Real>(collide, n, seq, (mask & (1u << Q) ? a + Q * stride + first : a + src_first[Q])...);
+}
+
+// One dirty cell whose slot of direction Q is a[slot[Q]], through the same loop as the runs: a
+// straight-line copy of the collision would be compiled (SLP-vectorised across directions,
+// FMAs contracted elsewhere) into other roundings than the loop's, and a cell's bits would
+// depend on whether it sits in a run. The trip count is hidden from the optimiser so that it
+// keeps the loop's code.
+template <class Real, int... Q>
+[[gnu::always_inline]] inline void aa_dirty_cell(const BgkGuoCollision<Real>& collide, Real* a,
+                                                 const std::int64_t* slot, std::integer_sequence<int, Q...> seq) {
+  int one = 1;
+  asm("" : "+r"(one));
+  aa_run_body<Real>(collide, one, seq, (a + slot[Q])...);
+}
+
+// One fast step in place. OpenMP over rows; runs are contiguous loads in a SIMD loop; in the
+// neighbour step the dirty cells (x = 0, nx - 1) gather with their link mask. Every path runs
+// the same loop over the same BgkGuoCollision, so a cell gives the same bits whichever path it
+// takes (tested: a periodic lattice shifted by one cell gives the shifted result bit for bit).
+// \post layout flips (the caller keeps it).
 template <class Real>
-void stream_collide_fast(const Geometry& g, const Real* __restrict src, Real* __restrict dst, std::int64_t stride,
-                         const BgkGuoCollision<Real>& collide, int threads) {
+void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayout layout, Real* a,
+                       std::int64_t stride, const BgkGuoCollision<Real>& collide, int threads) {
   constexpr int kQ = D3Q19::kQ;
+  constexpr auto seq = std::make_integer_sequence<int, kQ>{};
   const std::int64_t rows = g.rows();
   const int nx = g.nx, ny = g.ny, nz = g.nz;
+  if (layout == AaLayout::kStreamed) {
+#pragma omp parallel for schedule(static) num_threads(threads)
+    for (std::int64_t r = 0; r < rows; ++r) {
+      const std::int64_t row = r * nx;
+      for (std::int64_t k = segments.begin[r]; k < segments.begin[r + 1]; ++k) {
+        const int x0 = segments.seg[k][0], n = segments.seg[k][1] - x0;
+        aa_local_run(collide, a, stride, row + x0, n, seq);
+      }
+    }
+    return;
+  }
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (std::int64_t r = 0; r < rows; ++r) {
     const std::int64_t run_b = g.run_begin[r], run_e = g.run_begin[r + 1];
@@ -71,40 +158,37 @@ void stream_collide_fast(const Geometry& g, const Real* __restrict src, Real* __
     if (run_b == run_e && dirty_b == dirty_e) continue;  // all solid
     const int y = static_cast<int>(r % ny), z = static_cast<int>(r / ny);
     const std::int64_t row = r * nx;
-    // Start of the source row of each direction (y and z wrapped; for a direction crossing a
-    // wall the row is never read: those cells are dirty and use the link).
+    // Offset of the slot of direction q of cell (0, y, z) when not a link: block opp(q) of the
+    // row (y - c_qy, z - c_qz) (wrapped; for a direction crossing a wall the row is never read:
+    // those cells use the link), shifted by -c_qx.
     std::int64_t src_row[kQ];
     for (int q = 0; q < kQ; ++q) {
       const int ys = wrap_index(y - D3Q19::kC[q][1], ny), zs = wrap_index(z - D3Q19::kC[q][2], nz);
-      src_row[q] = q * stride + (static_cast<std::int64_t>(zs) * ny + ys) * nx;
+      src_row[q] = D3Q19::opposite(q) * stride + (static_cast<std::int64_t>(zs) * ny + ys) * nx;
     }
     for (std::int64_t k = run_b; k < run_e; ++k) {
       const int x0 = g.runs[k].x0, n = g.runs[k].x1 - x0;
-      stream_collide_run(collide, dst, stride, n, src, x0, row, src_row, g.runs[k].link_mask,
-                         std::make_integer_sequence<int, kQ>{});
+      std::int64_t src_first[kQ];
+      for (int q = 0; q < kQ; ++q) src_first[q] = src_row[q] + x0 - D3Q19::kC[q][0];
+      aa_neighbour_run(collide, a, stride, row + x0, n, src_first, g.runs[k].link_mask, seq);
     }
     for (std::int64_t k = dirty_b; k < dirty_e; ++k) {
       const int x = g.dirty[k].x;
       const std::uint32_t mask = g.dirty[k].link_mask;
-      Real fin[kQ], fout[kQ];
-      for (int q = 0; q < kQ; ++q) {
-        if (mask & (1u << q)) {
-          fin[q] = src[D3Q19::opposite(q) * stride + row + x];
-        } else {
-          int xs = x - D3Q19::kC[q][0];
-          xs = xs < 0 ? xs + nx : (xs >= nx ? xs - nx : xs);
-          fin[q] = src[src_row[q] + xs];
-        }
-      }
-      collide(fin, fout);
-      for (int q = 0; q < kQ; ++q) dst[q * stride + row + x] = fout[q];
+      std::int64_t slot[kQ];
+      for (int q = 0; q < kQ; ++q)
+        slot[q] = mask & (1u << q) ? q * stride + row + x : src_row[q] + wrap_once(x - D3Q19::kC[q][0], nx);
+      aa_dirty_cell(collide, a, slot, seq);
     }
   }
   (void)nz;
 }
 
 // Reference kernel (the oracle): serial, cell by cell, modulo indexing, the link test done on the
-// spot from the mask and the periodic flags, textbook collision. Obviously correct, slow.
+// spot from the mask and the periodic flags, textbook collision, two arrays in canonical order
+// (src[q * stride + cell] = f*_q of step n, dst receives those of step n + 1; the pull form of
+// the equations above, independent of the AA index rules). \pre src and dst do not overlap;
+// solid cells of dst are never written.
 // Covered cells (coverage given and non-empty) take the textbook IMB collision (imb.hpp) in
 // double and leave their momentum exchange in (*exchange)[slot].
 template <class Real>

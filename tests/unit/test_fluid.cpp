@@ -1,5 +1,7 @@
 // Unit tests of the lattice Boltzmann library (fluid_server/src): lattice constants, equilibrium
-// moments, conservation laws, the fast kernel against the reference kernel, setup validation.
+// moments, conservation laws, the fast (in-place AA) kernel against the reference kernel and
+// against a pull kernel with the same collision operator, state round trips at either storage
+// layout, memory per cell, setup validation.
 // Needs fluid_server/include and fluid_server/src on the include path (private headers).
 #include <gtest/gtest.h>
 
@@ -8,12 +10,14 @@
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "bgk_guo.hpp"
 #include "d3q19.hpp"
 #include "fluid/fluid.hpp"
 #include "fluid_test_helpers.hpp"
+#include "pull_oracle.hpp"
 
 namespace fluid {
 namespace {
@@ -167,29 +171,136 @@ TEST_P(BothPrecisions, MomentumGrowsByForcePerStepInPeriodicBox) {
   for (int a = 0; a < 3; ++a) EXPECT_NEAR(p1[a] - p0[a], steps * cells * s.body_force[a], tol) << "axis " << a;
 }
 
-TEST_P(BothPrecisions, FastKernelMatchesReferenceKernel) {
-  const int nx = 11, ny = 7, nz = 6;
+// The set-ups the kernels are compared on: every kind of link (domain walls in x, in y and z, on
+// all faces; solid block and single solid cells), the paper's duct without solids, a periodic
+// box without solids; all with a body force.
+std::vector<std::pair<std::string, FluidSetup>> kernel_cases(int nx, int ny, int nz) {
+  std::vector<std::pair<std::string, FluidSetup>> out;
   for (const std::array<bool, 3>& periodic :
        {std::array<bool, 3>{true, false, false}, std::array<bool, 3>{false, true, true},
         std::array<bool, 3>{true, true, true}, std::array<bool, 3>{false, false, false}}) {
     FluidSetup s = walled_box(nx, ny, nz, 9);
     s.periodic = periodic;
     s.body_force = {1e-4, 2e-5, -3e-5};
-    auto fast = make_fluid_solver(s, GetParam());
-    auto ref = make_fluid_solver(s, GetParam());
-    const auto f0 = random_populations(nx * ny * nz, 13);
-    fast->set_populations(f0);
-    ref->set_populations(f0);
-    fast->advance(5);
-    ref->advance_reference(5);
-    const auto a = fast->populations(), b = ref->populations();
-    double diff = 0;
-    for (std::size_t i = 0; i < a.size(); ++i) diff = std::max(diff, std::abs(a[i] - b[i]));
-    // Same physics, different operation order (compile-time folded lattice sums and FMA
-    // contraction vs textbook loops): round-off only. Relative to the largest population:
-    // double 1e-13, float 1e-5 (a few ulps per step over 5 steps).
-    const double tol = GetParam() == Precision::kDouble ? 1e-13 : 1e-5;
-    EXPECT_LT(diff / max_abs(b), tol) << "periodic " << periodic[0] << periodic[1] << periodic[2];
+    out.push_back({std::string("solids, periodic ") + char('0' + periodic[0]) + char('0' + periodic[1]) +
+                       char('0' + periodic[2]),
+                   s});
+  }
+  FluidSetup duct;
+  duct.nx = nx;
+  duct.ny = ny;
+  duct.nz = nz;
+  duct.periodic = {true, false, false};
+  duct.tau = 0.65;
+  duct.body_force = {1e-4, 0, 0};
+  out.push_back({"duct", duct});
+  FluidSetup box = duct;
+  box.periodic = {true, true, true};
+  box.body_force = {1e-4, -2e-5, 3e-5};
+  out.push_back({"periodic box", box});
+  return out;
+}
+
+TEST_P(BothPrecisions, FastKernelMatchesReferenceKernel) {
+  const int nx = 11, ny = 7, nz = 6;
+  for (const auto& [name, s] : kernel_cases(nx, ny, nz)) {
+    // Odd and even step counts: the in-place kernel alternates a local and a neighbour step and
+    // ends in a different storage layout after each.
+    for (int steps : {1, 2, 5, 6}) {
+      auto fast = make_fluid_solver(s, GetParam());
+      auto ref = make_fluid_solver(s, GetParam());
+      const auto f0 = random_populations(nx * ny * nz, 13);
+      fast->set_populations(f0);
+      ref->set_populations(f0);
+      fast->advance(steps);
+      ref->advance_reference(steps);
+      const auto a = fast->populations(), b = ref->populations();
+      double diff = 0;
+      for (std::size_t i = 0; i < a.size(); ++i) diff = std::max(diff, std::abs(a[i] - b[i]));
+      // Same physics, different operation order (compile-time folded lattice sums and FMA
+      // contraction vs textbook loops): round-off only. Relative to the largest population:
+      // double 1e-13, float 1e-5 (a few ulps per step over up to 6 steps). An index error
+      // would show as ~1e-3 (the noise of random_populations).
+      const double tol = GetParam() == Precision::kDouble ? 1e-13 : 1e-5;
+      EXPECT_LT(diff / max_abs(b), tol) << name << ", " << steps << " steps";
+    }
+  }
+}
+
+TEST_P(BothPrecisions, FastKernelMatchesPullKernelBitForBit) {
+  // Against a plain two-array pull kernel with the fast kernel's own compiled collision
+  // (pull_oracle.hpp): every cell gets the same inputs and the same arithmetic, so the in-place
+  // kernel's index rules (both layouts, links, wraps, runs and dirty cells) must reproduce it
+  // bit for bit. No tolerance: any index error moves values by ~1e-3.
+  const int nx = 11, ny = 7, nz = 6;
+  for (const auto& [name, s] : kernel_cases(nx, ny, nz)) {
+    for (int steps : {1, 2, 5, 6}) {
+      auto fast = make_fluid_solver(s, GetParam());
+      const auto f0 = random_populations(nx * ny * nz, 31);
+      fast->set_populations(f0);
+      fast->advance(steps);
+      const auto expected = GetParam() == Precision::kDouble
+                                ? pull_steps_fast_collision<double>(s, f0, steps)
+                                : pull_steps_fast_collision<float>(s, f0, steps);
+      EXPECT_EQ(fast->populations(), expected) << name << ", " << steps << " steps";
+    }
+  }
+}
+
+TEST_P(BothPrecisions, PopulationsRoundTripExactlyAtEitherParity) {
+  // Checkpoint/restart: populations() is the canonical f*_q of the latest step whatever the
+  // storage layout; set_populations(populations()) restores the state exactly, and a run
+  // continued from it gives the same bits as an uninterrupted run (the same values meet the same
+  // collision, whichever kind of step comes next).
+  FluidSetup s = walled_box(40, 24, 20, 21);  // > 16384 fluid cells: threaded
+  s.body_force = {1e-5, 2e-6, 0};
+  s.threads = 2;
+  const auto f0 = random_populations(40 * 24 * 20, 5);
+  for (int first : {3, 4}) {
+    auto straight = make_fluid_solver(s, GetParam());
+    auto restarted = make_fluid_solver(s, GetParam());
+    straight->set_populations(f0);
+    restarted->set_populations(f0);
+    straight->advance(first);
+    restarted->advance(first);
+    const auto saved = restarted->populations();
+    const Fields before = restarted->fields();
+    const double mass_before = restarted->total_mass();
+    auto copy = make_fluid_solver(s, GetParam());
+    copy->set_populations(saved);
+    EXPECT_EQ(copy->populations(), saved) << first;  // exact round trip
+    // The readers give the same bits from either layout.
+    const Fields after = copy->fields();
+    EXPECT_EQ(after.density, before.density) << first;
+    EXPECT_EQ(after.velocity, before.velocity) << first;
+    EXPECT_EQ(copy->total_mass(), mass_before) << first;
+    restarted->set_populations(saved);
+    straight->advance(5);
+    restarted->advance(5);
+    copy->advance(5);
+    EXPECT_EQ(restarted->populations(), straight->populations()) << first;
+    EXPECT_EQ(copy->populations(), straight->populations()) << first;
+  }
+}
+
+TEST_P(BothPrecisions, MemoryPerCellIsOneSetOfPopulationsPlusTables) {
+  // Issue 5: at most 170 B per fluid cell in double, 90 B in float, everything included. One set
+  // of populations is 152 B / 76 B; the rest is the solid flags (1 B per cell), the row tables
+  // and the stride padding (a few lines per block).
+  const bool dbl = GetParam() == Precision::kDouble;
+  FluidSetup box;
+  box.nx = box.ny = box.nz = 48;
+  FluidSetup duct;
+  duct.nx = 100;
+  duct.ny = duct.nz = 30;
+  duct.periodic = {true, false, false};
+  for (const FluidSetup& s : {box, duct}) {
+    auto solver = make_fluid_solver(s, GetParam());
+    const double cells = static_cast<double>(s.nx) * s.ny * s.nz;
+    const double per_cell = static_cast<double>(solver->bytes_allocated()) / cells;
+    EXPECT_GE(per_cell, dbl ? 152.0 : 76.0);
+    EXPECT_LE(per_cell, dbl ? 170.0 : 90.0);
+    EXPECT_LE(per_cell, dbl ? 156.0 : 80.0);  // measured 154.3 / 78.3 (box), 154.0 / 78.0 (duct)
   }
 }
 
@@ -207,6 +318,37 @@ TEST_P(BothPrecisions, ResultDoesNotDependOnThreadCount) {
   one->advance(3);
   two->advance(3);
   EXPECT_EQ(one->populations(), two->populations());  // every cell takes the same path: bit for bit
+  one->advance(1);  // and after an even number of steps (the other storage layout)
+  two->advance(1);
+  EXPECT_EQ(one->populations(), two->populations());
+}
+
+TEST_P(BothPrecisions, ShiftedLatticeGivesShiftedResultBitForBit) {
+  // A lattice periodic in x, shifted by one cell: cells at x = 0 and nx - 1 (the gathered dirty
+  // cells) trade places with cells inside the vectorised runs (main loop and remainder), so
+  // every path of the fast kernel must give a cell the same bits.
+  const int nx = 11, ny = 7, nz = 6;
+  const std::int64_t cells = nx * ny * nz;
+  auto shifted = [&](const std::vector<double>& f) {
+    std::vector<double> g(f.size());
+    for (int q = 0; q < kQ; ++q)
+      for (std::int64_t c = 0; c < cells; ++c)
+        g[q * cells + c / nx * nx + (c % nx + 1) % nx] = f[q * cells + c];
+    return g;
+  };
+  for (const auto& [name, s] : kernel_cases(nx, ny, nz)) {
+    if (!s.periodic[0] || !s.solid.empty()) continue;  // the duct and the periodic box
+    const auto f0 = random_populations(cells, 3);
+    for (int steps : {1, 2, 5}) {
+      auto a = make_fluid_solver(s, GetParam());
+      auto b = make_fluid_solver(s, GetParam());
+      a->set_populations(f0);
+      b->set_populations(shifted(f0));
+      a->advance(steps);
+      b->advance(steps);
+      EXPECT_EQ(shifted(a->populations()), b->populations()) << name << ", " << steps << " steps";
+    }
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Fluid, BothPrecisions, ::testing::Values(Precision::kDouble, Precision::kFloat),
@@ -285,7 +427,7 @@ TEST(State, InitialFieldsAndHealth) {
   EXPECT_EQ(h.first_bad_cell, -1);
   EXPECT_NEAR(h.max_speed, std::sqrt(0.0014), 1e-7);
   EXPECT_NEAR(h.min_density, 1.2, 1e-6);
-  EXPECT_GT(solver->bytes_allocated(), std::size_t{2 * 19 * 64 * sizeof(float)});
+  EXPECT_GT(solver->bytes_allocated(), std::size_t{19 * 64 * sizeof(float)});  // one set of populations
   EXPECT_EQ(solver->precision(), Precision::kFloat);
 
   auto pop = solver->populations();

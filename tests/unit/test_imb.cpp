@@ -19,6 +19,7 @@
 #include "d3q19.hpp"
 #include "fluid/fluid.hpp"
 #include "fluid_test_helpers.hpp"
+#include "pull_oracle.hpp"
 #include "geometry.hpp"
 #include "imb.hpp"
 
@@ -465,17 +466,20 @@ TEST_P(ImbBothPrecisions, FastKernelMatchesReferenceKernel) {
     s.tau = 0.7;
     s.body_force = {1e-4, 2e-5, -3e-5};
     mark_solid_box(s.solid, nx, ny, nz, {9.0, 8.0, 6.0}, {11.0, 10.0, 8.0});  // a block near a sphere
-    auto fast = make_fluid_solver(s, GetParam());
-    auto ref = make_fluid_solver(s, GetParam());
-    const auto f0 = random_populations(nx * ny * nz, 13);
-    fast->set_populations(f0);
-    ref->set_populations(f0);
     // One crossing the x face, one touching a wall and the block, two overlapping each other.
     const std::vector<ParticleState> ps = {sphere(2.5, {0.7, 6.2, 5.4}, {0.02, 0, 0.01}, {0, 0.01, 0}),
                                            sphere(2.2, {8.0, 9.4, 1.9}, {0, -0.01, 0}, {0.01, 0, 0.005}),
                                            sphere(2.0, {6.0, 3.0, 8.0}, {0, 0.01, 0}, {0, 0, -0.01}),
                                            sphere(2.0, {8.5, 3.2, 8.1}, {-0.01, 0, 0}, {0, 0, 0})};
-    for (int step = 0; step < 5; ++step) {
+    // Odd and even step counts: the in-place kernel gathers and scatters the covered cells with
+    // the rules of the storage layout of each step.
+    for (int steps : {5, 6}) {
+    auto fast = make_fluid_solver(s, GetParam());
+    auto ref = make_fluid_solver(s, GetParam());
+    const auto f0 = random_populations(nx * ny * nz, 13);
+    fast->set_populations(f0);
+    ref->set_populations(f0);
+    for (int step = 0; step < steps; ++step) {
       fast->set_particles(ps);
       ref->set_particles(ps);
       fast->advance(1);
@@ -503,6 +507,48 @@ TEST_P(ImbBothPrecisions, FastKernelMatchesReferenceKernel) {
         EXPECT_NEAR(la[p].torque[d], lb[p].torque[d], (dbl ? 1e-11 : 1e-4) * lscale) << "particle " << p;
       }
     }
+    }
+  }
+}
+
+TEST_P(ImbBothPrecisions, FastKernelMatchesPullKernelBitForBit) {
+  // Against a plain two-array pull kernel with the fast kernel's own compiled collisions
+  // (pull_oracle.hpp): the same inputs and arithmetic per cell, so the in-place
+  // gather, sweep and scatter of the covered cells must give the same populations and, with
+  // the same sums in the same order, the same loads, bit for bit.
+  const int nx = 14, ny = 12, nz = 11;
+  for (const std::array<bool, 3>& periodic :
+       {std::array<bool, 3>{true, false, false}, std::array<bool, 3>{true, true, true}}) {
+    FluidSetup s;
+    s.nx = nx;
+    s.ny = ny;
+    s.nz = nz;
+    s.periodic = periodic;
+    s.tau = 0.7;
+    s.body_force = {1e-4, 2e-5, -3e-5};
+    mark_solid_box(s.solid, nx, ny, nz, {9.0, 8.0, 6.0}, {11.0, 10.0, 8.0});
+    const std::vector<ParticleState> ps = {sphere(2.5, {0.7, 6.2, 5.4}, {0.02, 0, 0.01}, {0, 0.01, 0}),
+                                           sphere(2.2, {8.0, 9.4, 1.9}, {0, -0.01, 0}, {0.01, 0, 0.005}),
+                                           sphere(2.0, {6.0, 3.0, 8.0}, {0, 0.01, 0}, {0, 0, -0.01}),
+                                           sphere(2.0, {8.5, 3.2, 8.1}, {-0.01, 0, 0}, {0, 0, 0})};
+    for (int steps : {1, 2, 5, 6}) {
+      const auto f0 = random_populations(nx * ny * nz, 17);
+      auto fast = make_fluid_solver(s, GetParam());
+      fast->set_populations(f0);
+      fast->set_particles(ps);
+      fast->advance(steps);
+      std::vector<HydroLoad> loads;
+      const auto expected = GetParam() == Precision::kDouble
+                                ? pull_steps_fast_collision<double>(s, f0, steps, ps, &loads)
+                                : pull_steps_fast_collision<float>(s, f0, steps, ps, &loads);
+      EXPECT_EQ(fast->populations(), expected) << steps << " steps, periodic " << periodic[1];
+      const auto got = fast->hydro_loads();
+      ASSERT_EQ(got.size(), loads.size());
+      for (std::size_t p = 0; p < ps.size(); ++p) {
+        EXPECT_EQ(got[p].force, loads[p].force) << "particle " << p << ", " << steps << " steps";
+        EXPECT_EQ(got[p].torque, loads[p].torque) << "particle " << p << ", " << steps << " steps";
+      }
+    }
   }
 }
 
@@ -521,12 +567,14 @@ TEST_P(ImbBothPrecisions, ResultDoesNotDependOnThreadCount) {
   auto two = make_fluid_solver(s, GetParam());
   one->set_particles(ps);
   two->set_particles(ps);
-  one->advance(3);
-  two->advance(3);
-  EXPECT_EQ(one->populations(), two->populations());  // every cell takes the same path: bit for bit
-  for (std::size_t p = 0; p < ps.size(); ++p) {
-    EXPECT_EQ(one->hydro_loads()[p].force, two->hydro_loads()[p].force);  // serial reduction
-    EXPECT_EQ(one->hydro_loads()[p].torque, two->hydro_loads()[p].torque);
+  for (int steps : {3, 1}) {  // odd and even totals: both storage layouts
+    one->advance(steps);
+    two->advance(steps);
+    EXPECT_EQ(one->populations(), two->populations());  // every cell takes the same path: bit for bit
+    for (std::size_t p = 0; p < ps.size(); ++p) {
+      EXPECT_EQ(one->hydro_loads()[p].force, two->hydro_loads()[p].force);  // serial reduction
+      EXPECT_EQ(one->hydro_loads()[p].torque, two->hydro_loads()[p].torque);
+    }
   }
 }
 
