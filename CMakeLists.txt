@@ -29,7 +29,7 @@ endif()
 set(PROTO_OUT ${CMAKE_BINARY_DIR}/proto)
 file(MAKE_DIRECTORY ${PROTO_OUT})
 set(PROTO_SRCS)
-foreach(name scene coupling summary)
+foreach(name scene coupling summary checkpoint)
   add_custom_command(
     OUTPUT ${PROTO_OUT}/${name}.pb.cc ${PROTO_OUT}/${name}.pb.h
     COMMAND protobuf::protoc --cpp_out=${PROTO_OUT} -I${CMAKE_SOURCE_DIR}/proto

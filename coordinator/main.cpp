@@ -2,6 +2,8 @@
 // coupling loop and writes the output (DESIGN.md section 5).
 //   coordinator run [SCENE] [--out DIR] [--transport ipc|inproc] [--fluid EP] [--dem EP]
 //                   [--dem-command "CMD {endpoint}"] [--fluid-command "CMD {endpoint}"] [--timeout S]
+//                   [--checkpoint-every N]
+//   coordinator resume DIR [--transport ...] [--timeout S] [--checkpoint-every N] [--quiet] ...
 //   coordinator check [SCENE]
 // Without SCENE the embedded default scene (scenes/default.pbtxt) is used.
 #include <CLI/CLI.hpp>
@@ -35,6 +37,26 @@ int main(int argc, char** argv) {
   run->add_option("--timeout", timeout, "seconds to wait for any server reply (overrides time.server_timeout)")
       ->check(CLI::PositiveNumber);
   run->add_flag("--quiet", quiet, "no progress lines");
+  std::int64_t checkpoint_every = -1;
+  run->add_option("--checkpoint-every", checkpoint_every,
+                  "write the complete state to DIR/checkpoint.pb every N coupling steps (atomically replaced)")
+      ->check(CLI::PositiveNumber);
+
+  std::string resume_dir;
+  auto* resume = app.add_subcommand("resume", "continue the run in DIR from DIR/checkpoint.pb");
+  resume->add_option("dir", resume_dir, "run directory holding checkpoint.pb")->required();
+  resume->add_option("--transport", transport, "ipc (child processes) or inproc (threads)")
+      ->check(CLI::IsMember({"ipc", "inproc"}))
+      ->capture_default_str();
+  resume->add_option("--fluid", options.fluid_endpoint, "connect to a fluid server already running at this endpoint");
+  resume->add_option("--dem", options.dem_endpoint, "connect to a DEM server already running at this endpoint");
+  resume->add_option("--dem-command", options.dem_command, "start this DEM process; {endpoint} is replaced");
+  resume->add_option("--fluid-command", options.fluid_command, "start this fluid process; {endpoint} is replaced");
+  resume->add_option("--timeout", timeout, "seconds to wait for any server reply")->check(CLI::PositiveNumber);
+  resume->add_option("--checkpoint-every", checkpoint_every,
+                     "checkpoint interval from here on (default: the one the run was started with)")
+      ->check(CLI::PositiveNumber);
+  resume->add_flag("--quiet", quiet, "no progress lines");
 
   auto* check = app.add_subcommand("check", "validate a scene and print the derived lattice parameters");
   check->add_option("scene", scene_path, "scene file; default: the embedded default scene");
@@ -46,6 +68,17 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : coord::kExitBadInput;
   }
   try {
+    if (resume->parsed()) {
+      coord::ResolvedScene scene;
+      std::int64_t saved_every = 0;
+      options.resume = coord::read_checkpoint(resume_dir, scene, &saved_every);
+      options.checkpoint_every = checkpoint_every > 0 ? checkpoint_every : saved_every;
+      options.out_dir = resume_dir;
+      options.transport = transport == "inproc" ? coord::Transport::kInproc : coord::Transport::kIpc;
+      if (timeout > 0) options.timeout = timeout;
+      options.progress = !quiet;
+      return coord::run_scene(scene, options, std::cerr);
+    }
     const coord::ResolvedScene scene = scene_path.empty()
                                            ? coord::parse_scene(coord::embedded_default_scene(), "<embedded default>")
                                            : coord::load_scene_file(scene_path);
@@ -57,6 +90,7 @@ int main(int argc, char** argv) {
     options.transport = transport == "inproc" ? coord::Transport::kInproc : coord::Transport::kIpc;
     if (timeout > 0) options.timeout = timeout;
     options.progress = !quiet;
+    if (checkpoint_every > 0) options.checkpoint_every = checkpoint_every;
     for (const auto& w : scene.warnings) std::cerr << "warning: " << w << "\n";
     return coord::run_scene(scene, options, std::cerr);
   } catch (const coord::InputError& e) {

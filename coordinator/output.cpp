@@ -4,7 +4,9 @@
 
 #include <hdf5.h>
 
+#include <algorithm>
 #include <charconv>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <set>
@@ -126,6 +128,7 @@ struct RunWriter::Impl {
   std::vector<FrameRecord> field_frames, particle_frames;
   std::set<std::int64_t> field_steps, particle_steps;
   std::string field_grids_xml, particle_grids_xml;  // one <Grid> per frame, appended as written
+  std::vector<std::string> notes;
 
   // ---- HDF5 pieces ----
 
@@ -379,6 +382,97 @@ RunWriter::RunWriter(const fs::path& dir, const RunAttributes& attributes)
   m.flush();
   m.write_xdmf();
 }
+
+namespace {
+
+// Steps of the groups under `group` (names are 10-digit step numbers), ascending.
+std::vector<std::int64_t> list_steps(hid_t file, const char* group) {
+  std::vector<std::int64_t> steps;
+  H5G_info_t info;
+  Handle g(H5Gopen2(file, group, H5P_DEFAULT), H5Gclose);
+  if (g.get() < 0 || H5Gget_info(g.get(), &info) < 0) return steps;
+  for (hsize_t k = 0; k < info.nlinks; ++k) {
+    char name[64] = {0};
+    if (H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, k, name, sizeof name, H5P_DEFAULT) <= 0)
+      continue;
+    char* end = nullptr;
+    const long long v = std::strtoll(name, &end, 10);
+    if (end && *end == '\0' && v >= 0) steps.push_back(v);
+  }
+  std::sort(steps.begin(), steps.end());
+  return steps;
+}
+
+double read_time_attr(hid_t obj) {
+  double t = 0;
+  Handle a(H5Aopen(obj, "time", H5P_DEFAULT), H5Aclose);
+  if (a.get() >= 0) H5Aread(a.get(), H5T_NATIVE_DOUBLE, &t);
+  return t;
+}
+
+std::uint64_t dataset_rows(hid_t group, const char* name) {
+  Handle d(H5Dopen2(group, name, H5P_DEFAULT), H5Dclose);
+  if (d.get() < 0) return 0;
+  Handle sp(H5Dget_space(d.get()), H5Sclose);
+  hsize_t dims[2] = {0, 0};
+  if (sp.get() < 0 || H5Sget_simple_extent_dims(sp.get(), dims, nullptr) < 1) return 0;
+  return dims[0];
+}
+
+}  // namespace
+
+RunWriter::RunWriter(const fs::path& dir, const RunAttributes& attributes, std::int64_t keep_through_step)
+    : impl_(nullptr) {
+  const fs::path h5 = dir / "run.h5", old = dir / "run.h5.before-resume";
+  std::error_code ec;
+  const bool had_file = fs::exists(h5, ec);
+  if (had_file) {
+    fs::rename(h5, old, ec);
+    if (ec) throw OutputError(h5.string() + ": cannot rename to " + old.string() + ": " + ec.message());
+  }
+  RunWriter fresh(dir, attributes);
+  impl_ = std::move(fresh.impl_);
+  Impl& m = *impl_;
+  if (!had_file) {
+    m.notes.push_back(h5.string() + " was missing: it holds only the frames after step " +
+                      std::to_string(keep_through_step));
+    return;
+  }
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  Handle src(H5Fopen(old.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (src.get() < 0) {
+    fs::rename(old, dir / "run.h5.unreadable", ec);
+    m.notes.push_back(h5.string() + " could not be read (kept as run.h5.unreadable): the new file holds only "
+                      "the frames after step " + std::to_string(keep_through_step));
+    return;
+  }
+  for (const bool fields : {true, false}) {
+    const char* group = fields ? "/fields" : "/particles";
+    for (const std::int64_t step : list_steps(src.get(), group)) {
+      if (step > keep_through_step) continue;
+      const std::string path = std::string(group) + "/" + step_name(step);
+      m.check(H5Ocopy(src.get(), path.c_str(), m.file.get(), path.c_str(), H5P_DEFAULT, H5P_DEFAULT),
+              "copying " + path + " from " + old.string());
+      Handle g = m.checked(H5Gopen2(m.file.get(), path.c_str(), H5P_DEFAULT), H5Gclose, "opening " + path);
+      FrameRecord rec{step, read_time_attr(g.get()), fields ? 0 : dataset_rows(g.get(), "id")};
+      if (fields) {
+        m.field_steps.insert(step);
+        m.field_frames.push_back(rec);
+        m.field_grids_xml += m.field_grid_xml(rec);
+      } else {
+        m.particle_steps.insert(step);
+        m.particle_frames.push_back(rec);
+        if (rec.n > 0) m.particle_grids_xml += Impl::particle_grid_xml(rec);
+      }
+    }
+  }
+  src.reset();
+  m.flush();
+  m.write_xdmf();
+  fs::remove(old, ec);
+}
+
+const std::vector<std::string>& RunWriter::notes() const { return impl_->notes; }
 
 RunWriter::~RunWriter() {
   try {

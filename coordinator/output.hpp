@@ -53,6 +53,12 @@ class OutputError : public std::runtime_error {
 class RunWriter {
  public:
   RunWriter(const std::filesystem::path& dir, const RunAttributes& attributes);
+  // Resuming a run from a checkpoint at `keep_through_step`: a new run.h5 takes the frames of the
+  // existing one up to and including that step (bit for bit, by HDF5 object copy) and drops the
+  // later ones, which the resumed run writes again. An existing run.h5 that cannot be read is
+  // kept as run.h5.unreadable and the new file starts empty; notes() says so.
+  RunWriter(const std::filesystem::path& dir, const RunAttributes& attributes, std::int64_t keep_through_step);
+  const std::vector<std::string>& notes() const;
   ~RunWriter();
   RunWriter(const RunWriter&) = delete;
   RunWriter& operator=(const RunWriter&) = delete;

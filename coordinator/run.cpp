@@ -1,5 +1,6 @@
 #include "run.hpp"
 
+#include <fcntl.h>
 #include <google/protobuf/util/json_util.h>
 #include <signal.h>
 #include <unistd.h>
@@ -7,12 +8,14 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
 
 #include "agglomerates.hpp"
+#include "checkpoint.pb.h"
 #include "dem_service.hpp"
 #include "duct.hpp"
 #include "fluid_service.hpp"
@@ -24,6 +27,13 @@
 namespace coord {
 
 namespace pb = lbmdem::pb;
+namespace ck = lbmdem::checkpoint;
+
+struct ResumePoint {
+  ck::Checkpoint checkpoint;
+};
+
+std::filesystem::path checkpoint_path(const std::filesystem::path& run_dir) { return run_dir / "checkpoint.pb"; }
 using Clock = std::chrono::steady_clock;
 
 namespace {
@@ -39,6 +49,43 @@ class Unstable : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+// Writes `bytes` to `path` so that a crash at any moment leaves either the old file or the new one:
+// the bytes go to path.tmp, are flushed to the disk, and the temporary file is renamed over path
+// (rename is atomic), then the directory entry is flushed too. LBMDEM_TEST_CHECKPOINT_STALL_MS (a
+// test hook) pauses half-way through the write, so that a test can kill the process there.
+void write_atomically(const std::filesystem::path& path, const std::string& bytes) {
+  const std::filesystem::path tmp = path.string() + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw OutputError(tmp.string() + ": cannot create: " + std::strerror(errno));
+  const char* stall = std::getenv("LBMDEM_TEST_CHECKPOINT_STALL_MS");
+  std::size_t done = 0;
+  bool stalled = false;
+  while (done < bytes.size()) {
+    std::size_t chunk = bytes.size() - done;
+    if (stall && !stalled) chunk = std::max<std::size_t>(1, bytes.size() / 2);
+    const ssize_t w = ::write(fd, bytes.data() + done, chunk);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) {
+      const std::string why = std::strerror(errno);
+      ::close(fd);
+      throw OutputError(tmp.string() + ": write failed: " + why);
+    }
+    done += std::size_t(w);
+    if (stall && !stalled) {
+      stalled = true;
+      ::usleep(useconds_t(std::atol(stall)) * 1000);
+    }
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0) throw OutputError(tmp.string() + ": cannot flush to disk: " + std::strerror(errno));
+  if (::rename(tmp.c_str(), path.c_str()) != 0)
+    throw OutputError(path.string() + ": cannot replace with " + tmp.string() + ": " + std::strerror(errno));
+  const int dir = ::open(path.parent_path().empty() ? "." : path.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir >= 0) {
+    ::fsync(dir);
+    ::close(dir);
+  }
+}
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
@@ -155,6 +202,10 @@ class CouplingRun {
   void report(std::int64_t step);
   void write_summary(const std::string& status, const std::string& message);
   void end_servers();
+  void write_checkpoint();
+  void restore_servers(const ck::Checkpoint& c);
+  void open_series(std::int64_t keep_through_step);
+  double wall_seconds() const { return seconds_since(t_start_) + wall_offset_; }
 
   const ResolvedScene& s_;
   const RunOptions& opt_;
@@ -173,6 +224,7 @@ class CouplingRun {
   bool have_fluid_health_ = false;
 
   Clock::time_point t_start_;
+  double wall_offset_ = 0;  // wall time of the run before it was resumed
   double fluid_seconds_ = 0, dem_seconds_ = 0, output_seconds_ = 0;
   double max_mach_ = 0, max_overlap_ = 0, max_particle_speed_ = 0;
   bool tty_ = false;
@@ -232,6 +284,10 @@ void CouplingRun::handshake(Server& server, const std::string& role) {
   if (caps.role() != role)
     throw lbmdem::PeerError(server.name, 0, "is a '" + caps.role() + "' server, expected '" + role + "'");
   log_ << "coordinator: " << server.name << " is " << caps.server_name() << " " << caps.server_version() << "\n";
+  if ((opt_.checkpoint_every > 0 || opt_.resume) && !caps.checkpoint())
+    throw InputError(caps.server_name() + " " + caps.server_version() +
+                     " cannot save or restore its state (capability checkpoint = false): " +
+                     (opt_.resume ? "this run cannot be resumed with it" : "drop --checkpoint-every"));
   if (role == "fluid") {
     if (s_.has_particles && !caps.particles_in_fluid())
       throw InputError(s_.file + ": particles in a fluid need the immersed moving boundary coupling, which " +
@@ -291,6 +347,7 @@ std::int64_t CouplingRun::next_event(std::int64_t n) const {
   std::int64_t e = std::min<std::int64_t>(s_.steps, next(s_.report_interval));
   if (s_.has_fluid) e = std::min(e, next(s_.field_interval));
   if (s_.has_particles) e = std::min(e, next(s_.particle_interval));
+  if (opt_.checkpoint_every > 0) e = std::min(e, next(opt_.checkpoint_every));
   return e;
 }
 
@@ -427,7 +484,7 @@ std::vector<Agglomerate> CouplingRun::agglomerates() const {
 }
 
 void CouplingRun::report(std::int64_t step) {
-  const double wall = seconds_since(t_start_);
+  const double wall = wall_seconds();
   const double mlups = s_.has_fluid && wall > 0 ? double(s_.fluid.cells()) * step / wall / 1e6 : 0;
   const double u_scale = s_.has_fluid ? s_.fluid.dx / s_.fluid.dt : 0;
   double ux = 0, uy = 0, uz = 0;
@@ -472,7 +529,7 @@ void CouplingRun::report(std::int64_t step) {
 
 void CouplingRun::loop() {
   t_start_ = Clock::now();
-  if (s_.write_initial) {
+  if (s_.write_initial && !opt_.resume) {
     if (s_.has_fluid) write_fields(0);
     if (s_.has_particles) write_particles(0);
   }
@@ -531,6 +588,7 @@ void CouplingRun::loop() {
     if (s_.has_fluid && step_ % s_.field_interval == 0) write_fields(step_);
     if (s_.has_particles && step_ % s_.particle_interval == 0) write_particles(step_);
     if (step_ % s_.report_interval == 0 || step_ == s_.steps) report(step_);
+    if (opt_.checkpoint_every > 0 && step_ % opt_.checkpoint_every == 0 && step_ < s_.steps) write_checkpoint();
   }
   if (tty_ && opt_.progress) std::cerr << "\n";
 }
@@ -542,7 +600,7 @@ void CouplingRun::write_summary(const std::string& status, const std::string& me
   sum.set_message(message);
   sum.set_steps(step_);
   sum.set_simulated_time(step_ * s_.dt);
-  const double wall = seconds_since(t_start_);
+  const double wall = wall_seconds();
   sum.set_wall_seconds(wall);
   if (s_.has_fluid) {
     sum.set_fluid_cells(s_.fluid.cells());
@@ -597,6 +655,102 @@ void CouplingRun::write_summary(const std::string& status, const std::string& me
   std::ofstream(opt_.out_dir / "summary.json") << json;
 }
 
+// The complete state at the end of step_: each server's own bytes and the coordinator's part.
+void CouplingRun::write_checkpoint() {
+  const auto t0 = Clock::now();
+  ck::Checkpoint c;
+  c.set_format_version(1);
+  auto* co = c.mutable_coordinator();
+  co->set_step(step_);
+  co->set_scene_file(s_.file);
+  co->set_scene_text(s_.text);
+  *co->mutable_states() = states_;
+  *co->mutable_loads() = loads_;
+  co->mutable_contact_pairs()->Assign(contact_pairs_.begin(), contact_pairs_.end());
+  co->set_checkpoint_every(opt_.checkpoint_every);
+  co->set_max_mach(max_mach_);
+  co->set_max_overlap(max_overlap_);
+  co->set_max_particle_speed(max_particle_speed_);
+  co->set_fluid_seconds(fluid_seconds_);
+  co->set_dem_seconds(dem_seconds_);
+  co->set_output_seconds(output_seconds_);
+  co->set_wall_seconds(wall_seconds());
+  if (s_.has_fluid) co->set_precision(s_.fluid.precision);
+  if (s_.has_particles) co->set_dem_contact_model(s_.dem.contact_model());
+  auto fetch = [&](Server& server, std::string* out) {
+    pb::Envelope env;
+    env.set_step(step_);
+    env.mutable_checkpoint_request();
+    pb::Envelope reply = server.request(env);
+    if (!reply.has_server_state() || reply.server_state().step() != step_)
+      throw lbmdem::PeerError(server.name, step_, "answered the checkpoint request without its state at this step");
+    *out = std::move(*reply.mutable_server_state()->mutable_state());
+  };
+  if (s_.has_fluid) fetch(fluid_, c.mutable_fluid());
+  if (s_.has_particles) fetch(dem_, c.mutable_dem());
+  std::string bytes;
+  if (!c.SerializeToString(&bytes)) throw OutputError("checkpoint at step " + std::to_string(step_) + " exceeds 2 GiB");
+  write_atomically(checkpoint_path(opt_.out_dir), bytes);
+  output_seconds_ += seconds_since(t0);
+  if (!tty_ || !opt_.progress)
+    log_ << "coordinator: checkpoint at step " << step_ << " (" << bytes.size() / 1048576.0 << " MiB)\n";
+}
+
+// Resume: each server gets its state back (after its set-up), the coordinator its own.
+void CouplingRun::restore_servers(const ck::Checkpoint& c) {
+  const auto& co = c.coordinator();
+  auto give = [&](Server& server, const std::string& state) {
+    pb::Envelope env;
+    env.set_step(co.step());
+    env.mutable_restore()->set_state(state);
+    const pb::Envelope reply = server.request(env);
+    if (reply.step() != co.step())
+      throw lbmdem::PeerError(server.name, co.step(), "restored to step " + std::to_string(reply.step()));
+  };
+  if (s_.has_fluid) give(fluid_, c.fluid());
+  if (s_.has_particles) give(dem_, c.dem());
+  step_ = co.step();
+  states_ = co.states();
+  loads_ = co.loads();
+  contact_pairs_.assign(co.contact_pairs().begin(), co.contact_pairs().end());
+  max_mach_ = co.max_mach();
+  max_overlap_ = co.max_overlap();
+  max_particle_speed_ = co.max_particle_speed();
+  fluid_seconds_ = co.fluid_seconds();
+  dem_seconds_ = co.dem_seconds();
+  output_seconds_ = co.output_seconds();
+  wall_offset_ = co.wall_seconds();
+  log_ << "coordinator: resumed at step " << step_ << " of " << s_.steps << "\n";
+}
+
+// series.csv: new, or on resume the rows up to the checkpoint's step kept and the later ones
+// (which the resumed run writes again) dropped.
+void CouplingRun::open_series(std::int64_t keep_through_step) {
+  const auto path = opt_.out_dir / "series.csv";
+  const char* header =
+      "step,time,mean_ux,mean_uy,mean_uz,max_fluid_speed,particles,mean_x,mean_y,mean_z,mean_vx,mean_vy,mean_vz,"
+      "kinetic_energy,max_overlap_ratio,agglomerates,largest_agglomerate,wall_seconds,mlups\n";
+  std::string kept = header;
+  if (keep_through_step >= 0) {
+    std::ifstream in(path);
+    std::string line;
+    bool first = true;
+    while (std::getline(in, line)) {
+      if (first) {
+        first = false;
+        continue;
+      }
+      char* end = nullptr;
+      const long long step = std::strtoll(line.c_str(), &end, 10);
+      if (end && *end == ',' && step <= keep_through_step) kept += line + "\n";
+    }
+  }
+  series_.open(path, std::ios::trunc);
+  if (!series_) throw OutputError(path.string() + ": cannot write");
+  series_ << kept;
+  series_ << std::setprecision(10);
+}
+
 void CouplingRun::end_servers() {
   fluid_.shutdown(log_);
   dem_.shutdown(log_);
@@ -617,6 +771,10 @@ int CouplingRun::execute() {
   sigaction(SIGTERM, &sa, &old_term);
   g_signal = 0;
   try {
+    constexpr double kCheckpointLimit = 2.0 * 1024 * 1024 * 1024 - 64.0 * 1024 * 1024;  // protobuf's 2 GiB
+    if (opt_.checkpoint_every > 0 && s_.has_fluid && double(s_.fluid.cells()) * 19 * 8 > kCheckpointLimit)
+      throw InputError(s_.file + ": a checkpoint of " + std::to_string(s_.fluid.cells()) +
+                       " cells would exceed 2 GiB; --checkpoint-every is limited to about 14 million cells");
     // Scenes without particles start no DEM server; scenes without fluid start no fluid server.
     if (s_.has_fluid) start(fluid_, "fluid");
     if (s_.has_particles) start(dem_, "dem");
@@ -636,13 +794,16 @@ int CouplingRun::execute() {
       attr.ny = s_.fluid.ny;
       attr.nz = s_.fluid.nz;
     }
-    writer_ = std::make_unique<RunWriter>(opt_.out_dir, attr);
-    series_.open(opt_.out_dir / "series.csv");
-    if (!series_) throw OutputError((opt_.out_dir / "series.csv").string() + ": cannot write");
-    series_ << std::setprecision(10);
-    series_ << "step,time,mean_ux,mean_uy,mean_uz,max_fluid_speed,particles,mean_x,mean_y,mean_z,mean_vx,mean_vy,mean_vz,"
-               "kinetic_energy,max_overlap_ratio,agglomerates,largest_agglomerate,wall_seconds,mlups\n";
+    const std::int64_t resume_step = opt_.resume ? opt_.resume->checkpoint.coordinator().step() : -1;
+    if (opt_.resume) {
+      writer_ = std::make_unique<RunWriter>(opt_.out_dir, attr, resume_step);
+      for (const auto& note : writer_->notes()) log_ << "coordinator: warning: " << note << "\n";
+    } else {
+      writer_ = std::make_unique<RunWriter>(opt_.out_dir, attr);
+    }
+    open_series(resume_step);
     setup_servers();
+    if (opt_.resume) restore_servers(opt_.resume->checkpoint);
     loop();
     end_servers();
   } catch (const Interrupted& i) {
@@ -692,6 +853,25 @@ int CouplingRun::execute() {
 }
 
 }  // namespace
+
+std::shared_ptr<const ResumePoint> read_checkpoint(const std::filesystem::path& run_dir, ResolvedScene& scene,
+                                                   std::int64_t* checkpoint_every) {
+  const auto path = checkpoint_path(run_dir);
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path.string() + ": no checkpoint (was the run started with --checkpoint-every?)");
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  auto point = std::make_shared<ResumePoint>();
+  if (!point->checkpoint.ParseFromString(bytes) || point->checkpoint.format_version() != 1 ||
+      !point->checkpoint.has_coordinator())
+    throw InputError(path.string() + ": not a readable checkpoint (format 1)");
+  const auto& co = point->checkpoint.coordinator();
+  scene = parse_scene(co.scene_text(), co.scene_file().empty() ? path.string() : co.scene_file());
+  if (co.step() < 0 || co.step() > scene.steps)
+    throw InputError(path.string() + ": checkpoint step " + std::to_string(co.step()) + " is outside the run's " +
+                     std::to_string(scene.steps) + " steps");
+  if (checkpoint_every) *checkpoint_every = co.checkpoint_every();
+  return point;
+}
 
 int run_scene(const ResolvedScene& scene, const RunOptions& options, std::ostream& log) {
   CouplingRun run(scene, options, log);

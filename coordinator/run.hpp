@@ -3,8 +3,10 @@
 // (0 done, 2 bad input, 3 a server failed or timed out, 4 numerically unstable, 130 interrupted).
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
 #include <iosfwd>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -22,6 +24,8 @@ enum ExitCode : int {
 
 enum class Transport { kIpc, kInproc };
 
+struct ResumePoint;  // a checkpoint read back (run.cpp)
+
 struct RunOptions {
   std::filesystem::path out_dir = "out";
   Transport transport = Transport::kIpc;
@@ -32,7 +36,22 @@ struct RunOptions {
   std::optional<double> timeout;  // seconds; overrides the scene's time.server_timeout
   std::string server_dir;      // where fluid_server and dem_server live; default: beside coordinator
   bool progress = true;        // progress lines on stderr
+  // Every this many coupling steps (0: never) the complete state of both servers and of the
+  // coordinator is written to out_dir/checkpoint.pb, replacing the previous one atomically.
+  std::int64_t checkpoint_every = 0;
+  // Set by read_checkpoint(): continue the run in out_dir from its checkpoint.
+  std::shared_ptr<const ResumePoint> resume;
 };
+
+// The checkpoint file of a run directory.
+std::filesystem::path checkpoint_path(const std::filesystem::path& run_dir);
+
+// Reads run_dir/checkpoint.pb for `coordinator resume`: the scene (from the text saved in the
+// checkpoint), and the resume point to put in RunOptions::resume. Throws InputError naming the
+// file when it is missing, truncated or not a checkpoint. Sets *checkpoint_every to the interval
+// the run was started with.
+std::shared_ptr<const ResumePoint> read_checkpoint(const std::filesystem::path& run_dir, ResolvedScene& scene,
+                                                   std::int64_t* checkpoint_every);
 
 int run_scene(const ResolvedScene& scene, const RunOptions& options, std::ostream& log);
 

@@ -3,6 +3,9 @@
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
+#include <unordered_set>
+
+#include "checkpoint.pb.h"
 
 namespace dem_service {
 
@@ -59,6 +62,7 @@ pb::Envelope DemService::handle(const pb::Envelope& request, lbmdem::ServeResult
       caps->set_adhesion(adhesive_);
       caps->set_walls(true);
       caps->set_periodic(true);
+      caps->set_checkpoint(true);
       return reply;
     }
     case pb::Envelope::kSetup:
@@ -74,6 +78,10 @@ pb::Envelope DemService::handle(const pb::Envelope& request, lbmdem::ServeResult
       fill_states(reply.mutable_snapshot()->mutable_particles());
       return reply;
     }
+    case pb::Envelope::kCheckpointRequest:
+      return on_checkpoint();
+    case pb::Envelope::kRestore:
+      return on_restore(request.restore());
     case pb::Envelope::kShutdown: {
       result.stop = true;
       pb::Envelope reply;
@@ -84,6 +92,130 @@ pb::Envelope DemService::handle(const pb::Envelope& request, lbmdem::ServeResult
       throw std::invalid_argument("dem_server does not handle request body " +
                                   std::to_string(static_cast<int>(request.body_case())));
   }
+}
+
+namespace {
+
+namespace ck = lbmdem::checkpoint;
+
+void put_spring(ck::Spring* out, const dem::SpringState& s) {
+  for (int k = 0; k < 3; ++k) out->add_tangential(s.tangential[k]);
+  for (int k = 0; k < 3; ++k) out->add_rolling(s.rolling[k]);
+  out->set_twist(s.twist);
+  out->set_contact_radius_root(s.contact_radius_root);
+  out->set_zero_load_radius(s.zero_load_radius);
+}
+
+dem::SpringState get_spring(const ck::Spring& in) {
+  if (in.tangential_size() != 3 || in.rolling_size() != 3)
+    throw std::invalid_argument("restore: a contact spring needs 3 tangential and 3 rolling components");
+  dem::SpringState s;
+  s.tangential = row(in.tangential(), 0);
+  s.rolling = row(in.rolling(), 0);
+  s.twist = in.twist();
+  s.contact_radius_root = in.contact_radius_root();
+  s.zero_load_radius = in.zero_load_radius();
+  return s;
+}
+
+std::vector<dem::Vec3> rows(const google::protobuf::RepeatedField<double>& v, int n, const char* name) {
+  if (v.size() != 3 * n)
+    throw std::invalid_argument(std::string("restore: ") + name + " holds " + std::to_string(v.size()) +
+                                " numbers for " + std::to_string(n) + " particles");
+  std::vector<dem::Vec3> out(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) out[static_cast<std::size_t>(i)] = row(v, i);
+  return out;
+}
+
+}  // namespace
+
+pb::Envelope DemService::on_checkpoint() {
+  if (!system_) throw std::logic_error("checkpoint before setup");
+  const dem::DemState st = system_->state();
+  const dem::Particles& p = st.particles;
+  ck::DemState out;
+  out.set_step(step_);
+  out.set_substep_count(st.substep_count);
+  out.set_contact_model(contact_model_);
+  out.mutable_id()->Assign(p.id.begin(), p.id.end());
+  out.mutable_radius()->Assign(p.radius.begin(), p.radius.end());
+  out.mutable_mass()->Assign(p.mass.begin(), p.mass.end());
+  out.mutable_inertia()->Assign(p.inertia.begin(), p.inertia.end());
+  put(out.mutable_position(), p.position);
+  put(out.mutable_velocity(), p.velocity);
+  put(out.mutable_angular_velocity(), p.angular_velocity);
+  put(out.mutable_external_force(), p.external_force);
+  put(out.mutable_external_torque(), p.external_torque);
+  put(out.mutable_contact_force(), p.contact_force);
+  put(out.mutable_contact_torque(), p.contact_torque);
+  for (dem::Motion m : p.motion) out.add_motion(static_cast<int>(m));
+  for (const auto& c : st.pairs) {
+    out.add_pair_owner(c.owner);
+    out.add_pair_partner(c.partner);
+    put_spring(out.add_pair_spring(), c.spring);
+  }
+  for (const auto& w : st.walls) {
+    out.add_wall_particle(w.particle);
+    out.add_wall_index(w.wall);
+    put_spring(out.add_wall_spring(), w.spring);
+  }
+  pb::Envelope reply;
+  reply.set_step(step_);
+  reply.mutable_server_state()->set_step(step_);
+  out.SerializeToString(reply.mutable_server_state()->mutable_state());
+  return reply;
+}
+
+pb::Envelope DemService::on_restore(const pb::Restore& request) {
+  if (!system_) throw std::logic_error("restore before setup");
+  ck::DemState in;
+  if (!in.ParseFromString(request.state())) throw std::invalid_argument("restore: not a dem_server state");
+  if (in.contact_model() != contact_model_)
+    throw std::invalid_argument("restore: the state is of contact model '" + in.contact_model() +
+                                "', this dem_server runs '" + contact_model_ + "'");
+  if (in.step() < 0 || in.substep_count() != in.step() * substeps_per_step_)
+    throw std::invalid_argument("restore: clock at sub-step " + std::to_string(in.substep_count()) + " for step " +
+                                std::to_string(in.step()) + " does not match " + std::to_string(substeps_per_step_) +
+                                " sub-steps per step");
+  const int n = in.id_size();
+  if (in.radius_size() != n || in.mass_size() != n || in.inertia_size() != n || in.motion_size() != n)
+    throw std::invalid_argument("restore: particle arrays of different lengths");
+  dem::DemState st;
+  dem::Particles& p = st.particles;
+  p.id.assign(in.id().begin(), in.id().end());
+  p.radius.assign(in.radius().begin(), in.radius().end());
+  p.mass.assign(in.mass().begin(), in.mass().end());
+  p.inertia.assign(in.inertia().begin(), in.inertia().end());
+  p.position = rows(in.position(), n, "position");
+  p.velocity = rows(in.velocity(), n, "velocity");
+  p.angular_velocity = rows(in.angular_velocity(), n, "angular_velocity");
+  p.external_force = rows(in.external_force(), n, "external_force");
+  p.external_torque = rows(in.external_torque(), n, "external_torque");
+  p.contact_force = rows(in.contact_force(), n, "contact_force");
+  p.contact_torque = rows(in.contact_torque(), n, "contact_torque");
+  for (int m : in.motion()) {
+    if (m < 0 || m > 2) throw std::invalid_argument("restore: unknown particle motion " + std::to_string(m));
+    p.motion.push_back(static_cast<dem::Motion>(m));
+  }
+  // The scene's particles (ids) must be the ones of the state: a checkpoint of another scene is refused.
+  const dem::Particles& mine = system_->particles();
+  if (std::unordered_set<std::int64_t>(mine.id.begin(), mine.id.end()) !=
+      std::unordered_set<std::int64_t>(p.id.begin(), p.id.end()))
+    throw std::invalid_argument("restore: the state's particle ids are not those of the scene");
+  if (in.pair_partner_size() != in.pair_owner_size() || in.pair_spring_size() != in.pair_owner_size() ||
+      in.wall_index_size() != in.wall_particle_size() || in.wall_spring_size() != in.wall_particle_size())
+    throw std::invalid_argument("restore: contact arrays of different lengths");
+  for (int k = 0; k < in.pair_owner_size(); ++k)
+    st.pairs.push_back({in.pair_owner(k), in.pair_partner(k), get_spring(in.pair_spring(k))});
+  for (int k = 0; k < in.wall_particle_size(); ++k)
+    st.walls.push_back({in.wall_particle(k), in.wall_index(k), get_spring(in.wall_spring(k))});
+  st.substep_count = in.substep_count();
+  system_->restore(st);  // throws std::invalid_argument, changing nothing, on an inconsistent state
+  step_ = in.step();
+  pb::Envelope reply;
+  reply.set_step(step_);
+  reply.mutable_ack();
+  return reply;
 }
 
 pb::Envelope DemService::on_setup(const pb::DemSetup& s) {

@@ -23,6 +23,8 @@ class DemService {
  private:
   lbmdem::pb::Envelope on_setup(const lbmdem::pb::DemSetup& setup);
   lbmdem::pb::Envelope on_advance(const lbmdem::pb::Envelope& request);
+  lbmdem::pb::Envelope on_checkpoint();
+  lbmdem::pb::Envelope on_restore(const lbmdem::pb::Restore& request);
   void fill_states(lbmdem::pb::ParticleStates* out) const;
 
   std::string contact_model_;

@@ -1,7 +1,11 @@
 #include "fluid_service.hpp"
 
+#include <bit>
 #include <chrono>
+#include <cstring>
 #include <stdexcept>
+
+#include "checkpoint.pb.h"
 
 namespace fluid_service {
 
@@ -30,6 +34,7 @@ pb::Envelope FluidService::handle(const pb::Envelope& request, lbmdem::ServeResu
       caps->set_particles_in_fluid(true);  // immersed moving boundary coupling (Eqs. 9-14)
       caps->add_precisions("float");
       caps->add_precisions("double");
+      caps->set_checkpoint(true);
       return reply;
     }
     case pb::Envelope::kSetup:
@@ -39,6 +44,10 @@ pb::Envelope FluidService::handle(const pb::Envelope& request, lbmdem::ServeResu
       return on_advance(request);
     case pb::Envelope::kSnapshotRequest:
       return on_snapshot(request.snapshot_request());
+    case pb::Envelope::kCheckpointRequest:
+      return on_checkpoint();
+    case pb::Envelope::kRestore:
+      return on_restore(request.restore());
     case pb::Envelope::kShutdown: {
       result.stop = true;
       pb::Envelope reply;
@@ -141,6 +150,54 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request) {
       }
   }
   out->set_compute_seconds(seconds);
+  return reply;
+}
+
+// The populations as raw doubles (the machine is little-endian, as checkpoint.proto says).
+static_assert(std::endian::native == std::endian::little, "checkpoints store little-endian doubles");
+
+pb::Envelope FluidService::on_checkpoint() {
+  if (!solver_) throw std::logic_error("checkpoint before setup");
+  const fluid::FluidSetup& setup = solver_->setup();
+  lbmdem::checkpoint::FluidState state;
+  state.set_step(solver_->step_count());
+  state.set_precision(solver_->precision() == fluid::Precision::kFloat ? "float" : "double");
+  state.set_nx(setup.nx);
+  state.set_ny(setup.ny);
+  state.set_nz(setup.nz);
+  const std::vector<double> f = solver_->populations();
+  state.mutable_populations()->assign(reinterpret_cast<const char*>(f.data()), f.size() * sizeof(double));
+  pb::Envelope reply;
+  reply.set_step(solver_->step_count());
+  auto* out = reply.mutable_server_state();
+  out->set_step(solver_->step_count());
+  if (!state.SerializeToString(out->mutable_state()))
+    throw std::runtime_error("fluid state of " + std::to_string(f.size() * sizeof(double)) +
+                             " bytes does not fit a protobuf message (2 GiB)");
+  return reply;
+}
+
+pb::Envelope FluidService::on_restore(const pb::Restore& request) {
+  if (!solver_) throw std::logic_error("restore before setup");
+  lbmdem::checkpoint::FluidState state;
+  if (!state.ParseFromString(request.state())) throw std::invalid_argument("restore: not a fluid_server state");
+  const fluid::FluidSetup& setup = solver_->setup();
+  const std::string precision = solver_->precision() == fluid::Precision::kFloat ? "float" : "double";
+  if (state.nx() != setup.nx || state.ny() != setup.ny || state.nz() != setup.nz)
+    throw std::invalid_argument("restore: the state is of a " + std::to_string(state.nx()) + "x" +
+                                std::to_string(state.ny()) + "x" + std::to_string(state.nz()) +
+                                " lattice, this one is " + std::to_string(setup.nx) + "x" + std::to_string(setup.ny) +
+                                "x" + std::to_string(setup.nz));
+  if (state.precision() != precision)
+    throw std::invalid_argument("restore: the state is in " + state.precision() + " precision, this run in " + precision);
+  const std::string& bytes = state.populations();
+  if (bytes.size() % sizeof(double) != 0) throw std::invalid_argument("restore: populations are not whole doubles");
+  std::vector<double> f(bytes.size() / sizeof(double));
+  std::memcpy(f.data(), bytes.data(), bytes.size());
+  solver_->restore(state.step(), f);  // throws on a wrong size, changing nothing
+  pb::Envelope reply;
+  reply.set_step(solver_->step_count());
+  reply.mutable_ack();
   return reply;
 }
 

@@ -22,6 +22,8 @@ class FluidService {
   lbmdem::pb::Envelope on_setup(const lbmdem::pb::FluidSetup& setup);
   lbmdem::pb::Envelope on_advance(const lbmdem::pb::Envelope& request);
   lbmdem::pb::Envelope on_snapshot(const lbmdem::pb::SnapshotRequest& request);
+  lbmdem::pb::Envelope on_checkpoint();
+  lbmdem::pb::Envelope on_restore(const lbmdem::pb::Restore& request);
 
   std::unique_ptr<fluid::FluidSolver> solver_;
   std::vector<fluid::ParticleState> particles_;  // reused buffer

@@ -375,6 +375,17 @@ void LatticeSolver<Real>::set_populations(const std::vector<double>& f) {
   write_canonical([&](int q, std::int64_t c) { return f[q * cells + c]; });
 }
 
+template <class Real>
+void LatticeSolver<Real>::restore(std::int64_t step, const std::vector<double>& f) {
+  if (step < 0) throw std::invalid_argument("restore: step must be >= 0, got " + std::to_string(step));
+  if (static_cast<std::int64_t>(f.size()) != D3Q19::kQ * geometry_.cells)
+    throw std::invalid_argument("restore: populations must hold 19*nx*ny*nz = " +
+                                std::to_string(D3Q19::kQ * geometry_.cells) + " values, got " +
+                                std::to_string(f.size()));
+  steps_ = step;  // first: where the populations are stored may depend on the step's parity
+  set_populations(f);
+}
+
 template class LatticeSolver<float>;
 template class LatticeSolver<double>;
 

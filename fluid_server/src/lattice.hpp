@@ -41,6 +41,7 @@ class LatticeSolver final : public FluidSolver {
   void set_equilibrium(const Fields& fields) override;
   std::vector<double> populations() const override;
   void set_populations(const std::vector<double>& f) override;
+  void restore(std::int64_t step, const std::vector<double>& f) override;
   void advance_reference(std::int64_t steps) override;
   void set_particles(const std::vector<ParticleState>& particles) override;
   std::vector<HydroLoad> hydro_loads() const override { return loads_; }

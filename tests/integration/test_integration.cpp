@@ -18,9 +18,17 @@
 #include "dem_service.hpp"
 #include "run.hpp"
 #include "scene.hpp"
+#include "process_helpers.hpp"
 #include "transport.hpp"
 
 namespace {
+
+using it::alive;
+using it::h5_groups;
+using it::out_dir;
+using it::Proc;
+using it::slurp;
+using it::start_coordinator;
 
 namespace pb = lbmdem::pb;
 namespace fs = std::filesystem;
@@ -46,38 +54,6 @@ particles {
 }
 output { particle_interval: 50 report_interval: 50 }
 )";
-
-fs::path out_dir(const std::string& tag) {
-  fs::path p = fs::temp_directory_path() / ("lbmdem_it_" + tag + "_" + std::to_string(getpid()));
-  fs::remove_all(p);
-  return p;
-}
-
-std::vector<std::string> h5_groups(const fs::path& file, const char* group) {
-  std::vector<std::string> names;
-  hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  if (f < 0) return {"<unreadable>"};
-  hid_t g = H5Gopen2(f, group, H5P_DEFAULT);
-  if (g >= 0) {
-    hsize_t n = 0;
-    H5Gget_num_objs(g, &n);
-    for (hsize_t i = 0; i < n; ++i) {
-      char buf[64];
-      H5Gget_objname_by_idx(g, i, buf, sizeof buf);
-      names.push_back(buf);
-    }
-    H5Gclose(g);
-  }
-  H5Fclose(f);
-  return names;
-}
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 TEST(Integration, DuctFlowOverInproc) {
   const auto scene = coord::parse_scene(kSmallDuct, "small.pbtxt");
@@ -212,42 +188,6 @@ INSTANTIATE_TEST_SUITE_P(
     fault_name);
 
 // ---- child processes over ipc ------------------------------------------------------------------
-
-struct Proc {
-  pid_t pid = -1;
-  int err_fd = -1;
-  std::string err;
-  void read_some() {
-    char buf[4096];
-    ssize_t k;
-    while ((k = read(err_fd, buf, sizeof buf)) > 0) err.append(buf, std::size_t(k));
-  }
-};
-
-Proc start_coordinator(const std::vector<std::string>& args) {
-  int fds[2];
-  EXPECT_EQ(pipe(fds), 0);
-  Proc p;
-  p.pid = fork();
-  if (p.pid == 0) {
-    dup2(fds[1], 2);
-    close(fds[0]);
-    std::vector<char*> argv;
-    static std::string exe = std::string(LBMDEM_BINARY_DIR) + "/coordinator";
-    argv.push_back(exe.data());
-    std::vector<std::string> copy = args;
-    for (auto& a : copy) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    execv(exe.c_str(), argv.data());
-    _exit(127);
-  }
-  close(fds[1]);
-  p.err_fd = fds[0];
-  fcntl(p.err_fd, F_SETFL, O_NONBLOCK);
-  return p;
-}
-
-bool alive(pid_t pid) { return kill(pid, 0) == 0; }
 
 void kill_child_and_expect_exit3(const char* scene_text, const char* child_name, const char* tag) {
   const fs::path dir = out_dir(tag);

@@ -116,6 +116,10 @@ class FluidSolver {
   // to double. They are post-collision values of the last step (the pull kernel streams first).
   virtual std::vector<double> populations() const = 0;
   virtual void set_populations(const std::vector<double>& f) = 0;  // same layout; throws on size
+  // Checkpoint restart: the step count becomes `step` and the populations `f` (as populations()
+  // returned them at that step), so the solver continues bit for bit. Throws
+  // std::invalid_argument (changing nothing) for a negative step or a wrong size.
+  virtual void restore(std::int64_t step, const std::vector<double>& f) = 0;
   // The oracle: a plain cell-by-cell kernel (modulo indexing, textbook collision loops) that
   // advances the same state as advance(). Serial and slow; for tests only.
   virtual void advance_reference(std::int64_t steps) = 0;
