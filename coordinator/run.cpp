@@ -87,6 +87,12 @@ void write_atomically(const std::filesystem::path& path, const std::string& byte
   }
 }
 
+std::string num(double v) {
+  std::ostringstream out;
+  out << std::setprecision(6) << v;
+  return out.str();
+}
+
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 std::string hms(double s) {
@@ -197,6 +203,10 @@ class CouplingRun {
   std::int64_t next_event(std::int64_t n) const;
   void check_fluid_health(const pb::Health& h, std::int64_t step);
   void check_dem_reply(const pb::Envelope& reply, std::int64_t target);
+  std::string fluid_cause(double max_speed) const;
+  std::string dem_cause() const;
+  std::string worst_cell(std::int64_t step, bool speed);
+  std::string overlapping_pair(const pb::ParticleStates& p) const;
   void write_fields(std::int64_t step);
   void write_particles(std::int64_t step);
   void report(std::int64_t step);
@@ -348,7 +358,65 @@ std::int64_t CouplingRun::next_event(std::int64_t n) const {
   if (s_.has_fluid) e = std::min(e, next(s_.field_interval));
   if (s_.has_particles) e = std::min(e, next(s_.particle_interval));
   if (opt_.checkpoint_every > 0) e = std::min(e, next(opt_.checkpoint_every));
+  if (s_.has_fluid) e = std::min(e, next(s_.check_interval));  // instability checks
   return e;
+}
+
+// Likely causes of a fluid instability, from the set-up (issue 6 part 1).
+std::string CouplingRun::fluid_cause(double max_speed) const {
+  constexpr double cs = 0.57735026918962576;
+  const auto& f = s_.fluid;
+  std::ostringstream c;
+  c << "tau = " << f.tau << ", largest lattice speed " << max_speed << " (Mach " << max_speed / cs << ")";
+  std::vector<std::string> why;
+  // BGK's stable speed shrinks as tau -> 1/2 (the effective viscosity (tau - 1/2)/3 vanishes).
+  if (f.tau < 0.55) why.push_back("tau too close to 1/2 for this velocity: raise tau (coarser dt) or lower the speed");
+  if (max_speed > 0.1 || !std::isfinite(max_speed))
+    why.push_back("Mach number too high: lower the pressure gradient / body force, or a smaller dt (dx)");
+  if (s_.has_particles && s_.min_density_ratio > 0 && s_.min_density_ratio < 1.2)
+    why.push_back("particles nearly as light as the fluid or lighter (density ratio " + num(s_.min_density_ratio) +
+                  "): the explicit IMB coupling tolerates little added mass");
+  if (why.empty()) why.push_back("the flow outgrew the limits: check the driving force and the scene's stability limits");
+  c << "; likely cause: ";
+  for (std::size_t i = 0; i < why.size(); ++i) c << (i ? "; or " : "") << why[i];
+  return c.str();
+}
+
+// The cell where `quantity` (speed or density deviation) is worst, from a snapshot (only after a
+// check failed, so its cost does not matter).
+std::string CouplingRun::worst_cell(std::int64_t step, bool speed) {
+  pb::Envelope env;
+  env.set_step(step);
+  env.mutable_snapshot_request()->set_fields(true);
+  pb::Envelope reply;
+  try {
+    reply = fluid_.request(env);
+  } catch (const lbmdem::PeerError&) {
+    return "";
+  }
+  const auto& snap = reply.snapshot();
+  const auto& f = s_.fluid;
+  if (snap.density_size() != f.cells() || snap.velocity_size() != 3 * f.cells()) return "";
+  std::int64_t worst = -1;
+  double value = -1;
+  for (std::int64_t c = 0; c < f.cells(); ++c) {
+    if (!f.solid.empty() && f.solid[std::size_t(c)]) continue;
+    double v;
+    if (speed) {
+      const double ux = snap.velocity(int(3 * c)), uy = snap.velocity(int(3 * c + 1)), uz = snap.velocity(int(3 * c + 2));
+      v = std::sqrt(ux * ux + uy * uy + uz * uz);
+    } else {
+      v = std::abs(snap.density(int(c)) - 1.0);
+    }
+    if (!std::isfinite(v)) v = HUGE_VAL;
+    if (v > value) value = v, worst = c;
+  }
+  if (worst < 0) return "";
+  const std::int64_t x = worst % f.nx, y = (worst / f.nx) % f.ny, z = worst / (std::int64_t(f.nx) * f.ny);
+  std::ostringstream out;
+  out << " at cell (" << x << ", " << y << ", " << z << ") [" << (speed ? "lattice speed " : "density deviation ")
+      << value << "]";
+  return out.str();
 }
 
 void CouplingRun::check_fluid_health(const pb::Health& h, std::int64_t step) {
@@ -362,21 +430,57 @@ void CouplingRun::check_fluid_health(const pb::Health& h, std::int64_t step) {
     const std::int64_t x = cell % f.nx, y = (cell / f.nx) % f.ny, z = cell / (std::int64_t(f.nx) * f.ny);
     return " at cell (" + std::to_string(x) + ", " + std::to_string(y) + ", " + std::to_string(z) + ")";
   };
-  std::ostringstream cause;
-  cause << "tau = " << f.tau << ", largest lattice speed " << h.max_speed() << " (Mach " << h.max_speed() / cs
-        << ")";
+  const std::string at = "fluid became unstable at step " + std::to_string(step) + ": ";
   if (!h.finite())
-    throw Unstable("fluid became unstable at step " + std::to_string(step) + ": non-finite populations" +
-                   where(h.first_bad_index()) + "; likely cause: " + cause.str() +
-                   (f.tau < 0.55 ? " (tau too close to 1/2 for this velocity)" : " (lattice velocity too high)"));
-  if (h.max_speed() > cs)
-    throw Unstable("fluid became unstable at step " + std::to_string(step) + ": lattice speed " +
-                   std::to_string(h.max_speed()) + " above the speed of sound" + where(h.first_bad_index()) +
-                   "; likely cause: " + cause.str() + "; lower the driving force or dt");
-  if (h.min_density() < 0.5 || h.max_density() > 1.5)
-    throw Unstable("fluid became unstable at step " + std::to_string(step) + ": density " +
-                   std::to_string(h.min_density()) + " .. " + std::to_string(h.max_density()) +
-                   " (lattice units) outside [0.5, 1.5]; likely cause: " + cause.str());
+    throw Unstable(at + "non-finite populations" + where(h.first_bad_index()) + "; " + fluid_cause(NAN));
+  if (h.max_speed() > s_.max_lattice_speed)
+    throw Unstable(at + "lattice speed " + num(h.max_speed()) + " above the limit " +
+                   num(s_.max_lattice_speed) + " (stability.max_lattice_speed)" + worst_cell(step, true) +
+                   "; " + fluid_cause(h.max_speed()));
+  const double dev = std::max(std::abs(h.min_density() - 1.0), std::abs(h.max_density() - 1.0));
+  if (dev > s_.max_density_deviation)
+    throw Unstable(at + "density " + num(h.min_density()) + " .. " + num(h.max_density()) +
+                   " (lattice units) deviates by more than " + num(s_.max_density_deviation) +
+                   " (stability.max_density_deviation)" + worst_cell(step, false) + "; " + fluid_cause(h.max_speed()));
+}
+
+// The most overlapping pair of a reply (only after a check failed; O(N^2), so for N <= 20000).
+std::string CouplingRun::overlapping_pair(const pb::ParticleStates& p) const {
+  const int n = p.id_size();
+  if (n > 20000) return "";
+  double worst = 0;
+  int wi = -1, wj = -1;
+  for (int i = 0; i < n; ++i)
+    for (int j = i + 1; j < n; ++j) {
+      double d2 = 0;
+      for (int a = 0; a < 3; ++a) {
+        double d = p.position(3 * i + a) - p.position(3 * j + a);
+        if (s_.periodic[a]) d -= s_.size[a] * std::round(d / s_.size[a]);
+        d2 += d * d;
+      }
+      const double ri = p.radius(i), rj = p.radius(j);
+      const double ratio = (ri + rj - std::sqrt(d2)) / std::min(ri, rj);
+      if (ratio > worst) worst = ratio, wi = i, wj = j;
+    }
+  if (wi < 0) return "";
+  return " between particles " + std::to_string(p.id(wi)) + " and " + std::to_string(p.id(wj));
+}
+
+// Likely causes of a particle instability.
+std::string CouplingRun::dem_cause() const {
+  std::vector<std::string> why;
+  const double sub = s_.dt / s_.dem_substeps;
+  if (s_.dem_contact_time > 0 && sub > s_.dem_contact_time / 20)
+    why.push_back("the DEM step " + num(sub) + " s is " + num(sub / s_.dem_contact_time) +
+                  " of the contact time sqrt(m_min/k_N) = " + num(s_.dem_contact_time) +
+                  " s: too large for the stiffness (raise time.dem_substeps or lower the stiffness)");
+  if (s_.has_fluid && s_.min_density_ratio > 0 && s_.min_density_ratio < 1.2)
+    why.push_back("a particle lighter than the explicit coupling tolerates (particle/fluid density ratio " +
+                  num(s_.min_density_ratio) + ")");
+  if (why.empty()) why.push_back("loads beyond what the contact stiffness holds (raise the stiffness), or a DEM step too large");
+  std::string out = "likely cause: ";
+  for (std::size_t i = 0; i < why.size(); ++i) out += (i ? "; or " : "") + why[i];
+  return out;
 }
 
 void CouplingRun::check_dem_reply(const pb::Envelope& reply, std::int64_t target) {
@@ -400,14 +504,28 @@ void CouplingRun::check_dem_reply(const pb::Envelope& reply, std::int64_t target
   const auto& h = a.health();
   max_overlap_ = std::max(max_overlap_, h.max_overlap_ratio());
   dem_health_ = h;
+  const std::string at = "particles became unstable at step " + std::to_string(target) + ": ";
+  auto id_at = [&](std::int64_t index) {
+    return index >= 0 && index < p.id_size() ? "particle " + std::to_string(p.id(int(index))) : std::string("a particle");
+  };
   if (!h.finite())
-    throw Unstable("particles became unstable at step " + std::to_string(target) + ": particle index " +
-                   std::to_string(h.first_bad_index()) + " has a non-finite state; likely cause: the DEM step is too "
-                   "large for the contact stiffness, or a particle is too light for the explicit coupling");
-  if (h.max_overlap_ratio() > 0.5)
-    throw Unstable("particles became unstable at step " + std::to_string(target) + ": overlap of " +
-                   std::to_string(h.max_overlap_ratio()) + " radii; likely cause: contact stiffness too low for the "
-                   "loads, or the DEM step too large");
+    throw Unstable(at + id_at(h.first_bad_index()) + " has a non-finite state; " + dem_cause());
+  if (h.max_overlap_ratio() > s_.max_overlap)
+    throw Unstable(at + "an overlap of " + num(h.max_overlap_ratio()) + " radii, above the limit " +
+                   num(s_.max_overlap) + " (stability.max_overlap)" + overlapping_pair(p) + "; " +
+                   dem_cause());
+  if (s_.max_particle_speed > 0 && h.max_speed() > s_.max_particle_speed) {
+    std::int64_t fastest = -1;
+    double v2max = -1;
+    for (int i = 0; i < n; ++i) {
+      const double v2 = p.velocity(3 * i) * p.velocity(3 * i) + p.velocity(3 * i + 1) * p.velocity(3 * i + 1) +
+                        p.velocity(3 * i + 2) * p.velocity(3 * i + 2);
+      if (v2 > v2max) v2max = v2, fastest = i;
+    }
+    throw Unstable(at + id_at(fastest) + " moves at " + num(h.max_speed()) + " m/s, above the limit " +
+                   num(s_.max_particle_speed) + " m/s (stability.max_particle_speed)" +
+                   (s_.has_fluid ? " (half a cell per coupling step)" : "") + "; " + dem_cause());
+  }
 }
 
 void CouplingRun::write_fields(std::int64_t step) {

@@ -325,8 +325,11 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
     case sc::Time::kDuration:
       if (!(t.duration() > 0) || !std::isfinite(t.duration()))
         wt.fail("duration", "must be > 0 s, got " + num(t.duration()));
-      r.steps = std::int64_t(std::ceil(t.duration() / r.dt - 1e-9));
-      if (r.steps > std::int64_t(1e12)) wt.fail("duration", "is " + num(double(r.steps)) + " steps; too many");
+      {
+        const double steps = std::ceil(t.duration() / r.dt - 1e-9);  // in double: no overflow
+        if (!(steps <= 1e12)) wt.fail("duration", "is " + num(steps) + " steps; too many (at most 1e12)");
+        r.steps = std::int64_t(steps);
+      }
       break;
     default:
       wt.fail("steps", "missing (required): give time.steps or time.duration");
@@ -481,6 +484,9 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
       d.add_kind(int(p.kind()));
       const double m = p.density() * 4.0 / 3.0 * std::numbers::pi * std::pow(p.radius(), 3);
       min_mass = std::min(min_mass, m);
+      if (r.has_fluid)
+        r.min_density_ratio = r.min_density_ratio > 0 ? std::min(r.min_density_ratio, p.density() / r.fluid.rho0)
+                                                      : p.density() / r.fluid.rho0;
       max_radius = std::max(max_radius, p.radius());
       min_radius = std::min(min_radius, p.radius());
     }
@@ -499,12 +505,12 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
     {
       const double cell = 2 * max_radius;
       std::array<int, 3> nc{};
-      for (int a = 0; a < 3; ++a) nc[a] = std::max(1, std::min(1024, int(r.size[a] / cell)));
+      for (int a = 0; a < 3; ++a) nc[a] = int(std::clamp(r.size[a] / cell, 1.0, 1024.0));  // clamped in double
       std::unordered_multimap<long long, int> grid;
       auto key = [&](int i, int j, int k) { return (long long)i + 1024LL * ((long long)j + 1024LL * k); };
       auto pos = [&](int i, int a) { return st->position(3 * i + a); };
       auto cell_of = [&](int i, int a) {
-        return std::clamp(int((pos(i, a) - r.origin[a]) / r.size[a] * nc[a]), 0, nc[a] - 1);
+        return int(std::clamp((pos(i, a) - r.origin[a]) / r.size[a] * nc[a], 0.0, nc[a] - 1.0));
       };
       for (int i = 0; i < np; ++i) grid.emplace(key(cell_of(i, 0), cell_of(i, 1), cell_of(i, 2)), i);
       for (int i = 0; i < np; ++i) {
@@ -574,6 +580,28 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
   r.report_interval =
       interval("report_interval", o.has_report_interval(), o.report_interval(), std::max<std::int64_t>(1, r.steps / 100));
   r.write_initial = o.has_write_initial() ? o.write_initial() : true;
+
+  // ---- stability ----
+  {
+    const Where wst = root.child("stability");
+    const sc::Stability& st = s.stability();
+    if (st.has_check_interval() && st.check_interval() < 1)
+      wst.fail("check_interval", "must be >= 1 step, got " + std::to_string(st.check_interval()));
+    r.check_interval = st.has_check_interval() ? st.check_interval() : std::min<std::int64_t>(100, r.report_interval);
+    auto limit = [&](const char* field, bool has, double v, double dflt, double lo, double hi, bool hi_open) {
+      if (!has) return dflt;
+      if (!std::isfinite(v) || !(v > lo) || (hi_open ? !(v < hi) : !(v <= hi)))
+        wst.fail(field, "must be in (" + num(lo) + ", " + num(hi) + (hi_open ? ")" : "]") + ", got " + num(v));
+      return v;
+    };
+    r.max_lattice_speed = limit("max_lattice_speed", st.has_max_lattice_speed(), st.max_lattice_speed(), 0.4, 0,
+                                0.57735026918962576, false);
+    r.max_density_deviation = limit("max_density_deviation", st.has_max_density_deviation(),
+                                    st.max_density_deviation(), 0.5, 0, 1, true);
+    r.max_overlap = limit("max_overlap", st.has_max_overlap(), st.max_overlap(), 0.5, 0, 1, false);
+    r.max_particle_speed = limit("max_particle_speed", st.has_max_particle_speed(), st.max_particle_speed(),
+                                 r.has_fluid ? 0.5 * r.fluid.dx / r.dt : 0.0, 0, 1e300, false);
+  }
   if (o.has_duct_error_plane()) {
     if (!r.has_fluid) wo.fail("duct_error_plane", "needs a fluid");
     if (!r.periodic[0] || r.periodic[1] || r.periodic[2])
@@ -650,6 +678,10 @@ void print_check(const ResolvedScene& r, std::ostream& out) {
   }
   out << "output: fields every " << r.field_interval << " steps, particles every " << r.particle_interval
       << ", report every " << r.report_interval << "\n";
+  out << "stability checks: every " << r.check_interval << " steps; limits: lattice speed " << r.max_lattice_speed
+      << ", density deviation " << r.max_density_deviation << ", overlap " << r.max_overlap << " radii";
+  if (r.max_particle_speed > 0) out << ", particle speed " << r.max_particle_speed << " m/s";
+  out << "\n";
   if (r.warnings.empty()) out << "warnings: none\n";
   for (const auto& w : r.warnings) out << "warning: " << w << "\n";
 }

@@ -60,6 +60,11 @@ struct ResolvedScene {
   double server_timeout = 60;
 
   std::int64_t field_interval = 0, particle_interval = 0, report_interval = 0;
+  // Instability detection (scene.proto, Stability).
+  std::int64_t check_interval = 100;
+  double max_lattice_speed = 0.4, max_density_deviation = 0.5, max_overlap = 0.5;
+  double max_particle_speed = 0;  // [m/s]; 0: no limit
+  double min_density_ratio = 0;   // smallest particle / fluid density (0 without fluid or particles)
   bool write_initial = true;
   std::optional<int> duct_error_plane;
 

@@ -60,6 +60,17 @@ void validate_particles(const Geometry& g, const std::vector<ParticleState>& par
                std::isfinite(p.angular_velocity[a]);
     if (!finite) throw std::invalid_argument(who + ": radius, position, velocity and angular_velocity must be finite");
     if (!(p.radius > 0)) throw std::invalid_argument(who + ": radius must be > 0, got " + std::to_string(p.radius));
+    // Bounds that keep the cell ranges of the coverage within int: a sphere no larger than the
+    // lattice, its centre within one lattice length of it.
+    const int longest = std::max({n[0], n[1], n[2]});
+    if (!(p.radius <= longest))
+      throw std::invalid_argument(who + ": radius must be at most the longest lattice side (" + std::to_string(longest) +
+                                  " cells), got " + std::to_string(p.radius));
+    for (int a = 0; a < 3; ++a)
+      if (!(p.position[a] >= -double(n[a]) && p.position[a] <= 2.0 * n[a]))
+        throw std::invalid_argument(who + ": position on axis " + std::to_string(a) + " must be within one lattice length of the lattice [" +
+                                    std::to_string(-n[a]) + ", " + std::to_string(2 * n[a]) + "] cells, got " +
+                                    std::to_string(p.position[a]));
     if (method == SolidFractionMethod::kLinear && !(p.radius > std::sqrt(0.5)))
       throw std::invalid_argument(who + ": radius must be > 1/sqrt(2) cells for SolidFractionMethod::kLinear, got " +
                                   std::to_string(p.radius));

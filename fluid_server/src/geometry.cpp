@@ -38,6 +38,10 @@ Geometry build_geometry(const FluidSetup& setup) {
   if (setup.nx <= 0) throw std::invalid_argument("FluidSetup.nx must be positive, got " + std::to_string(setup.nx));
   if (setup.ny <= 0) throw std::invalid_argument("FluidSetup.ny must be positive, got " + std::to_string(setup.ny));
   if (setup.nz <= 0) throw std::invalid_argument("FluidSetup.nz must be positive, got " + std::to_string(setup.nz));
+  // In double first: the product of three ints can overflow int64.
+  if (double(setup.nx) * setup.ny * setup.nz > 1e12)
+    throw std::invalid_argument("FluidSetup: nx*ny*nz = " + std::to_string(double(setup.nx) * setup.ny * setup.nz) +
+                                " cells is beyond any machine (at most 1e12)");
   Geometry g;
   g.nx = setup.nx;
   g.ny = setup.ny;

@@ -1,6 +1,7 @@
 #include "lattice.hpp"
 
 #include <omp.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -31,6 +32,13 @@ void validate_physics(const FluidSetup& s) {
   for (double u : s.initial_velocity)
     if (!std::isfinite(u)) throw std::invalid_argument("FluidSetup.initial_velocity must be finite");
   if (s.threads < 0) throw std::invalid_argument("FluidSetup.threads must be >= 0, got " + std::to_string(s.threads));
+  if (double(s.nx) * s.ny * s.nz > 1e12)
+    throw std::invalid_argument("FluidSetup: nx*ny*nz = " + std::to_string(double(s.nx) * s.ny * s.nz) +
+                                " cells is beyond any machine (at most 1e12)");
+  const int max_threads = 4 * std::max(1, omp_get_num_procs());
+  if (s.threads > max_threads)
+    throw std::invalid_argument("FluidSetup.threads must be at most 4 per processor (" + std::to_string(max_threads) +
+                                " here), got " + std::to_string(s.threads));
   const SolidFractionMethod m = s.solid_fraction_method;
   if (m != SolidFractionMethod::kLinear && m != SolidFractionMethod::kSampling && m != SolidFractionMethod::kPlain)
     throw std::invalid_argument("FluidSetup.solid_fraction_method is not a SolidFractionMethod");
@@ -391,6 +399,15 @@ template class LatticeSolver<double>;
 
 std::unique_ptr<FluidSolver> make_fluid_solver(const FluidSetup& setup, Precision precision) {
   validate_physics(setup);
+  // Refuse a lattice this machine cannot hold before allocating any of it: one population set
+  // plus the solid flags and boundary tables (about 2 B per cell).
+  const double cells = double(setup.nx) * setup.ny * setup.nz;
+  const double need = cells * (D3Q19::kQ * (precision == Precision::kFloat ? 4.0 : 8.0) + 2.0);
+  const double have = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
+  if (have > 0 && need > have)
+    throw std::invalid_argument("FluidSetup: a " + std::to_string(setup.nx) + "x" + std::to_string(setup.ny) + "x" +
+                                std::to_string(setup.nz) + " lattice needs " + std::to_string(need / 1073741824.0) +
+                                " GiB, more than this machine's " + std::to_string(have / 1073741824.0) + " GiB");
   if (precision == Precision::kFloat) return std::make_unique<LatticeSolver<float>>(setup);
   return std::make_unique<LatticeSolver<double>>(setup);
 }

@@ -374,6 +374,37 @@ TEST(Integration, CoordinatorKilledLeavesNoServer) {
 
 // A flow that accelerates without bound (fully periodic, no walls) passes the speed of sound:
 // exit 4 naming the step and the cause, and no frame with non-finite values is written.
+// The particle checks: the limits of the scene's stability block stop the run with exit 4, naming
+// the particle (or pair), the quantity and a likely cause.
+TEST(Integration, ParticleLimitsStopWithExit4NamingTheParticle) {
+  const std::string base = R"(domain { size { x: 4e-3 y: 4e-3 z: 4e-3 } }
+time { steps: 200 dt: 1e-4 }
+output { particle_interval: 50 report_interval: 50 }
+particles {
+  normal_stiffness: 20 restitution: 0.5 friction: 0.3
+  particle { id: 11 radius: 2e-4 density: 2500 position { x: 1.5e-3 y: 2e-3 z: 2e-3 } velocity { x: 0.5 } }
+  particle { id: 12 radius: 2e-4 density: 2500 position { x: 2.5e-3 y: 2e-3 z: 2e-3 } velocity { x: -0.5 } }
+}
+)";
+  struct Case {
+    std::string stability, expect;
+  };
+  for (const Case& c : {Case{"stability { max_overlap: 0.02 }",
+                             "above the limit 0.02 (stability.max_overlap) between particles 11 and 12; likely cause:"},
+                        Case{"stability { max_particle_speed: 0.1 }",
+                             "particle 11 moves at 0.5 m/s, above the limit 0.1 m/s (stability.max_particle_speed)"}}) {
+    const auto scene = coord::parse_scene(base + c.stability, "limits.pbtxt");
+    coord::RunOptions opt;
+    opt.transport = coord::Transport::kInproc;
+    opt.out_dir = out_dir("limits");
+    opt.progress = false;
+    std::ostringstream log;
+    EXPECT_EQ(coord::run_scene(scene, opt, log), 4) << log.str();
+    EXPECT_NE(log.str().find(c.expect), std::string::npos) << log.str();
+    EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"unstable\""), std::string::npos);
+  }
+}
+
 TEST(Integration, InstabilityStopsWithExit4) {
   auto dir = out_dir("unstable");
   fs::create_directories(dir);
@@ -387,7 +418,9 @@ output { field_interval: 100000 report_interval: 50 }
   const int code = wait_exit(c, 60s, &waited);
   EXPECT_EQ(code, 4) << c.err;
   EXPECT_NE(c.err.find("fluid became unstable at step"), std::string::npos) << c.err;
-  EXPECT_NE(c.err.find("speed of sound"), std::string::npos) << c.err;
+  // The default limit (stability.max_lattice_speed 0.4) stops it, naming the cell and the cause.
+  EXPECT_NE(c.err.find("above the limit 0.4 (stability.max_lattice_speed) at cell ("), std::string::npos) << c.err;
+  EXPECT_NE(c.err.find("likely cause: Mach number too high"), std::string::npos) << c.err;
   EXPECT_NE(slurp(dir / "out" / "summary.json").find("\"unstable\""), std::string::npos);
   // Only the initial frame was written (the next was due at step 100000).
   EXPECT_EQ(h5_groups(dir / "out" / "run.h5", "/fields"), (std::vector<std::string>{"0000000000"}));
