@@ -87,6 +87,15 @@ void write_atomically(const std::filesystem::path& path, const std::string& byte
   }
 }
 
+// Resident set size of a process [MiB] from /proc/PID/status (VmRSS), or -1.
+double rss_mib(const std::string& pid) {
+  std::ifstream in("/proc/" + pid + "/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::strtod(line.c_str() + 6, nullptr) / 1024.0;
+  return -1;
+}
+
 std::string num(double v) {
   std::ostringstream out;
   out << std::setprecision(6) << v;
@@ -213,6 +222,7 @@ class CouplingRun {
   void write_summary(const std::string& status, const std::string& message);
   void end_servers();
   void write_checkpoint();
+  void log_memory(std::int64_t step);
   void restore_servers(const ck::Checkpoint& c);
   void open_series(std::int64_t keep_through_step);
   double wall_seconds() const { return seconds_since(t_start_) + wall_offset_; }
@@ -232,6 +242,7 @@ class CouplingRun {
   std::vector<Agglomerate> agglomerates() const;
   std::vector<double> last_ux_plane_;
   bool have_fluid_health_ = false;
+  bool memory_logged_ = false;
 
   Clock::time_point t_start_;
   double wall_offset_ = 0;  // wall time of the run before it was resumed
@@ -705,7 +716,10 @@ void CouplingRun::loop() {
     step_ = target;
     if (s_.has_fluid && step_ % s_.field_interval == 0) write_fields(step_);
     if (s_.has_particles && step_ % s_.particle_interval == 0) write_particles(step_);
-    if (step_ % s_.report_interval == 0 || step_ == s_.steps) report(step_);
+    if (step_ % s_.report_interval == 0 || step_ == s_.steps) {
+      report(step_);
+      if (!memory_logged_) log_memory(step_), memory_logged_ = true;
+    }
     if (opt_.checkpoint_every > 0 && step_ % opt_.checkpoint_every == 0 && step_ < s_.steps) write_checkpoint();
   }
   if (tty_ && opt_.progress) std::cerr << "\n";
@@ -771,6 +785,17 @@ void CouplingRun::write_summary(const std::string& status, const std::string& me
   po.preserve_proto_field_names = true;
   (void)google::protobuf::util::MessageToJsonString(sum, &json, po);
   std::ofstream(opt_.out_dir / "summary.json") << json;
+}
+
+// Memory of the run's processes, logged at the first report and at the end, so that a long run
+// shows whether its footprint stays flat.
+void CouplingRun::log_memory(std::int64_t step) {
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(1) << "coordinator: memory at step " << step << ": coordinator "
+      << rss_mib("self") << " MiB";
+  for (const Server* server : {&fluid_, &dem_})
+    if (server->child) out << ", " << server->name << " " << rss_mib(std::to_string(server->child->pid())) << " MiB";
+  log_ << out.str() << " (resident)\n";
 }
 
 // The complete state at the end of step_: each server's own bytes and the coordinator's part.
@@ -923,6 +948,7 @@ int CouplingRun::execute() {
     setup_servers();
     if (opt_.resume) restore_servers(opt_.resume->checkpoint);
     loop();
+    log_memory(step_);
     end_servers();
   } catch (const Interrupted& i) {
     status = "interrupted";

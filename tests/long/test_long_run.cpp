@@ -1,0 +1,68 @@
+// Long runs (issue 6 part 7): a 100 000-step coupled duct flow (fluid, adhesive particles, every
+// step a round trip to both servers over ipc) keeps a flat memory footprint. The coordinator
+// logs each process's resident memory at the first report step and at the end.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <fstream>
+#include <regex>
+#include <thread>
+
+#include "process_helpers.hpp"
+
+namespace {
+
+using namespace std::chrono_literals;
+
+const char* kLongDuct = R"scene(name: "100000-step adhesive duct (memory)"
+domain { size { x: 24e-6 y: 16e-6 z: 16e-6 } periodic_x: true }
+gravity { z: -9.81 }
+fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.65 pressure_gradient { x: 5e6 } }
+particles {
+  contact_model: JKR youngs_modulus: 0.99e9 poisson_ratio: 0.31 surface_energy: 3e-3
+  restitution: 0.6 friction: 0.3 critical_rolling_angle: 0.01
+  particle { radius: 2.5e-6 density: 1400 position { x: 6e-6 y: 8e-6 z: 8e-6 } velocity { x: 0.05 } }
+  particle { radius: 2.5e-6 density: 1400 position { x: 11.01e-6 y: 8e-6 z: 8e-6 } }
+  particle { radius: 2.5e-6 density: 1400 position { x: 16e-6 y: 8e-6 z: 2.51e-6 } }
+  particle { radius: 2.5e-6 density: 1400 position { x: 20e-6 y: 5e-6 z: 11e-6 } }
+}
+time { steps: 100000 }
+output { field_interval: 20000 particle_interval: 10000 report_interval: 1000 }
+)scene";
+
+TEST(LongRun, HundredThousandCoupledStepsKeepAFlatMemoryFootprint) {
+  const auto dir = it::out_dir("long_memory");
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "scene.pbtxt") << kLongDuct;
+  it::Proc c = it::start_coordinator({"run", (dir / "scene.pbtxt").string(), "--out", (dir / "out").string(), "--quiet"});
+  int status = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  while (waitpid(c.pid, &status, WNOHANG) == 0 && std::chrono::steady_clock::now() - t0 < 1800s) {
+    c.read_some();
+    std::this_thread::sleep_for(100ms);
+  }
+  c.read_some();
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << c.err;
+  const std::regex line("memory at step ([0-9]+): coordinator ([0-9.]+) MiB, fluid_server ([0-9.]+) MiB, "
+                        "dem_server ([0-9.]+) MiB");
+  std::vector<std::array<double, 4>> samples;
+  for (std::sregex_iterator it(c.err.begin(), c.err.end(), line), end; it != end; ++it)
+    samples.push_back({std::stod((*it)[1]), std::stod((*it)[2]), std::stod((*it)[3]), std::stod((*it)[4])});
+  ASSERT_EQ(samples.size(), 2u) << c.err;
+  EXPECT_EQ(samples[0][0], 1000);
+  EXPECT_EQ(samples[1][0], 100000);
+  const char* who[4] = {"", "coordinator", "fluid_server", "dem_server"};
+  for (int k = 1; k < 4; ++k) {
+    std::printf("%-12s %7.1f MiB at step 1000, %7.1f MiB at step 100000\n", who[k], samples[0][k], samples[1][k]);
+    // Flat: 99 000 more round trips may add no more than 2 MiB. The coordinator legitimately
+    // grows by the HDF5 metadata and run.xdmf text of the 15 frames written after the first
+    // sample (a few kB each); a leak of one small allocation per step (100 000 steps) would
+    // exceed the bound by far.
+    EXPECT_LT(samples[1][k] - samples[0][k], 2.0) << who[k] << "\n" << c.err;
+  }
+  close(c.err_fd);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
