@@ -15,3 +15,11 @@ add_executable(bench_imb_study bench_imb_study.cpp)
 target_link_libraries(bench_imb_study PRIVATE fluid_core)
 target_compile_options(bench_imb_study PRIVATE -O3)
 target_compile_definitions(bench_imb_study PRIVATE IMB_STUDY_CSV="${CMAKE_SOURCE_DIR}/bench/imb_study.csv")
+
+# Stability stress map (issue 6, part 2): duct flow, settling sphere and adhesive suspension
+# swept in-process; writes bench/stability_map.csv (compiled into the coordinator for
+# `coordinator check`); plot with tools/plot_stability_map.py.
+add_executable(bench_stability_map bench_stability_map.cpp)
+target_link_libraries(bench_stability_map PRIVATE coordinator_lib)
+target_compile_options(bench_stability_map PRIVATE -O3)
+target_compile_definitions(bench_stability_map PRIVATE STABILITY_MAP_CSV="${CMAKE_SOURCE_DIR}/bench/stability_map.csv")

@@ -4,17 +4,21 @@
 #   bench_dem          DEM particle sub-steps per second per core, by model, N and solid fraction
 #   bench_imb_study    (with --study) run time against error of the IMB coupling; writes
 #                      bench/imb_study.csv and, with python3-matplotlib, bench/imb_study.png
-# Usage: bench/run.sh [--quick] [--study]
+#   bench_stability_map (with --stability) the stability stress map (about 10 minutes on one core,
+#                      1 with --quick): writes bench/stability_map.csv (full sweep only) and
+#                      bench/stability_map.png
+# Usage: bench/run.sh [--quick] [--study] [--stability]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${BUILD_DIR:-$here/build-release}"
 BUILD_DIR="$build" "$here/scripts/setup.sh" -DCMAKE_BUILD_TYPE=Release
-quick=() study=no
+quick=() study=no stability=no
 for a in "$@"; do
   case "$a" in
     --quick) quick=(--quick) ;;
     --study) study=yes ;;
-    *) echo "usage: $0 [--quick] [--study]" >&2; exit 2 ;;
+    --stability) stability=yes ;;
+    *) echo "usage: $0 [--quick] [--study] [--stability]" >&2; exit 2 ;;
   esac
 done
 export OMP_PROC_BIND="${OMP_PROC_BIND:-close}"
@@ -25,4 +29,13 @@ if [ "$study" = yes ]; then
   echo
   "$build/bench/bench_imb_study" --csv "$here/bench/imb_study.csv"
   /usr/bin/python3 "$here/tools/plot_study.py" || echo "plot skipped (python3-matplotlib missing?)"
+fi
+if [ "$stability" = yes ]; then
+  echo
+  if [ ${#quick[@]} -gt 0 ]; then
+    "$build/bench/bench_stability_map" --quick
+  else
+    "$build/bench/bench_stability_map" --csv "$here/bench/stability_map.csv"
+    /usr/bin/python3 "$here/tools/plot_stability_map.py" || echo "plot skipped (python3-matplotlib missing?)"
+  fi
 fi

@@ -12,6 +12,7 @@
 
 #include "run.hpp"
 #include "scene.hpp"
+#include "stability.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"lbmdem coordinator: LBM-IMB-DEM coupling of fluid_server and dem_server"};
@@ -84,6 +85,8 @@ int main(int argc, char** argv) {
                                            : coord::load_scene_file(scene_path);
     if (check->parsed()) {
       coord::print_check(scene, std::cout);
+      // The set-up against the measured stability map (bench/stability_map.csv, compiled in).
+      for (const auto& w : coord::stability_warnings(scene)) std::cout << "warning: " << w << "\n";
       return coord::kExitDone;
     }
     options.out_dir = out_dir;
@@ -92,6 +95,7 @@ int main(int argc, char** argv) {
     options.progress = !quiet;
     if (checkpoint_every > 0) options.checkpoint_every = checkpoint_every;
     for (const auto& w : scene.warnings) std::cerr << "warning: " << w << "\n";
+    for (const auto& w : coord::stability_warnings(scene)) std::cerr << "warning: " << w << "\n";
     return coord::run_scene(scene, options, std::cerr);
   } catch (const coord::InputError& e) {
     std::cerr << "error: " << e.what() << "\n";

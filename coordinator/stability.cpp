@@ -1,0 +1,480 @@
+// The stability stress map: sweep scenes, the embedded map and the warnings (stability.hpp).
+#include "stability.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <numbers>
+#include <random>
+#include <set>
+#include <sstream>
+
+#include "duct.hpp"
+
+namespace coord {
+namespace stability {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kPi = std::numbers::pi;
+
+std::string g17(double v) {
+  char b[40];
+  std::snprintf(b, sizeof b, "%.17g", v);
+  return b;
+}
+std::string g4(double v) {
+  char b[40];
+  std::snprintf(b, sizeof b, "%.4g", v);
+  return b;
+}
+
+// Peak velocity of a square duct of full width w [m] per unit G / mu (exact series).
+double duct_peak_per_g_over_mu(double w) { return duct_velocity(0, 0, 0.5 * w, 0.5 * w, 1.0); }
+
+}  // namespace
+
+double abraham_cd(double re) { return 0.292386 * std::pow(1 + 9.06 / std::sqrt(re), 2); }
+
+double abraham_terminal_speed(double d, double density_ratio, double nu, double g) {
+  // C_D u^2 = C0 (sqrt(u) sqrt(u) + delta0 sqrt(nu / d) sqrt(u))^2 = K = (4/3) |r - 1| g d:
+  // a quadratic in s = sqrt(u): s^2 + b s - sqrt(K / C0) = 0.
+  const double K = 4.0 / 3.0 * std::abs(density_ratio - 1) * g * d;
+  if (!(K > 0)) return 0;
+  const double b = 9.06 * std::sqrt(nu / d), c = std::sqrt(K / 0.292386);
+  const double s = 0.5 * (-b + std::sqrt(b * b + 4 * c));
+  return s * s;
+}
+
+DuctSetup duct_scene(const DuctPoint& p) {
+  const double dx = 1e-6, nu = 1e-6, rho = 1000;
+  const double dt = (p.tau - 0.5) * dx * dx / (3 * nu);
+  const double nu_lat = (p.tau - 0.5) / 3;
+  const double w = p.width * dx;
+  const double u_si = p.u_lattice * dx / dt;
+  const double G = u_si * rho * nu / duct_peak_per_g_over_mu(w);
+  // Slowest start-up mode of the square duct decays at 2 pi^2 nu / W^2 (lattice units).
+  const double rate = 2 * kPi * kPi * nu_lat / (double(p.width) * p.width);
+  std::int64_t steps = std::int64_t(std::ceil(p.efolds / rate));
+  DuctSetup s;
+  s.steady = steps <= p.max_steps;
+  steps = std::min(steps, p.max_steps);
+  steps = std::max<std::int64_t>(10, (steps + 9) / 10 * 10);  // ten health checks (report rows)
+  s.steps = steps;
+  s.efolds_run = steps * rate;
+  std::ostringstream t;
+  t << "# Stability map, duct flow (coordinator/stability.cpp): tau " << p.tau << ", exact peak lattice velocity "
+    << p.u_lattice << "\n"
+    << "name: \"stability map: duct tau " << p.tau << " u " << p.u_lattice << "\"\n"
+    << "domain { size { x: " << g17(p.length * dx) << " y: " << g17(w) << " z: " << g17(w) << " } periodic_x: true }\n"
+    << "fluid { density: " << rho << " kinematic_viscosity: " << g17(nu) << " dx: " << g17(dx) << " tau: " << g17(p.tau)
+    << " pressure_gradient { x: " << g17(G) << " } threads: 1 }\n"
+    << "time { steps: " << steps << " }\n"
+    << "output { field_interval: " << steps << " report_interval: " << steps / 10
+    << " write_initial: false duct_error_plane: 0 }\n";
+  s.text = t.str();
+  return s;
+}
+
+SphereSetup sphere_scene(const SpherePoint& p) {
+  const double dx = 1e-4, nu = 1e-6, rho = 1000;
+  const double dt = (p.tau - 0.5) * dx * dx / (3 * nu);
+  const double d = p.diameter_cells * dx;
+  const double u_t = p.re_p * nu / d;
+  const double cd = abraham_cd(p.re_p);
+  const double g = 3 * cd * u_t * u_t / (4 * d * std::abs(p.density_ratio - 1));
+  // Relaxation time with the added mass and the drag at re_p: (r + 1/2) d^2 / (18 nu) * 24 / (C_D Re).
+  const double t_p = (p.density_ratio + 0.5) * d * d / (18 * nu) * 24 / (cd * p.re_p);
+  const double T = p.relaxation_times * t_p;
+  std::int64_t steps = std::max<std::int64_t>(200, std::int64_t(std::ceil(T / dt)));
+  steps = (steps + 49) / 50 * 50;
+  const int n_side = int(std::lround(p.box_diameters * p.diameter_cells));
+  const double travel = u_t * steps * dt;
+  const int n_z = std::max(n_side, int(std::ceil(travel / dx + 4.0 * p.diameter_cells)));
+  const double start = 1.5 * d;
+  const double z0 = p.density_ratio > 1 ? n_z * dx - start : start;
+  const double m = p.density_ratio * rho * kPi / 6 * d * d * d;
+  const double sub = dt / 100;
+  const double k = m / (900 * sub * sub);  // contact time sqrt(m/k) = 30 DEM steps
+  SphereSetup s;
+  s.u_ref = u_t;
+  s.u_ref_lattice = u_t * dt / dx;
+  s.dx = dx;
+  s.dt = dt;
+  s.steps = steps;
+  std::ostringstream t;
+  t << "# Stability map, settling sphere (coordinator/stability.cpp): tau " << p.tau << ", density ratio "
+    << p.density_ratio << ", Re_p " << p.re_p << " (Abraham terminal speed " << u_t << " m/s)\n"
+    << "name: \"stability map: sphere tau " << p.tau << " ratio " << p.density_ratio << " Re " << p.re_p << "\"\n"
+    << "domain { size { x: " << g17(n_side * dx) << " y: " << g17(n_side * dx) << " z: " << g17(n_z * dx) << " } }\n"
+    << "gravity { z: " << g17(-g) << " }\n"
+    << "fluid { density: " << rho << " kinematic_viscosity: " << g17(nu) << " dx: " << g17(dx) << " tau: " << g17(p.tau)
+    << " threads: 1 }\n"
+    << "particles {\n  normal_stiffness: " << g17(k) << " restitution: 0.5 friction: 0.3\n"
+    << "  particle { radius: " << g17(0.5 * d) << " density: " << g17(p.density_ratio * rho) << " position { x: "
+    << g17(0.5 * n_side * dx) << " y: " << g17(0.5 * n_side * dx) << " z: " << g17(z0) << " } }\n}\n"
+    << "time { steps: " << steps << " }\n"
+    << "output { field_interval: " << steps << " particle_interval: " << steps << " report_interval: " << steps / 50
+    << " write_initial: false }\n";
+  s.text = t.str();
+  return s;
+}
+
+SuspensionSetup suspension_scene(const SuspensionPoint& p) {
+  const double dx = 1e-6, nu = 1e-6, rho = 1000, r = 2.5e-6;
+  const int nx = 40, nw = 18;
+  const double dt = (p.tau - 0.5) * dx * dx / (3 * nu);
+  const double u_si = p.u_lattice * dx / dt;
+  const double G = u_si * rho * nu / duct_peak_per_g_over_mu(nw * dx);
+  const double box = double(nx) * nw * nw * dx * dx * dx, vp = 4.0 / 3.0 * kPi * r * r * r;
+  // Slots: 7 along x (pitch 5.71 um, periodic), 3 x 3 across at 3.1, 9.0, 14.9 um (0.6 um from
+  // the walls, 0.9 um apart).
+  struct Slot { double x, y, z; };
+  std::vector<Slot> slots;
+  const double yz[3] = {3.1e-6, 9.0e-6, 14.9e-6};
+  for (int i = 0; i < 7; ++i)
+    for (double y : yz)
+      for (double z : yz) slots.push_back({(i + 0.5) * nx * dx / 7, y, z});
+  std::mt19937 rng(20240611);
+  std::shuffle(slots.begin(), slots.end(), rng);
+  const int n = std::clamp(int(std::lround(p.solid_fraction * box / vp)), 1, int(slots.size()));
+  SuspensionSetup s;
+  s.particles = n;
+  s.solid_fraction = n * vp / box;
+  std::ostringstream t;
+  t << "# Stability map, adhesive suspension (coordinator/stability.cpp): surface energy " << p.surface_energy
+    << " J/m^2, solid fraction " << s.solid_fraction << " (" << n << " particles)\n"
+    << "name: \"stability map: suspension gamma " << p.surface_energy << " phi " << p.solid_fraction << "\"\n"
+    << "domain { size { x: " << g17(nx * dx) << " y: " << g17(nw * dx) << " z: " << g17(nw * dx)
+    << " } periodic_x: true }\n"
+    << "gravity { z: -9.81 }\n"
+    << "fluid { density: " << rho << " kinematic_viscosity: " << g17(nu) << " dx: " << g17(dx) << " tau: " << g17(p.tau)
+    << " pressure_gradient { x: " << g17(G) << " } threads: 1 }\n"
+    << "particles {\n  contact_model: JKR youngs_modulus: 0.99e9 poisson_ratio: 0.31 surface_energy: "
+    << g17(p.surface_energy) << "\n  restitution: 0.6 friction: 0.3 critical_rolling_angle: 0.01 non_adhesive_walls: \"y\"\n";
+  std::uniform_real_distribution<double> v(-p.initial_speed, p.initial_speed);
+  for (int i = 0; i < n; ++i) {
+    const double vx = v(rng), vy = v(rng), vz = v(rng);
+    t << "  particle { radius: " << g17(r) << " density: 1400 position { x: " << g17(slots[i].x) << " y: "
+      << g17(slots[i].y) << " z: " << g17(slots[i].z) << " } velocity { x: " << g17(vx) << " y: " << g17(vy)
+      << " z: " << g17(vz) << " } }\n";
+  }
+  t << "}\n"
+    << "time { steps: " << p.steps << " }\n"
+    << "output { field_interval: " << p.steps << " particle_interval: " << p.steps
+    << " report_interval: " << std::max<std::int64_t>(1, p.steps / 20) << " write_initial: false }\n";
+  s.text = t.str();
+  return s;
+}
+
+// ---- CSV ------------------------------------------------------------------------------------------
+
+std::string csv_header() {
+  return "case,tau,u_lattice,density_ratio,re_p,surface_energy,solid_fraction,status,exit_code,error,caught,message";
+}
+
+namespace {
+std::string num_or_empty(double v) {
+  if (std::isnan(v)) return "";
+  char b[40];
+  std::snprintf(b, sizeof b, "%.6g", v);
+  return b;
+}
+std::string quote(const std::string& s) {
+  std::string q = "\"";
+  for (char c : s) {
+    if (c == '"') q += '"';
+    q += c == '\n' ? ' ' : c;
+  }
+  return q + '"';
+}
+std::vector<std::string> split_csv(const std::string& line) {
+  std::vector<std::string> out;
+  std::string cur;
+  bool in_quotes = false;
+  for (std::size_t i = 0; i < line.size(); ++i) {
+    const char c = line[i];
+    if (in_quotes) {
+      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
+        cur += '"';
+        ++i;
+      } else if (c == '"') {
+        in_quotes = false;
+      } else {
+        cur += c;
+      }
+    } else if (c == '"') {
+      in_quotes = true;
+    } else if (c == ',') {
+      out.push_back(cur);
+      cur.clear();
+    } else if (c != '\r') {
+      cur += c;
+    }
+  }
+  out.push_back(cur);
+  return out;
+}
+double to_num(const std::string& s) {
+  if (s.empty()) return kNaN;
+  try {
+    return std::stod(s);
+  } catch (...) {
+    return kNaN;
+  }
+}
+}  // namespace
+
+std::string csv_line(const MapRow& r) {
+  return r.kind + ',' + num_or_empty(r.tau) + ',' + num_or_empty(r.u_lattice) + ',' + num_or_empty(r.density_ratio) +
+         ',' + num_or_empty(r.re_p) + ',' + num_or_empty(r.surface_energy) + ',' + num_or_empty(r.solid_fraction) +
+         ',' + r.status + ',' + std::to_string(r.exit_code) + ',' + num_or_empty(r.error) + ',' + r.caught + ',' +
+         quote(r.message);
+}
+
+std::vector<MapRow> parse_map_csv(const std::string& text) {
+  std::vector<MapRow> rows;
+  std::istringstream in(text);
+  std::string line;
+  bool header = true;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    if (header) {
+      header = false;
+      if (line.rfind("case,", 0) == 0) continue;
+    }
+    const auto f = split_csv(line);
+    if (f.size() < 12) continue;
+    MapRow r;
+    r.kind = f[0];
+    r.tau = to_num(f[1]);
+    r.u_lattice = to_num(f[2]);
+    r.density_ratio = to_num(f[3]);
+    r.re_p = to_num(f[4]);
+    r.surface_energy = to_num(f[5]);
+    r.solid_fraction = to_num(f[6]);
+    r.status = f[7];
+    r.exit_code = int(to_num(f[8]));
+    r.error = to_num(f[9]);
+    r.caught = f[10];
+    r.message = f[11];
+    rows.push_back(r);
+  }
+  return rows;
+}
+
+// ---- the scene on the map's axes -------------------------------------------------------------------
+
+SetUp describe(const ResolvedScene& s) {
+  SetUp u;
+  u.fluid = s.has_fluid;
+  if (s.has_fluid) {
+    u.tau = s.fluid.tau;
+    u.u_lattice = s.fluid.expected_max_velocity * s.fluid.dt / s.fluid.dx;
+    u.u_estimate = s.fluid.flow_estimate;
+  }
+  if (!s.has_particles) return u;
+  const auto& P = s.scene.particles();
+  u.particles = P.particle_size();
+  double volume = 0;
+  for (const auto& p : P.particle()) volume += 4.0 / 3.0 * kPi * p.radius() * p.radius() * p.radius();
+  double box = s.size[0] * s.size[1] * s.size[2];
+  if (s.has_fluid && !s.fluid.solid.empty()) {
+    const auto solid = std::count_if(s.fluid.solid.begin(), s.fluid.solid.end(), [](auto v) { return v != 0; });
+    box *= 1.0 - double(solid) / double(s.fluid.solid.size());
+  }
+  u.solid_fraction = box > 0 ? volume / box : 0;
+  u.surface_energy = P.contact_model() == lbmdem::scene::Particles::JKR ? P.surface_energy() : 0.0;
+  if (s.has_fluid && u.particles == 1) {
+    const auto& p = P.particle(0);
+    u.density_ratio = p.density() / s.fluid.rho0;
+    const double g = std::hypot(s.gravity[0], s.gravity[1], s.gravity[2]);
+    const double d = 2 * p.radius();
+    const double ut = abraham_terminal_speed(d, u.density_ratio, s.fluid.nu, g);
+    u.re_p = ut > 0 ? ut * d / s.fluid.nu : s.fluid.expected_max_velocity * d / s.fluid.nu;
+  }
+  return u;
+}
+
+// ---- warnings ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct Axis {
+  const char* label;
+  double MapRow::*field;
+  double value;
+};
+
+bool same(double a, double b) { return std::abs(a - b) <= 1e-9 * std::max(std::abs(a), std::abs(b)); }
+
+struct Region {
+  bool covered = true;
+  std::string not_covered;            // which axis is outside and the map's range
+  std::string where;                  // "tau 0.65 between 0.6 and 0.8, ..."
+  std::vector<const MapRow*> near;    // the grid corners around the set-up
+};
+
+// The map points of `kind` around the set-up: on each axis the nearest map value at or below
+// and at or above the scene's value (a grid cell of the sweep; the point itself when it is one).
+Region locate(const std::vector<MapRow>& map, const std::string& kind, const std::vector<Axis>& axes) {
+  Region reg;
+  std::vector<const MapRow*> rows;
+  for (const auto& r : map)
+    if (r.kind == kind) rows.push_back(&r);
+  if (rows.empty()) {
+    reg.covered = false;
+    reg.not_covered = "the map has no " + kind + " points";
+    return reg;
+  }
+  std::vector<std::pair<double, double>> bracket;
+  for (const auto& a : axes) {
+    std::set<double> values;
+    for (const auto* r : rows)
+      if (!std::isnan(r->*a.field)) values.insert(r->*a.field);
+    if (values.empty()) continue;
+    const double lo_map = *values.begin(), hi_map = *values.rbegin();
+    const bool inside = a.value >= lo_map * (1 - 1e-9) && a.value <= hi_map * (1 + 1e-9);
+    if (!inside) {
+      reg.covered = false;
+      if (!reg.not_covered.empty()) reg.not_covered += ", ";
+      reg.not_covered += std::string(a.label) + " " + g4(a.value) + " outside the map's " + g4(lo_map) + " .. " +
+                         g4(hi_map);
+      bracket.push_back({kNaN, kNaN});
+      continue;
+    }
+    double lo = lo_map, hi = hi_map;
+    for (double v : values) {
+      if (v <= a.value * (1 + 1e-9)) lo = v;
+      if (v >= a.value * (1 - 1e-9)) {
+        hi = v;
+        break;
+      }
+    }
+    bracket.push_back({lo, hi});
+    if (!reg.where.empty()) reg.where += ", ";
+    reg.where += std::string(a.label) + " " + g4(a.value) +
+                 (same(lo, hi) ? " (a map value)" : " between " + g4(lo) + " and " + g4(hi));
+  }
+  if (!reg.covered) return reg;
+  for (const auto* r : rows) {
+    bool in = true;
+    for (std::size_t i = 0; i < axes.size() && in; ++i) {
+      const double v = r->*axes[i].field;
+      if (std::isnan(v) || std::isnan(bracket[i].first)) continue;
+      in = same(v, bracket[i].first) || same(v, bracket[i].second);
+    }
+    if (in) reg.near.push_back(r);
+  }
+  return reg;
+}
+
+std::string point_name(const MapRow& r) {
+  std::ostringstream o;
+  if (r.kind == "duct") {
+    o << "duct flow at tau " << g4(r.tau) << ", peak lattice velocity " << g4(r.u_lattice);
+  } else if (r.kind == "sphere") {
+    o << "settling sphere at tau " << g4(r.tau) << ", density ratio " << g4(r.density_ratio) << ", Re_p "
+      << g4(r.re_p);
+  } else {
+    o << "adhesive suspension at surface energy " << g4(r.surface_energy * 1e3) << " mJ/m^2, solid fraction "
+      << g4(r.solid_fraction * 100) << " %";
+  }
+  return o.str();
+}
+
+std::string outcome(const MapRow& r) {
+  std::string m = r.message.size() > 220 ? r.message.substr(0, 217) + "..." : r.message;
+  if (r.status == "missed")
+    return "finished (exit " + std::to_string(r.exit_code) + ") with output the instability detector did not flag: " + m;
+  return "went unstable (exit " + std::to_string(r.exit_code) + ", " +
+         (r.caught == "caught" ? std::string("caught") : std::string("not caught")) + "): " + m;
+}
+
+}  // namespace
+
+std::vector<std::string> warnings_against(const ResolvedScene& scene, const std::vector<MapRow>& map) {
+  std::vector<std::string> out;
+  if (map.empty()) {
+    out.push_back("stability map: no measured map was compiled in (bench/stability_map.csv was missing at build "
+                  "time); the set-up is not compared");
+    return out;
+  }
+  const SetUp u = describe(scene);
+  struct Compared {
+    std::string kind, label;
+    std::vector<Axis> axes;
+  };
+  std::vector<Compared> cases;
+  if (u.fluid && u.particles == 1) {
+    cases.push_back({"sphere", "settling sphere",
+                     {{"tau", &MapRow::tau, u.tau},
+                      {"density ratio", &MapRow::density_ratio, u.density_ratio},
+                      {"Re_p", &MapRow::re_p, u.re_p}}});
+  }
+  if (u.fluid && u.u_lattice > 0)
+    cases.push_back({"duct", "duct flow",
+                     {{"tau", &MapRow::tau, u.tau}, {"peak lattice velocity", &MapRow::u_lattice, u.u_lattice}}});
+  if (u.particles > 1)
+    cases.push_back({"suspension", "adhesive suspension",
+                     {{"surface energy [J/m^2]", &MapRow::surface_energy, u.surface_energy},
+                      {"solid fraction", &MapRow::solid_fraction, u.solid_fraction}}});
+  if (cases.empty()) {
+    std::string why = !u.fluid ? "a DEM-only scene" : "a fluid with no driving force and no single sphere";
+    out.push_back("stability map: the map does not cover this set-up (" + why +
+                  "; the map holds duct flow, a settling sphere and an adhesive suspension)");
+    return out;
+  }
+  std::vector<std::string> stable, uncovered;
+  for (const auto& c : cases) {
+    const Region reg = locate(map, c.kind, c.axes);
+    if (!reg.covered) {
+      uncovered.push_back(c.label + ": " + reg.not_covered);
+      continue;
+    }
+    int n_stable = 0, n_unstable = 0;
+    double worst_error = kNaN;
+    for (const auto* r : reg.near) {
+      if (r->unstable()) {
+        ++n_unstable;
+        out.push_back("stability map: the " + point_name(*r) + " " + outcome(*r) + " [this scene, " + c.label + ": " +
+                      reg.where + "]");
+      } else if ((r->status == "stable" || r->status == "not_steady") &&
+                 std::abs(r->error) > (r->kind == "sphere" ? 0.5 : 0.1)) {
+        // Finite and not flagged, but far from the reference: worth a warning of its own. The
+        // duct's reference is exact (a correct run is within 1-6 % from the wall slip); the
+        // sphere's is the unbounded Abraham speed, which the 6-diameter box undercuts by 10-35 %.
+        ++n_unstable;
+        out.push_back("stability map: the " + point_name(*r) + " stayed finite but its error against the reference is " +
+                      g4(r->error * 100) + " %" +
+                      (r->status == "not_steady" ? " (run capped before the steady state: " + r->message + ")" : "") +
+                      " [this scene, " + c.label + ": " + reg.where + "]");
+      } else if (r->status == "stable" || r->status == "not_steady") {
+        ++n_stable;
+        if (!std::isnan(r->error) && !(std::abs(r->error) <= std::abs(worst_error))) worst_error = r->error;
+      }
+    }
+    if (n_unstable == 0)
+      stable.push_back(c.label + " (" + reg.where + "): " + std::to_string(n_stable) + " neighbouring map point" +
+                       (n_stable == 1 ? "" : "s") + " stable" +
+                       (std::isnan(worst_error) ? "" : ", error up to " + g4(std::abs(worst_error) * 100) + " %"));
+  }
+  auto join = [](const std::vector<std::string>& v) {
+    std::string s;
+    for (const auto& x : v) s += (s.empty() ? "" : "; ") + x;
+    return s;
+  };
+  if (!stable.empty()) out.push_back("stability map: inside the measured stable region: " + join(stable));
+  if (!uncovered.empty()) out.push_back("stability map: the map does not cover this set-up: " + join(uncovered));
+  return out;
+}
+
+}  // namespace stability
+
+std::vector<std::string> stability_warnings(const ResolvedScene& scene) {
+  static const std::vector<stability::MapRow> map = stability::parse_map_csv(stability::embedded_map_csv());
+  return stability::warnings_against(scene, map);
+}
+
+}  // namespace coord
