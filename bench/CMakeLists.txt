@@ -23,3 +23,10 @@ add_executable(bench_stability_map bench_stability_map.cpp)
 target_link_libraries(bench_stability_map PRIVATE coordinator_lib)
 target_compile_options(bench_stability_map PRIVATE -O3)
 target_compile_definitions(bench_stability_map PRIVATE STABILITY_MAP_CSV="${CMAKE_SOURCE_DIR}/bench/stability_map.csv")
+
+# Coupled runs (issue 5 targets 3-6): duct case 9 against the particle-free duct over inproc,
+# ipc and tcp, thread scaling, the skipped-work rows and the cost of the instability checks.
+add_executable(bench_coupling bench_coupling.cpp)
+target_link_libraries(bench_coupling PRIVATE coordinator_lib)
+target_compile_definitions(bench_coupling PRIVATE LBMDEM_BINARY_DIR="${CMAKE_BINARY_DIR}")
+add_dependencies(bench_coupling fluid_server dem_server)

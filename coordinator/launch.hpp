@@ -65,7 +65,18 @@ class ServerThread {
 // Directory of the running executable (to find fluid_server and dem_server beside coordinator).
 std::string executable_dir();
 
+// OpenMP threads that spin while idle take the cores of the other servers and the coordinator
+// (2.7x slower coupled steps measured). libgomp reads OMP_WAIT_POLICY when it is loaded, before
+// main(), so a process that will run OpenMP in-process (inproc servers) sets it and re-executes
+// itself once (unless the user set it). Child servers get it from spawn().
+void ensure_passive_openmp(char** argv);
+
 // A fresh private ipc:// endpoint.
 std::string private_ipc_endpoint(const std::string& tag);
+
+// A tcp:// endpoint on the loopback interface at a port the kernel reports free (bound to port
+// 0 and released; another process could take it in between, then the server's bind fails and
+// the run stops with exit 3 naming it).
+std::string loopback_tcp_endpoint();
 
 }  // namespace coord

@@ -8,13 +8,18 @@
 // Without SCENE the embedded default scene (scenes/default.pbtxt) is used.
 #include <CLI/CLI.hpp>
 
+#include <cstdlib>
 #include <iostream>
 
+#include "launch.hpp"
 #include "run.hpp"
 #include "scene.hpp"
 #include "stability.hpp"
 
 int main(int argc, char** argv) {
+  // Over inproc the fluid server's OpenMP threads share this process with the DEM server thread
+  // and the coordinator: they must not spin while idle (launch.hpp).
+  coord::ensure_passive_openmp(argv);
   CLI::App app{"lbmdem coordinator: LBM-IMB-DEM coupling of fluid_server and dem_server"};
   app.require_subcommand(1);
   std::string scene_path;
@@ -26,8 +31,8 @@ int main(int argc, char** argv) {
   auto* run = app.add_subcommand("run", "run a scene and write DIR/run.h5, run.xdmf, series.csv, summary.json");
   run->add_option("scene", scene_path, "scene file (protobuf text format); default: the embedded default scene");
   run->add_option("--out", out_dir, "output directory")->capture_default_str();
-  run->add_option("--transport", transport, "how to start the servers: ipc (child processes) or inproc (threads)")
-      ->check(CLI::IsMember({"ipc", "inproc"}))
+  run->add_option("--transport", transport, "how to start the servers: ipc or tcp (child processes; tcp on the loopback interface) or inproc (threads)")
+      ->check(CLI::IsMember({"ipc", "inproc", "tcp"}))
       ->capture_default_str();
   run->add_option("--fluid", options.fluid_endpoint, "connect to a fluid server already running at this endpoint");
   run->add_option("--dem", options.dem_endpoint, "connect to a DEM server already running at this endpoint");
@@ -46,8 +51,8 @@ int main(int argc, char** argv) {
   std::string resume_dir;
   auto* resume = app.add_subcommand("resume", "continue the run in DIR from DIR/checkpoint.pb");
   resume->add_option("dir", resume_dir, "run directory holding checkpoint.pb")->required();
-  resume->add_option("--transport", transport, "ipc (child processes) or inproc (threads)")
-      ->check(CLI::IsMember({"ipc", "inproc"}))
+  resume->add_option("--transport", transport, "ipc or tcp (child processes) or inproc (threads)")
+      ->check(CLI::IsMember({"ipc", "inproc", "tcp"}))
       ->capture_default_str();
   resume->add_option("--fluid", options.fluid_endpoint, "connect to a fluid server already running at this endpoint");
   resume->add_option("--dem", options.dem_endpoint, "connect to a DEM server already running at this endpoint");
@@ -75,7 +80,9 @@ int main(int argc, char** argv) {
       options.resume = coord::read_checkpoint(resume_dir, scene, &saved_every);
       options.checkpoint_every = checkpoint_every > 0 ? checkpoint_every : saved_every;
       options.out_dir = resume_dir;
-      options.transport = transport == "inproc" ? coord::Transport::kInproc : coord::Transport::kIpc;
+      options.transport = transport == "inproc" ? coord::Transport::kInproc
+                        : transport == "tcp"  ? coord::Transport::kTcp
+                                              : coord::Transport::kIpc;
       if (timeout > 0) options.timeout = timeout;
       options.progress = !quiet;
       return coord::run_scene(scene, options, std::cerr);
@@ -90,7 +97,9 @@ int main(int argc, char** argv) {
       return coord::kExitDone;
     }
     options.out_dir = out_dir;
-    options.transport = transport == "inproc" ? coord::Transport::kInproc : coord::Transport::kIpc;
+    options.transport = transport == "inproc" ? coord::Transport::kInproc
+                        : transport == "tcp"  ? coord::Transport::kTcp
+                                              : coord::Transport::kIpc;
     if (timeout > 0) options.timeout = timeout;
     options.progress = !quiet;
     if (checkpoint_every > 0) options.checkpoint_every = checkpoint_every;

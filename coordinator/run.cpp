@@ -272,7 +272,7 @@ void CouplingRun::start(Server& server, const std::string& role) {
         dem_service::serve(lbmdem::process_context(), ep, model, idle);
       });
   } else {
-    server.endpoint = private_ipc_endpoint(role);
+    server.endpoint = opt_.transport == Transport::kTcp ? loopback_tcp_endpoint() : private_ipc_endpoint(role);
     if (!command.empty()) {
       std::string cmd = command;
       const auto at = cmd.find("{endpoint}");

@@ -22,7 +22,9 @@ enum ExitCode : int {
   kExitInterrupted = 130,
 };
 
-enum class Transport { kIpc, kInproc };
+// How the coordinator reaches servers it starts: child processes over ipc:// (default) or over
+// tcp:// on the loopback interface, or threads of its own process over inproc://.
+enum class Transport { kIpc, kInproc, kTcp };
 
 struct ResumePoint;  // a checkpoint read back (run.cpp)
 

@@ -97,6 +97,8 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request) {
   if (adv.steps() < 1) throw std::invalid_argument("advance needs steps >= 1");
   const auto& ps = adv.particles();
   const int n = ps.id_size();
+  // Compute time: the coverage of the particles (set_particles) and the steps; not the codec.
+  double coverage_seconds = 0;
   if (n > 0 || had_particles_) {
     // Codec: packed arrays (lattice units) -> the library's particle states.
     if (ps.radius_size() != n || ps.position_size() != 3 * n || ps.velocity_size() != 3 * n ||
@@ -113,7 +115,9 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request) {
         p.angular_velocity[a] = ps.angular_velocity(3 * i + a);
       }
     }
+    const auto tc = std::chrono::steady_clock::now();
     solver_->set_particles(particles_);
+    coverage_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tc).count();
     had_particles_ = n > 0;
   }
   if (solver_->step_count() + adv.steps() != request.step())
@@ -125,7 +129,7 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request) {
   // Health is a pass over the lattice: only when the coordinator asks (report steps).
   const fluid::Health h = adv.health() ? solver_->health() : fluid::Health{};
   const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      coverage_seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   pb::Envelope reply;
   reply.set_step(solver_->step_count());
   auto* out = reply.mutable_advanced();

@@ -405,6 +405,20 @@ particles {
   }
 }
 
+// The servers as child processes over tcp on the loopback interface.
+TEST(Integration, CoupledRunOverTcp) {
+  const auto dir = out_dir("tcp");
+  fs::create_directories(dir);
+  std::ofstream(dir / "scene.pbtxt") << kDemBox;
+  Proc c = start_coordinator({"run", (dir / "scene.pbtxt").string(), "--out", (dir / "out").string(), "--transport",
+                              "tcp", "--quiet"});
+  double waited = 0;
+  EXPECT_EQ(wait_exit(c, 60s, &waited), 0) << c.err;
+  EXPECT_NE(c.err.find("on tcp://127.0.0.1:"), std::string::npos) << c.err;
+  EXPECT_EQ(h5_groups(dir / "out" / "run.h5", "/particles").size(), 5u);  // steps 0, 50, ..., 200
+  close(c.err_fd);
+}
+
 TEST(Integration, InstabilityStopsWithExit4) {
   auto dir = out_dir("unstable");
   fs::create_directories(dir);
