@@ -125,7 +125,7 @@ struct Case {
   fluid::FluidSetup setup;
 };
 
-// MLUPS of one set-up: a warm-up, then enough (an even number of) steps for about `target_s` seconds, best of 3.
+// MLUPS of one set-up: a warm-up, then enough (an even number of) steps for about `target_s` seconds, best of 8.
 double measure_mlups(const fluid::FluidSetup& setup, fluid::Precision precision, double target_s) {
   auto solver = fluid::make_fluid_solver(setup, precision);
   solver->advance(2);
@@ -133,9 +133,11 @@ double measure_mlups(const fluid::FluidSetup& setup, fluid::Precision precision,
   solver->advance(4);
   const double per_step = seconds_since(t0) / 4;
   // An even count: the AA kernel alternates a local and a neighbour step.
-  const auto steps = std::max<std::int64_t>(2, static_cast<std::int64_t>(target_s / 3 / per_step) / 2 * 2);
+  // Best of 8 short repetitions: on a shared machine the best one is the one least disturbed.
+  constexpr int kReps = 8;
+  const auto steps = std::max<std::int64_t>(2, static_cast<std::int64_t>(target_s / kReps / per_step) / 2 * 2);
   double best = 1e30;
-  for (int rep = 0; rep < 3; ++rep) {
+  for (int rep = 0; rep < kReps; ++rep) {
     t0 = Clock::now();
     solver->advance(steps);
     best = std::min(best, seconds_since(t0) / static_cast<double>(steps));
@@ -197,44 +199,56 @@ int main(int argc, char** argv) {
   const std::size_t copy_n = quick ? (std::size_t{1} << 23) : (std::size_t{1} << 26);  // 64 MB / 512 MB per array
   const double target_s = quick ? 0.3 : 1.5;
 
-  std::printf(
-      "Copy bandwidth (b[i] = a[i], %zu MB per array, best of 20; read + write counted, "
-      "write-allocate not)\n",
-      copy_n * sizeof(double) >> 20);
-  const double bw[3] = {0, copy_bandwidth(copy_n, 1), copy_bandwidth(copy_n, 2)};
-  std::printf("  1 thread : %7.1f GB/s  (%.1f GB/s with write-allocate)\n", bw[1], 1.5 * bw[1]);
-  std::printf("  2 threads: %7.1f GB/s  (%.1f GB/s with write-allocate)\n\n", bw[2], 1.5 * bw[2]);
+  // The copy bandwidth is measured before and after the kernel rows and the larger figure is
+  // the roofline: on a shared machine a disturbed copy would understate the roofline and
+  // overstate every fraction.
+  const double bw_before[3] = {0, copy_bandwidth(copy_n, 1), copy_bandwidth(copy_n, 2)};
 
-  std::printf("%-20s %-6s %7s %9s %14s %9s %11s\n", "case", "real", "threads", "MLUPS", "roofline MLUPS", "fraction",
-              "eff. 1->2");
   struct Row {
     std::string name;
     const char* precision;
     int threads;
-    double mlups, roofline_mlups, bytes_per_cell, allocated_per_cell;
+    double mlups, bytes_per_cell, allocated_per_cell;
   };
   std::vector<Row> rows;
   std::size_t mem_index = 0;
+  std::printf("Kernel rows:");
   for (const Case& c : cases) {
     for (fluid::Precision p : {fluid::Precision::kDouble, fluid::Precision::kFloat}) {
       const Memory& mem = memory[mem_index++];
-      const double bytes = p == fluid::Precision::kDouble ? 304.0 : 152.0;
-      double mlups[3] = {0, 0, 0};
       for (int t = 1; t <= 2; ++t) {
         fluid::FluidSetup s = c.setup;
         s.threads = t;
-        mlups[t] = measure_mlups(s, p, target_s);
-        const double roof = bw[t] * 1e9 / bytes * 1e-6;  // STREAM copy bandwidth / bytes per update
-        char eff[32] = "";
-        if (t == 2) std::snprintf(eff, sizeof eff, "%.0f %%", 100.0 * mlups[2] / (2 * mlups[1]));
-        std::printf("%-20s %-6s %7d %9.1f %14.1f %8.1f%% %11s\n", c.name.c_str(),
-                    p == fluid::Precision::kDouble ? "double" : "float", t, mlups[t], roof, 100.0 * mlups[t] / roof,
-                    eff);
+        const double mlups = measure_mlups(s, p, target_s);
+        rows.push_back({c.name, p == fluid::Precision::kDouble ? "double" : "float", t, mlups, mem.peak_per_cell,
+                        mem.allocated_per_cell});
+        std::printf(" %.0f", mlups);
         std::fflush(stdout);
-        rows.push_back({c.name, p == fluid::Precision::kDouble ? "double" : "float", t, mlups[t], roof,
-                        mem.peak_per_cell, mem.allocated_per_cell});
       }
     }
+  }
+  std::printf(" MLUPS\n\n");
+  const double bw_after[3] = {0, copy_bandwidth(copy_n, 1), copy_bandwidth(copy_n, 2)};
+  const double bw[3] = {0, std::max(bw_before[1], bw_after[1]), std::max(bw_before[2], bw_after[2])};
+  std::printf(
+      "Copy bandwidth (b[i] = a[i], %zu MB per array, best of 20; read + write counted, "
+      "write-allocate not), before / after the kernel rows\n",
+      copy_n * sizeof(double) >> 20);
+  for (int t = 1; t <= 2; ++t)
+    std::printf("  %d thread%s: %7.1f / %5.1f GB/s  (%.1f GB/s with write-allocate)\n", t, t == 1 ? " " : "s",
+                bw_before[t], bw_after[t], 1.5 * bw[t]);
+  std::printf("\n");
+
+  std::printf("%-20s %-6s %7s %9s %14s %9s %11s %11s\n", "case", "real", "threads", "MLUPS", "roofline MLUPS",
+              "fraction", "eff. 1->2", "peak B/cell");
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const Row& r = rows[i];
+    const double bytes = std::strcmp(r.precision, "double") == 0 ? 304.0 : 152.0;
+    const double roof = bw[r.threads] * 1e9 / bytes * 1e-6;  // STREAM copy bandwidth / bytes per update
+    char eff[32] = "";
+    if (r.threads == 2 && i > 0) std::snprintf(eff, sizeof eff, "%.0f %%", 100.0 * r.mlups / (2 * rows[i - 1].mlups));
+    std::printf("%-20s %-6s %7d %9.1f %14.1f %8.1f%% %11s %11.1f\n", r.name.c_str(), r.precision, r.threads, r.mlups,
+                roof, 100.0 * r.mlups / roof, eff, r.bytes_per_cell);
   }
   std::printf("\nroofline MLUPS = STREAM copy bandwidth with the same thread count / (304 B double, 152 B float)\n");
   if (json_path) {
@@ -246,12 +260,13 @@ int main(int argc, char** argv) {
     std::fprintf(f, "[\n");
     for (std::size_t i = 0; i < rows.size(); ++i) {
       const Row& r = rows[i];
+      const double roofline_mlups = bw[r.threads] * 1e3 / (std::strcmp(r.precision, "double") == 0 ? 304.0 : 152.0);
       std::fprintf(f,
                    "  {\"name\": \"fluid %s\", \"precision\": \"%s\", \"threads\": %d, \"mlups\": %.2f, "
                    "\"roofline_fraction\": %.4f, \"bytes_per_cell\": %.1f, \"roofline_mlups\": %.2f, "
                    "\"copy_bandwidth_gbs\": %.2f, \"allocated_bytes_per_cell\": %.1f}%s\n",
-                   r.name.c_str(), r.precision, r.threads, r.mlups, r.mlups / r.roofline_mlups, r.bytes_per_cell,
-                   r.roofline_mlups, bw[r.threads], r.allocated_per_cell, i + 1 < rows.size() ? "," : "");
+                   r.name.c_str(), r.precision, r.threads, r.mlups, r.mlups / roofline_mlups, r.bytes_per_cell,
+                   roofline_mlups, bw[r.threads], r.allocated_per_cell, i + 1 < rows.size() ? "," : "");
     }
     std::fprintf(f, "]\n");
     std::fclose(f);

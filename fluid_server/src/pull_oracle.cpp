@@ -14,8 +14,9 @@ namespace fluid {
 
 namespace {
 
-// The BGK collision of one cell through the fast kernel's loop (as aa_dirty_cell): buf holds
-// fin_q on entry and fout_opp(q) on return.
+// The BGK collision of one cell through the fast kernel's loop (as its dirty cells): buf holds
+// fin_q on entry and fout_opp(q) on return. The trip count is hidden from the optimiser so
+// that it keeps the loop's code.
 template <class Real, int... Q>
 void collide_through_run_body(const BgkGuoCollision<Real>& collide, Real* buf, std::integer_sequence<int, Q...> seq) {
   int one = 1;

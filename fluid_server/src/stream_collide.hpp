@@ -32,6 +32,7 @@
 // fast sweep, and the results scattered over their slots after it).
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <utility>
@@ -115,17 +116,14 @@ template <class Real, int... Q>
   aa_run_body<Real>(collide, n, seq, (mask & (1u << Q) ? a + Q * stride + first : a + src_first[Q])...);
 }
 
-// One dirty cell whose slot of direction Q is a[slot[Q]], through the same loop as the runs: a
-// straight-line copy of the collision would be compiled (SLP-vectorised across directions,
-// FMAs contracted elsewhere) into other roundings than the loop's, and a cell's bits would
-// depend on whether it sits in a run. The trip count is hidden from the optimiser so that it
-// keeps the loop's code.
-template <class Real, int... Q>
-[[gnu::always_inline]] inline void aa_dirty_cell(const BgkGuoCollision<Real>& collide, Real* a,
-                                                 const std::int64_t* slot, std::integer_sequence<int, Q...> seq) {
-  int one = 1;
-  asm("" : "+r"(one));
-  aa_run_body<Real>(collide, one, seq, (a + slot[Q])...);
+// Dirty cells gathered into buf[q][i] (slot q of cell i), through the same loop as the runs: a
+// straight-line copy of the collision per cell would be compiled (SLP-vectorised across
+// directions, FMAs contracted elsewhere) into other roundings than the loop's, and a cell's
+// bits would depend on whether it sits in a run.
+template <class Real, int N, int... Q>
+[[gnu::always_inline]] inline void aa_buffer_run(const BgkGuoCollision<Real>& collide, Real (&buf)[D3Q19::kQ][N],
+                                                 int n, std::integer_sequence<int, Q...> seq) {
+  aa_run_body<Real>(collide, n, seq, &buf[Q][0]...);
 }
 
 // One fast step in place. OpenMP over rows; runs are contiguous loads in a SIMD loop; in the
@@ -151,34 +149,53 @@ void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayou
     }
     return;
   }
+  // Rows in blocks: the dirty cells of a block (at most 2 per row) are gathered into a small
+  // buffer and collided together through the same vectorised loop, then scattered back (their
+  // slots are their own, so when does not matter).
+  constexpr int kRowBlock = 16;
+  const std::int64_t blocks = (rows + kRowBlock - 1) / kRowBlock;
 #pragma omp parallel for schedule(static) num_threads(threads)
-  for (std::int64_t r = 0; r < rows; ++r) {
-    const std::int64_t run_b = g.run_begin[r], run_e = g.run_begin[r + 1];
-    const std::int64_t dirty_b = g.dirty_begin[r], dirty_e = g.dirty_begin[r + 1];
-    if (run_b == run_e && dirty_b == dirty_e) continue;  // all solid
-    const int y = static_cast<int>(r % ny), z = static_cast<int>(r / ny);
-    const std::int64_t row = r * nx;
-    // Offset of the slot of direction q of cell (0, y, z) when not a link: block opp(q) of the
-    // row (y - c_qy, z - c_qz) (wrapped; for a direction crossing a wall the row is never read:
-    // those cells use the link), shifted by -c_qx.
-    std::int64_t src_row[kQ];
-    for (int q = 0; q < kQ; ++q) {
-      const int ys = wrap_index(y - D3Q19::kC[q][1], ny), zs = wrap_index(z - D3Q19::kC[q][2], nz);
-      src_row[q] = D3Q19::opposite(q) * stride + (static_cast<std::int64_t>(zs) * ny + ys) * nx;
+  for (std::int64_t b = 0; b < blocks; ++b) {
+    alignas(64) Real buf[kQ][2 * kRowBlock];
+    std::int64_t slot[kQ][2 * kRowBlock];
+    int dirty_n = 0;
+    const std::int64_t r_end = std::min(rows, (b + 1) * kRowBlock);
+    for (std::int64_t r = b * kRowBlock; r < r_end; ++r) {
+      const std::int64_t run_b = g.run_begin[r], run_e = g.run_begin[r + 1];
+      const std::int64_t dirty_b = g.dirty_begin[r], dirty_e = g.dirty_begin[r + 1];
+      if (run_b == run_e && dirty_b == dirty_e) continue;  // all solid
+      const int y = static_cast<int>(r % ny), z = static_cast<int>(r / ny);
+      const std::int64_t row = r * nx;
+      // Offset of the slot of direction q of cell (0, y, z) when not a link: block opp(q) of the
+      // row (y - c_qy, z - c_qz) (wrapped; for a direction crossing a wall the row is never read:
+      // those cells use the link), shifted by -c_qx.
+      std::int64_t src_row[kQ];
+      for (int q = 0; q < kQ; ++q) {
+        const int ys = wrap_index(y - D3Q19::kC[q][1], ny), zs = wrap_index(z - D3Q19::kC[q][2], nz);
+        src_row[q] = D3Q19::opposite(q) * stride + (static_cast<std::int64_t>(zs) * ny + ys) * nx;
+      }
+      for (std::int64_t k = run_b; k < run_e; ++k) {
+        const int x0 = g.runs[k].x0, n = g.runs[k].x1 - x0;
+        std::int64_t src_first[kQ];
+        for (int q = 0; q < kQ; ++q) src_first[q] = src_row[q] + x0 - D3Q19::kC[q][0];
+        aa_neighbour_run(collide, a, stride, row + x0, n, src_first, g.runs[k].link_mask, seq);
+      }
+      for (std::int64_t k = dirty_b; k < dirty_e; ++k) {
+        const int x = g.dirty[k].x;
+        const std::uint32_t mask = g.dirty[k].link_mask;
+        for (int q = 0; q < kQ; ++q) {
+          const std::int64_t s =
+              mask & (1u << q) ? q * stride + row + x : src_row[q] + wrap_once(x - D3Q19::kC[q][0], nx);
+          slot[q][dirty_n] = s;
+          buf[q][dirty_n] = a[s];
+        }
+        ++dirty_n;
+      }
     }
-    for (std::int64_t k = run_b; k < run_e; ++k) {
-      const int x0 = g.runs[k].x0, n = g.runs[k].x1 - x0;
-      std::int64_t src_first[kQ];
-      for (int q = 0; q < kQ; ++q) src_first[q] = src_row[q] + x0 - D3Q19::kC[q][0];
-      aa_neighbour_run(collide, a, stride, row + x0, n, src_first, g.runs[k].link_mask, seq);
-    }
-    for (std::int64_t k = dirty_b; k < dirty_e; ++k) {
-      const int x = g.dirty[k].x;
-      const std::uint32_t mask = g.dirty[k].link_mask;
-      std::int64_t slot[kQ];
+    if (dirty_n > 0) {
+      aa_buffer_run(collide, buf, dirty_n, seq);
       for (int q = 0; q < kQ; ++q)
-        slot[q] = mask & (1u << q) ? q * stride + row + x : src_row[q] + wrap_once(x - D3Q19::kC[q][0], nx);
-      aa_dirty_cell(collide, a, slot, seq);
+        for (int i = 0; i < dirty_n; ++i) a[slot[q][i]] = buf[q][i];
     }
   }
   (void)nz;
