@@ -2,6 +2,10 @@
 # Builds the benchmarks (Release) and runs them, printing their tables:
 #   bench_fluid        fluid kernel MLUPS and fraction of the measured bandwidth roofline
 #   bench_dem          DEM particle sub-steps per second per core, by model, N and solid fraction
+#   bench_coupling     coupled runs: duct case 9 against the particle-free duct over inproc, ipc
+#                      and tcp, thread scaling, skipped-work rows, cost of the instability checks
+# The fluid and coupling rows are also written to bench/results.json (one object per row: name,
+# precision, threads, mlups, roofline_fraction, bytes_per_cell, overhead_fraction).
 #   bench_imb_study    (with --study) run time against error of the IMB coupling; writes
 #                      bench/imb_study.csv and, with python3-matplotlib, bench/imb_study.png
 #   bench_stability_map (with --stability) the stability stress map (about 10 minutes on one core,
@@ -22,9 +26,23 @@ for a in "$@"; do
   esac
 done
 export OMP_PROC_BIND="${OMP_PROC_BIND:-close}"
-"$build/bench/bench_fluid" "${quick[@]}"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+"$build/bench/bench_fluid" "${quick[@]}" --json "$tmp/fluid.json"
 echo
 "$build/bench/bench_dem" "${quick[@]}"
+echo
+"$build/bench/bench_coupling" "${quick[@]}" --json "$tmp/coupling.json"
+/usr/bin/python3 - "$tmp/fluid.json" "$tmp/coupling.json" "$here/bench/results.json" <<'PY'
+import json, sys
+rows = []
+for path in sys.argv[1:3]:
+    with open(path) as f:
+        rows += json.load(f)
+with open(sys.argv[3], "w") as f:
+    json.dump(rows, f, indent=1)
+print(f"\nbench/results.json: {len(rows)} rows")
+PY
 if [ "$study" = yes ]; then
   echo
   "$build/bench/bench_imb_study" --csv "$here/bench/imb_study.csv"
