@@ -105,10 +105,24 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
   coverage.cells.clear();
   coverage.dropped_entries = 0;
   const int n[3] = {g.nx, g.ny, g.nz};
+  // Without solid cells, a cell at least one cell away from every wall has no boundary link:
+  // its mask is 0 without the 18 neighbour lookups of link_mask.
+  const bool no_solids = g.fluid_cells == g.cells;
+  auto mask_of = [&](int x, int y, int z) {
+    const int c[3] = {x, y, z};
+    bool interior = no_solids;
+    for (int a = 0; a < 3 && interior; ++a)
+      if (!g.periodic[a] && (c[a] < 1 || c[a] > n[a] - 2)) interior = false;
+    return interior ? 0u : link_mask(g, x, y, z);
+  };
 
   for (std::size_t pi = 0; pi < particles.size(); ++pi) {
     const ParticleState& p = particles[pi];
     const double offset = method == SolidFractionMethod::kLinear ? jones_williams_offset(p.radius) : 0.0;
+    // Beyond this distance from the centre every method gives eps = 0 (linear: d >= offset; plain:
+    // d >= 1/2; sampling: d >= sqrt(3)/2), so those cells are skipped before the square root.
+    const double reach = p.radius + std::max(offset, 0.8660254037844386);
+    const double reach2 = reach * reach;
     // Cell range per axis (unwrapped indices): centres within R + 1 of the centre. On a periodic
     // axis the index wraps (periodic images); a range wider than the axis is cut to the n cells
     // centred on the particle, so every cell is seen once, from its nearest image.
@@ -131,6 +145,7 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
       for (int j = lo[1]; j <= hi[1]; ++j)
         for (int i = lo[0]; i <= hi[0]; ++i) {
           const std::array<double, 3> r{i + 0.5 - p.position[0], j + 0.5 - p.position[1], k + 0.5 - p.position[2]};
+          if (!(r[0] * r[0] + r[1] * r[1] + r[2] * r[2] < reach2)) continue;
           const double eps = cell_solid_fraction(method, r, p.radius, offset, sampling_points);
           if (!(eps > 0)) continue;
           const int x = wrap_index(i, n[0]), y = wrap_index(j, n[1]), z = wrap_index(k, n[2]);
@@ -139,13 +154,12 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
           std::int32_t& slot = coverage.slot[static_cast<std::size_t>(cell)];
           if (slot < 0) {
             slot = static_cast<std::int32_t>(coverage.cells.size());
-            CoveredCell c;
+            CoveredCell& c = coverage.cells.emplace_back();
             c.cell = cell;
             c.x = x;
             c.y = y;
             c.z = z;
-            c.link_mask = link_mask(g, x, y, z);
-            coverage.cells.push_back(c);
+            c.link_mask = mask_of(x, y, z);
           }
           CoverEntry e;
           e.particle = static_cast<std::int32_t>(pi);
