@@ -225,7 +225,12 @@ class CouplingRun {
   void log_memory(std::int64_t step);
   void restore_servers(const ck::Checkpoint& c);
   void open_series(std::int64_t keep_through_step);
-  double wall_seconds() const { return seconds_since(t_start_) + wall_offset_; }
+  // Wall time of the coupling loop (up to its end once it has ended: the servers' shutdown is
+  // not part of the run's speed).
+  double wall_seconds() const {
+    const Clock::time_point end = loop_ended_ ? t_loop_end_ : Clock::now();
+    return std::chrono::duration<double>(end - t_start_).count() + wall_offset_;
+  }
 
   const ResolvedScene& s_;
   const RunOptions& opt_;
@@ -246,6 +251,8 @@ class CouplingRun {
 
   Clock::time_point t_start_;
   double wall_offset_ = 0;  // wall time of the run before it was resumed
+  Clock::time_point t_loop_end_;
+  bool loop_ended_ = false;
   double fluid_seconds_ = 0, dem_seconds_ = 0, output_seconds_ = 0;
   double max_mach_ = 0, max_overlap_ = 0, max_particle_speed_ = 0;
   bool tty_ = false;
@@ -948,6 +955,8 @@ int CouplingRun::execute() {
     setup_servers();
     if (opt_.resume) restore_servers(opt_.resume->checkpoint);
     loop();
+    t_loop_end_ = Clock::now();
+    loop_ended_ = true;
     log_memory(step_);
     end_servers();
   } catch (const Interrupted& i) {

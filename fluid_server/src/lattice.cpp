@@ -271,22 +271,28 @@ Fields LatticeSolver<Real>::fields() const {
   return out;
 }
 
+// One pass over the lattice for the instability checks. The runs (most cells) sum their 19
+// stored populations row-wise, one direction at a time over contiguous x (vectorised), into
+// per-row moment buffers; the dirty cells use cell_moments. Sums in double.
 template <class Real>
 Health LatticeSolver<Real>::health() const {
+  constexpr int kQ = D3Q19::kQ;
   const std::int64_t rows = geometry_.rows();
+  const int nx = geometry_.nx, ny = geometry_.ny, nz = geometry_.nz;
   const double cs = std::sqrt(D3Q19::kCs2);
+  const Real* a = storage_.get();
+  const AaLayout layout = layout_;
   double min_rho = std::numeric_limits<double>::infinity(), max_rho = -min_rho, max_u2 = 0;
   double sum_ux = 0, sum_uy = 0, sum_uz = 0;
   std::int64_t first_bad = std::numeric_limits<std::int64_t>::max();
   int all_finite = 1;
-#pragma omp parallel for schedule(static) num_threads(threads_) \
+#pragma omp parallel num_threads(threads_) \
     reduction(min : min_rho, first_bad) reduction(max : max_rho, max_u2) reduction(&& : all_finite) \
     reduction(+ : sum_ux, sum_uy, sum_uz)
-  for (std::int64_t r = 0; r < rows; ++r) {
-    for_each_fluid_cell(geometry_, r, [&](int x, int y, int z, std::int64_t c, std::uint32_t mask) {
-      double rho, u[3];
-      cell_moments(x, y, z, c, mask, rho, u);
-      const double u2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+  {
+    std::vector<double> m0(static_cast<std::size_t>(nx)), m1(m0), m2(m0), m3(m0);
+    auto account = [&](std::int64_t c, double rho, double ux, double uy, double uz) {
+      const double u2 = ux * ux + uy * uy + uz * uz;
       const bool finite = std::isfinite(rho) && std::isfinite(u2);
       if (!finite) all_finite = 0;
       if (!finite || !(rho > 0) || !(u2 < cs * cs)) first_bad = std::min(first_bad, c);
@@ -294,12 +300,59 @@ Health LatticeSolver<Real>::health() const {
         min_rho = std::min(min_rho, rho);
         max_rho = std::max(max_rho, rho);
         max_u2 = std::max(max_u2, u2);
-        sum_ux += u[0];
-        sum_uy += u[1];
-        sum_uz += u[2];
+        sum_ux += ux;
+        sum_uy += uy;
+        sum_uz += uz;
       }
-    });
+    };
+#pragma omp for schedule(static)
+    for (std::int64_t r = 0; r < rows; ++r) {
+      const int y = static_cast<int>(r % ny), z = static_cast<int>(r / ny);
+      const std::int64_t row = r * nx;
+      double* __restrict rho = m0.data();
+      double* __restrict jx = m1.data();
+      double* __restrict jy = m2.data();
+      double* __restrict jz = m3.data();
+      for (std::int64_t k = geometry_.run_begin[r]; k < geometry_.run_begin[r + 1]; ++k) {
+        const int x0 = geometry_.runs[k].x0, x1 = geometry_.runs[k].x1;
+        const std::uint32_t mask = geometry_.runs[k].link_mask;
+        for (int x = x0; x < x1; ++x) rho[x] = jx[x] = jy[x] = jz[x] = 0;
+        for (int q = 0; q < kQ; ++q) {
+          // f*_q of cell x (aa_layout.hpp, state_slot): slot opp(q) of the cell itself in the
+          // collided layout or across a link; else slot q of the cell x + c_q (runs exclude the
+          // x faces, so x + c_qx stays in the row).
+          const int p = D3Q19::opposite(q);
+          const auto& cq = D3Q19::kC[q];
+          const Real* __restrict src;
+          if (layout == AaLayout::kCollided || (mask & (1u << p))) {
+            src = a + p * stride_ + row;
+          } else {
+            const int ys = wrap_once(y + cq[1], ny), zs = wrap_once(z + cq[2], nz);
+            src = a + q * stride_ + (static_cast<std::int64_t>(zs) * ny + ys) * nx + cq[0];
+          }
+          const double cx = cq[0], cy = cq[1], cz = cq[2];
+#pragma GCC ivdep
+          for (int x = x0; x < x1; ++x) {
+            const double v = static_cast<double>(src[x]);
+            rho[x] += v;
+            jx[x] += cx * v;
+            jy[x] += cy * v;
+            jz[x] += cz * v;
+          }
+        }
+        for (int x = x0; x < x1; ++x)
+          account(row + x, rho[x], (jx[x] - 0.5 * force_[0]) / rho[x], (jy[x] - 0.5 * force_[1]) / rho[x],
+                  (jz[x] - 0.5 * force_[2]) / rho[x]);
+      }
+      for (std::int64_t k = geometry_.dirty_begin[r]; k < geometry_.dirty_begin[r + 1]; ++k) {
+        const int x = geometry_.dirty[k].x;
+        double rho_c, u[3];
+        cell_moments(x, y, z, row + x, geometry_.dirty[k].link_mask, rho_c, u);
+        account(row + x, rho_c, u[0], u[1], u[2]);
+      }
+    }
   }
+  (void)nz;
   Health h;
   if (geometry_.fluid_cells > 0 && min_rho <= max_rho) {
     h.min_density = min_rho;

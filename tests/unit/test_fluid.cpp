@@ -496,5 +496,48 @@ TEST(Geometry, BoxAndHalfspaceMarkCellCentres) {
   EXPECT_THROW(mark_solid_box(h, 10, 8, 5, {0, 0, 0}, {1, 1, 1}), std::invalid_argument);
 }
 
+// health() sums the moments row-wise in either AA layout; it must agree with fields() (the
+// per-cell moments) after an odd and an even number of steps, with walls, an obstacle and a
+// body force. Tolerance: the two sum the same 19 values in another order (and health in double
+// for float populations): a few ulps of rho ~ 1, so 1e-12 in double, 1e-5 in float.
+TEST(State, HealthAgreesWithFieldsInBothLayouts) {
+  for (const Precision precision : {Precision::kDouble, Precision::kFloat}) {
+    FluidSetup s;
+    s.nx = 20;
+    s.ny = 9;
+    s.nz = 7;
+    s.periodic = {true, false, true};
+    s.tau = 0.7;
+    s.body_force = {2e-5, -1e-5, 3e-6};
+    s.solid.assign(std::size_t(s.nx) * s.ny * s.nz, 0);
+    s.solid[std::size_t((3 * s.ny + 4) * s.nx + 10)] = 1;
+    auto solver = make_fluid_solver(s, precision);
+    std::vector<double> f = random_populations(std::int64_t(s.nx) * s.ny * s.nz, 5);
+    solver->set_populations(f);
+    const double tol = precision == Precision::kDouble ? 1e-12 : 1e-5;
+    for (int steps : {1, 1, 2}) {  // odd, even, even
+      solver->advance(steps);
+      const Fields fl = solver->fields();
+      double min_rho = 1e300, max_rho = -1e300, max_u = 0, mean[3] = {0, 0, 0};
+      std::int64_t fluid = 0;
+      for (std::size_t c = 0; c < fl.density.size(); ++c) {
+        if (s.solid[c]) continue;
+        ++fluid;
+        min_rho = std::min(min_rho, fl.density[c]);
+        max_rho = std::max(max_rho, fl.density[c]);
+        const double* u = &fl.velocity[3 * c];
+        max_u = std::max(max_u, std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]));
+        for (int a = 0; a < 3; ++a) mean[a] += u[a];
+      }
+      const Health h = solver->health();
+      EXPECT_TRUE(h.finite);
+      EXPECT_NEAR(h.min_density, min_rho, tol);
+      EXPECT_NEAR(h.max_density, max_rho, tol);
+      EXPECT_NEAR(h.max_speed, max_u, tol);
+      for (int a = 0; a < 3; ++a) EXPECT_NEAR(h.mean_velocity[a], mean[a] / double(fluid), tol);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace fluid
