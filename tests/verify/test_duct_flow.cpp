@@ -2,6 +2,7 @@
 // relative L2 error of u_x over a cross-section against the exact series of physics.md
 // section 2 is at most 1 % at both resolutions and falls with resolution, in both precisions.
 #include <gtest/gtest.h>
+#include <unistd.h>
 #include <google/protobuf/util/json_util.h>
 
 #include <filesystem>
@@ -32,7 +33,8 @@ DuctResult run_duct(const std::string& file, const std::string& precision) {
   EXPECT_EQ(scene.fluid.precision, precision);
   coord::RunOptions opt;
   opt.transport = coord::Transport::kInproc;
-  opt.out_dir = std::filesystem::temp_directory_path() / ("lbmdem_duct_" + file + "_" + precision);
+  opt.out_dir = std::filesystem::temp_directory_path() /
+                ("lbmdem_duct_" + file + "_" + precision + "_" + std::to_string(getpid()));  // concurrent test runs
   opt.progress = false;
   std::ostringstream log;
   EXPECT_EQ(coord::run_scene(scene, opt, log), 0) << log.str();
