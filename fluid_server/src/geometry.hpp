@@ -1,8 +1,9 @@
 // Fluid geometry of one lattice block: solid mask and the boundary tables the fast kernel uses.
 //
-// The fast kernel (stream_collide.hpp) pulls populations: the one arriving at cell x along c_q
-// comes from x - c_q. A *link* (x, q) is one whose source x - c_q is a solid cell or lies outside
-// the domain across a wall face; half-way bounce-back then gives f_q(x, t+1) = f*_opp(q)(x, t).
+// Streaming moves the population arriving at cell x along c_q from x - c_q (the in-place AA
+// kernel of stream_collide.hpp does it on every other step, aa_layout.hpp has the slot rules). A
+// *link* (x, q) is one whose source x - c_q is a solid cell or lies outside the domain across a
+// wall face; half-way bounce-back then gives f_q(x, t+1) = f*_opp(q)(x, t).
 // Every row (y, z) is cut into
 //   - runs [x0, x1): consecutive fluid cells with the same link mask and no periodic wrap in x.
 //     Each direction then reads one contiguous row: the shifted source row, or for a link the

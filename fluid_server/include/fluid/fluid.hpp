@@ -113,7 +113,8 @@ class FluidSolver {
   // fields(); throws std::invalid_argument naming the field on a size mismatch or a density <= 0.
   virtual void set_equilibrium(const Fields& fields) = 0;
   // The stored populations f[q][cell] (kPopulationsPerCell * nx*ny*nz values, q major), converted
-  // to double. They are post-collision values of the last step (the pull kernel streams first).
+  // to double: the post-collision values f*_q of the last step, whichever layout the in-place
+  // kernel holds them in.
   virtual std::vector<double> populations() const = 0;
   virtual void set_populations(const std::vector<double>& f) = 0;  // same layout; throws on size
   // Checkpoint restart: the step count becomes `step` and the populations `f` (as populations()
