@@ -228,13 +228,24 @@ int main(int argc, char** argv) {
     rb.note = "output " + std::to_string(b.summary.output_seconds() / s_steps * 1e3) + " ms/step";
     print(rb);
   }
-  {  // no per-step exchange without particles: the fluid advances to the next event in one message
-    const std::string per_step = "output { field_interval: 1000000 report_interval: 1 write_initial: false }\n";
-    const Result a = run(duct_scene(0, s_steps, 2, "", 0, "JKR", per_step), coord::Transport::kIpc, "skip_msg_a");
-    const Result b = run(duct_scene(0, s_steps, 2), coord::Transport::kIpc, "skip_msg_b");
-    Row& ra = add("skip: messages, a report every step", a, 2, cells, s_steps);
-    print(ra);
-    Row& rb = add("skip: messages, one message for the run", b, 2, cells, s_steps);
+  {  // no per-step exchange without particles: the fluid advances to the next event in one
+     // message. A tiny lattice (8^3 cells) so that the message round trip itself shows.
+    const int n = quick ? 1000 : 5000;
+    auto tiny = [&](int report) {
+      return "domain { size { x: 8e-6 y: 8e-6 z: 8e-6 } periodic_x: true }\n"
+             "fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e3 } threads: 1 }\n"
+             "time { steps: " + std::to_string(n) + " }\n"
+             "output { field_interval: 1000000 report_interval: " + std::to_string(report) + " write_initial: false }\n"
+             "stability { check_interval: 1000000 }\n";
+    };
+    for (int t = 0; t < 3; ++t) {
+      const Result a = run(tiny(1), tr[t], std::string("msg_") + tname[t]);
+      Row& ra = add(std::string("skip: messages, 8^3 cells, one per step, ") + tname[t], a, 1, 512, n);
+      ra.note = "round trip " + std::to_string((a.wall - a.summary.fluid_seconds()) / n * 1e6) + " us";
+      print(ra);
+    }
+    const Result b = run(tiny(1000000), coord::Transport::kIpc, "msg_one");
+    Row& rb = add("skip: messages, 8^3 cells, one for the run, ipc", b, 1, 512, n);
     print(rb);
   }
   {  // instability checks (issue 6 part 1): default interval against every step
