@@ -24,6 +24,9 @@
 // are sums of many small exchanges.
 #pragma once
 
+#include <omp.h>
+
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -142,6 +145,41 @@ void collide_covered_cell(const ImbCollision& imb, const double* fin, double* fo
 //      input slot p, as the sweep does). A cell's slots belong to it alone, so the
 //      scatter touches no other cell and the covered cells are independent.
 // Uncovered cells are untouched, so without particles a step is exactly the plain one.
+// The slots are scattered over the 110 MB-sized array and mostly not in cache: both passes are
+// bound by the latency of those misses, so they keep the per-cell work lean (CoveredSlots: a cell
+// away from the faces with no link, nearly all of them, takes its 19 slots as constant offsets from
+// its own index) and prefetch the slots of a cell kPrefetchAhead places ahead.
+
+// The input-slot rule of one layout, for covered cells (same slots as input_slot()).
+struct CoveredSlots {
+  const Geometry* g;
+  AaLayout layout;
+  std::int64_t stride;
+  std::int64_t delta[D3Q19::kQ];  // slot of direction p of an interior cell without links: cell + delta[p]
+
+  CoveredSlots(const Geometry& geometry, AaLayout l, std::int64_t s) : g(&geometry), layout(l), stride(s) {
+    const std::int64_t nx = geometry.nx, nxy = nx * geometry.ny;
+    for (int p = 0; p < D3Q19::kQ; ++p) {
+      const auto& c = D3Q19::kC[p];
+      delta[p] = l == AaLayout::kStreamed ? p * s : D3Q19::opposite(p) * s - (c[0] + nx * c[1] + nxy * c[2]);
+    }
+  }
+  // slot[p] = input_slot(g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask).
+  void operator()(const CoveredCell& c, std::int64_t (&slot)[D3Q19::kQ]) const {
+    const bool interior = layout == AaLayout::kStreamed ||
+                          (c.link_mask == 0 && c.x >= 1 && c.x <= g->nx - 2 && c.y >= 1 && c.y <= g->ny - 2 &&
+                           c.z >= 1 && c.z <= g->nz - 2);
+    if (interior) {
+#pragma GCC unroll 19
+      for (int p = 0; p < D3Q19::kQ; ++p) slot[p] = c.cell + delta[p];
+    } else {
+      for (int p = 0; p < D3Q19::kQ; ++p) slot[p] = input_slot(*g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask);
+    }
+  }
+};
+
+inline constexpr std::int64_t kPrefetchAhead = 6;  // covered cells
+
 // \pre exchange.size() == coverage.cells.size(), out.size() >= 19 coverage.cells.size();
 // \post exchange[k] holds X of cell k's entries.
 template <class Real>
@@ -150,15 +188,31 @@ void imb_collide_covered(const Geometry& g, const Coverage& coverage, AaLayout l
                          std::vector<Real>& out, int threads) {
   constexpr int kQ = D3Q19::kQ;
   const std::int64_t n = static_cast<std::int64_t>(coverage.cells.size());
+  const CoveredSlots slots_of(g, layout, stride);
+  const CoveredCell* cells = coverage.cells.data();
   constexpr std::int64_t kMinCellsForThreads = 2048;  // below this the fork/join costs more
-#pragma omp parallel for schedule(static) num_threads(threads) if (n >= kMinCellsForThreads)
-  for (std::int64_t k = 0; k < n; ++k) {
-    const CoveredCell& c = coverage.cells[static_cast<std::size_t>(k)];
-    double fin[kQ], fout[kQ];
-    for (int p = 0; p < kQ; ++p)
-      fin[p] = static_cast<double>(a[input_slot(g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask)]);
-    collide_covered_cell(imb, fin, fout, c, exchange[static_cast<std::size_t>(k)]);
-    for (int q = 0; q < kQ; ++q) out[static_cast<std::size_t>(k * kQ + q)] = static_cast<Real>(fout[q]);
+#pragma omp parallel num_threads(threads) if (n >= kMinCellsForThreads)
+  {
+    const int nt = omp_get_num_threads(), t = omp_get_thread_num();
+    const std::int64_t k0 = n * t / nt, k1 = n * (t + 1) / nt;
+    std::int64_t slot[kQ];
+    for (std::int64_t k = k0; k < std::min(k1, k0 + kPrefetchAhead); ++k) {
+      slots_of(cells[k], slot);
+      for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 0, 3);
+    }
+    for (std::int64_t k = k0; k < k1; ++k) {
+      if (k + kPrefetchAhead < k1) {
+        slots_of(cells[k + kPrefetchAhead], slot);
+        for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 0, 3);
+      }
+      const CoveredCell& c = cells[k];
+      slots_of(c, slot);
+      double fin[kQ], fout[kQ];
+      for (int p = 0; p < kQ; ++p) fin[p] = static_cast<double>(a[slot[p]]);
+      collide_covered_cell(imb, fin, fout, c, exchange[static_cast<std::size_t>(k)]);
+      Real* o = out.data() + k * kQ;
+      for (int q = 0; q < kQ; ++q) o[q] = static_cast<Real>(fout[q]);
+    }
   }
 }
 
@@ -167,13 +221,28 @@ void imb_scatter_covered(const Geometry& g, const Coverage& coverage, AaLayout l
                          const std::vector<Real>& out, int threads) {
   constexpr int kQ = D3Q19::kQ;
   const std::int64_t n = static_cast<std::int64_t>(coverage.cells.size());
+  const CoveredSlots slots_of(g, layout, stride);
+  const CoveredCell* cells = coverage.cells.data();
   constexpr std::int64_t kMinCellsForThreads = 2048;
-#pragma omp parallel for schedule(static) num_threads(threads) if (n >= kMinCellsForThreads)
-  for (std::int64_t k = 0; k < n; ++k) {
-    const CoveredCell& c = coverage.cells[static_cast<std::size_t>(k)];
-    for (int p = 0; p < kQ; ++p)
-      a[input_slot(g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask)] =
-          out[static_cast<std::size_t>(k * kQ + D3Q19::opposite(p))];
+#pragma omp parallel num_threads(threads) if (n >= kMinCellsForThreads)
+  {
+    const int nt = omp_get_num_threads(), t = omp_get_thread_num();
+    const std::int64_t k0 = n * t / nt, k1 = n * (t + 1) / nt;
+    std::int64_t slot[kQ];
+    for (std::int64_t k = k0; k < std::min(k1, k0 + kPrefetchAhead); ++k) {
+      slots_of(cells[k], slot);
+      for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 1, 3);
+    }
+    for (std::int64_t k = k0; k < k1; ++k) {
+      if (k + kPrefetchAhead < k1) {
+        slots_of(cells[k + kPrefetchAhead], slot);
+        for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 1, 3);
+      }
+      slots_of(cells[k], slot);
+      const Real* o = out.data() + k * kQ;
+#pragma GCC unroll 19
+      for (int p = 0; p < kQ; ++p) a[slot[p]] = o[D3Q19::opposite(p)];
+    }
   }
 }
 
