@@ -253,6 +253,7 @@ class CouplingRun {
   double wall_offset_ = 0;  // wall time of the run before it was resumed
   Clock::time_point t_loop_end_;
   bool loop_ended_ = false;
+  double fluid_wait_ = 0, dem_wait_ = 0;  // wall time inside the advance requests
   double fluid_seconds_ = 0, dem_seconds_ = 0, output_seconds_ = 0;
   double max_mach_ = 0, max_overlap_ = 0, max_particle_speed_ = 0;
   bool tty_ = false;
@@ -682,7 +683,9 @@ void CouplingRun::loop() {
       adv->set_steps(target - step_);
       adv->set_health(event);
       if (s_.has_particles) *adv->mutable_particles() = to_lattice(states_, s_);
+      const auto t_req = Clock::now();
       const pb::Envelope reply = fluid_.request(env);
+      fluid_wait_ += seconds_since(t_req);
       if (!reply.has_advanced() || reply.advanced().step() != target)
         throw lbmdem::PeerError(fluid_.name, target,
                                 "reply is for step " + std::to_string(reply.advanced().step()) + ", expected " +
@@ -708,7 +711,9 @@ void CouplingRun::loop() {
       adv->set_substeps(s_.dem_substeps);
       adv->set_contacts(event);  // contact pairs only at report and output steps
       *adv->mutable_loads() = loads_;
+      const auto t_req = Clock::now();
       const pb::Envelope reply = dem_.request(env);
+      dem_wait_ += seconds_since(t_req);
       check_dem_reply(reply, target);  // 5. refuse a reply whose step, sub-steps or clock differ
       dem_seconds_ += reply.advanced().compute_seconds();
       states_ = reply.advanced().particles();
@@ -757,6 +762,8 @@ void CouplingRun::write_summary(const std::string& status, const std::string& me
   sum.set_dem_seconds(dem_seconds_);
   sum.set_output_seconds(output_seconds_);
   sum.set_coupling_seconds(std::max(0.0, wall - fluid_seconds_ - dem_seconds_ - output_seconds_));
+  sum.set_fluid_wait_overhead_seconds(std::max(0.0, fluid_wait_ - fluid_seconds_));
+  sum.set_dem_wait_overhead_seconds(std::max(0.0, dem_wait_ - dem_seconds_));
   sum.set_max_mach(max_mach_);
   sum.set_max_overlap_ratio(max_overlap_);
   sum.set_kinetic_energy(dem_health_.kinetic_energy());
