@@ -103,7 +103,7 @@ TEST(Integration, DemOnlySceneStartsNoFluidServer) {
 }
 
 // A DEM server that answers through the real DemService but corrupts its replies from step 3 on.
-enum class Fault { kWrongSubsteps, kWrongVersion, kGarbled, kWrongClock };
+enum class Fault { kWrongSubsteps, kWrongVersion, kGarbled, kWrongClock, kSlow };
 
 void faulty_dem(const std::string& ep, Fault fault, std::atomic<bool>& stop) {
   zmq::socket_t rep(lbmdem::process_context(), zmq::socket_type::rep);
@@ -143,6 +143,9 @@ void faulty_dem(const std::string& ep, Fault fault, std::atomic<bool>& stop) {
         case Fault::kGarbled:
           bytes = "\x0a\xff\xff\xff\x01 not a protobuf";
           break;
+        case Fault::kSlow:  // a correct reply, late: 8 of the coordinator's 50 ms wait slices
+          if (req.step() <= 5) std::this_thread::sleep_for(std::chrono::milliseconds(400));
+          break;
       }
     }
     rep.send(zmq::buffer(bytes), zmq::send_flags::none);
@@ -177,6 +180,28 @@ TEST_P(FaultyDem, CoordinatorRefusesTheReplyWithExit3NamingServerAndStep) {
   // What was written before the fault stays readable.
   EXPECT_EQ(h5_groups(opt.out_dir / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
   EXPECT_NE(slurp(opt.out_dir / "summary.json").find("server_failed"), std::string::npos);
+}
+
+// A slow but answering server is waited for (within the timeout), not declared dead.
+TEST(Integration, SlowButAnsweringServerIsWaitedFor) {
+  const std::string ep = "inproc://slow-dem";
+  std::atomic<bool> stop{false};
+  std::thread server([&] { faulty_dem(ep, Fault::kSlow, stop); });
+  const auto scene = coord::parse_scene(kDemBox, "dem.pbtxt");
+  coord::RunOptions opt;
+  opt.dem_endpoint = ep;
+  opt.out_dir = out_dir("slow");
+  opt.progress = false;
+  opt.timeout = 2;  // each slow reply takes a fifth of it
+  std::ostringstream log;
+  const auto t0 = std::chrono::steady_clock::now();
+  const int code = coord::run_scene(scene, opt, log);
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  stop = true;
+  server.join();
+  EXPECT_EQ(code, 0) << log.str();
+  EXPECT_GT(took, 3 * 0.4);  // it did wait for the three slow replies
+  EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"done\""), std::string::npos);
 }
 
 INSTANTIATE_TEST_SUITE_P(
