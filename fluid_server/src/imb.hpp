@@ -42,6 +42,36 @@ namespace fluid {
 // Momentum exchange X_p = B_p sum_i Omega_i^s,p c_i of each entry of one covered cell.
 using Exchange = std::array<std::array<double, 3>, kMaxParticlesPerCell>;
 
+// kLanes covered cells in structure-of-arrays form, for the vectorised IMB collision
+// (ImbCollision::batch): each lane is one cell, every lane runs the same operations in the same
+// order as ImbCollision::operator() does for one cell. Entries beyond a cell's count have weight 0
+// (their exchange is garbage, never read): they add 0 * Omega = 0 to fout, which changes no value.
+struct ImbBatch {
+  static constexpr int kLanes = 8;
+  static constexpr int kQ = D3Q19::kQ;
+  alignas(64) double fin[kQ][kLanes];   // in: pre-collision populations
+  alignas(64) double fout[kQ][kLanes];  // out: post-collision populations
+  alignas(64) double weight[kLanes];    // in: B
+  alignas(64) double entry_weight[kMaxParticlesPerCell][kLanes];         // in: B_p (0 when unused)
+  alignas(64) double solid_velocity[kMaxParticlesPerCell][3][kLanes];    // in: u_s,p
+  alignas(64) double exchange[kMaxParticlesPerCell][3][kLanes];          // out: X_p
+  alignas(64) double feq[kQ][kLanes];   // scratch: f^eq(rho, u)
+  alignas(64) double rho[kLanes];       // scratch
+  int entries = 0;                      // in: the largest count of the batch's cells
+
+  // Lane `lane` from cell c (pre-collision populations fin_c).
+  void load(int lane, const CoveredCell& c) {
+    weight[lane] = c.weight;
+    for (int e = 0; e < kMaxParticlesPerCell; ++e) {
+      const bool used = e < c.count;
+      const CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
+      entry_weight[e][lane] = used ? entry.weight : 0.0;
+      for (int a = 0; a < 3; ++a) solid_velocity[e][a][lane] = used ? entry.solid_velocity[static_cast<std::size_t>(a)] : 0.0;
+    }
+    entries = std::max(entries, c.count);
+  }
+};
+
 struct ImbCollision {
   double omega;            // 1 / tau
   double force_prefactor;  // 1 - 1 / (2 tau)
@@ -90,6 +120,57 @@ struct ImbCollision {
     }
   }
 
+  // The collision of the batch's kLanes cells (see ImbBatch), lane by lane the operations of
+  // operator() in the same order, vectorised across the lanes.
+  void batch(ImbBatch& b) const {
+    constexpr int kQ = D3Q19::kQ, kLanes = ImbBatch::kLanes;
+#pragma GCC ivdep
+    for (int i = 0; i < kLanes; ++i) {
+      double fin[kQ];
+#pragma GCC unroll 19
+      for (int q = 0; q < kQ; ++q) fin[q] = b.fin[q][i];
+      double rho = 0;
+#pragma GCC unroll 19
+      for (int q = 0; q < kQ; ++q) rho += fin[q];
+      double jx, jy, jz;
+      BgkGuoCollision<double>::moments(fin, jx, jy, jz);
+      const double u[3] = {(jx + 0.5 * force[0]) / rho, (jy + 0.5 * force[1]) / rho, (jz + 0.5 * force[2]) / rho};
+      const double uf = u[0] * force[0] + u[1] * force[1] + u[2] * force[2];
+      double feq[kQ];
+      equilibria(rho, u, feq);
+      const double fluid_weight = 1.0 - b.weight[i];  // 1 - B
+#pragma GCC unroll 19
+      for (int q = 0; q < kQ; ++q) {
+        const auto& cq = D3Q19::kC[q];
+        const double cu = cq[0] * u[0] + cq[1] * u[1] + cq[2] * u[2];
+        const double cf = cq[0] * force[0] + cq[1] * force[1] + cq[2] * force[2];
+        const double source = force_prefactor * D3Q19::weight(q) * (3.0 * (cf - uf) + 9.0 * cu * cf);
+        b.fout[q][i] = fin[q] + fluid_weight * (source - omega * (fin[q] - feq[q]));
+        b.feq[q][i] = feq[q];
+      }
+      b.rho[i] = rho;
+    }
+    for (int e = 0; e < b.entries; ++e) {
+#pragma GCC ivdep
+      for (int i = 0; i < kLanes; ++i) {
+        const double us[3] = {b.solid_velocity[e][0][i], b.solid_velocity[e][1][i], b.solid_velocity[e][2][i]};
+        double feq_solid[kQ];
+        equilibria(b.rho[i], us, feq_solid);
+        const double w = b.entry_weight[e][i];
+        double x[3] = {0, 0, 0};
+#pragma GCC unroll 19
+        for (int q = 0; q < kQ; ++q) {
+          const int o = D3Q19::opposite(q);
+          const double omega_s = (b.fin[o][i] - b.feq[o][i]) + (feq_solid[q] - b.fin[q][i]);  // Eq. 11
+          const double b_omega = w * omega_s;
+          b.fout[q][i] += b_omega;
+          for (int a = 0; a < 3; ++a) x[a] += D3Q19::kC[q][a] * b_omega;
+        }
+        for (int a = 0; a < 3; ++a) b.exchange[e][a][i] = x[a];
+      }
+    }
+  }
+
   static void equilibria(double rho, const double (&u)[3], double (&feq)[D3Q19::kQ]) {
     const double usq15 = 1.5 * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
 #pragma GCC unroll 19
@@ -130,8 +211,10 @@ inline void collide_imb_textbook(const double* fin, double* fout, double tau, co
   }
 }
 
-// One covered cell's IMB collision, out of line (imb.cpp): the fast pass and the bit-for-bit
-// oracle (pull_oracle.hpp) run the same compiled code, so their bits agree.
+// The batch collision, out of line (imb.cpp), and one covered cell's IMB collision through it
+// (the cell in every lane): the fast pass and the bit-for-bit oracle (pull_oracle.hpp) run the
+// same compiled code, so their bits agree.
+void collide_covered_batch(const ImbCollision& imb, ImbBatch& b);
 void collide_covered_cell(const ImbCollision& imb, const double* fin, double* fout, const CoveredCell& c,
                           Exchange& exchange);
 
@@ -195,23 +278,37 @@ void imb_collide_covered(const Geometry& g, const Coverage& coverage, AaLayout l
   {
     const int nt = omp_get_num_threads(), t = omp_get_thread_num();
     const std::int64_t k0 = n * t / nt, k1 = n * (t + 1) / nt;
+    constexpr int kLanes = ImbBatch::kLanes;
     std::int64_t slot[kQ];
     for (std::int64_t k = k0; k < std::min(k1, k0 + kPrefetchAhead); ++k) {
       slots_of(cells[k], slot);
       for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 0, 3);
     }
-    for (std::int64_t k = k0; k < k1; ++k) {
-      if (k + kPrefetchAhead < k1) {
-        slots_of(cells[k + kPrefetchAhead], slot);
-        for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 0, 3);
+    ImbBatch b;
+    for (std::int64_t kb = k0; kb < k1; kb += kLanes) {
+      const int lanes = static_cast<int>(std::min<std::int64_t>(kLanes, k1 - kb));
+      b.entries = 0;
+      for (int i = 0; i < kLanes; ++i) {
+        // A short last batch repeats its last cell in the spare lanes (results not kept).
+        const std::int64_t k = kb + std::min(i, lanes - 1);
+        if (i < lanes && k + kPrefetchAhead < k1) {
+          slots_of(cells[k + kPrefetchAhead], slot);
+          for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 0, 3);
+        }
+        const CoveredCell& c = cells[k];
+        slots_of(c, slot);
+        for (int p = 0; p < kQ; ++p) b.fin[p][i] = static_cast<double>(a[slot[p]]);
+        b.load(i, c);
       }
-      const CoveredCell& c = cells[k];
-      slots_of(c, slot);
-      double fin[kQ], fout[kQ];
-      for (int p = 0; p < kQ; ++p) fin[p] = static_cast<double>(a[slot[p]]);
-      collide_covered_cell(imb, fin, fout, c, exchange[static_cast<std::size_t>(k)]);
-      Real* o = out.data() + k * kQ;
-      for (int q = 0; q < kQ; ++q) o[q] = static_cast<Real>(fout[q]);
+      collide_covered_batch(imb, b);
+      for (int i = 0; i < lanes; ++i) {
+        const std::int64_t k = kb + i;
+        Real* o = out.data() + k * kQ;
+        for (int q = 0; q < kQ; ++q) o[q] = static_cast<Real>(b.fout[q][i]);
+        Exchange& x = exchange[static_cast<std::size_t>(k)];
+        for (int e = 0; e < cells[k].count; ++e)
+          x[static_cast<std::size_t>(e)] = {b.exchange[e][0][i], b.exchange[e][1][i], b.exchange[e][2][i]};
+      }
     }
   }
 }
