@@ -28,22 +28,29 @@ int main(int argc, char** argv) {
   double timeout = 0;
   bool quiet = false;
 
+  std::int64_t checkpoint_every = -1;
+  // The server and transport options `run` and `resume` share.
+  auto add_server_options = [&](CLI::App* sub) {
+    sub->add_option("--transport", transport,
+                    "how to start the servers: ipc or tcp (child processes; tcp on the loopback interface) or "
+                    "inproc (threads)")
+        ->check(CLI::IsMember({"ipc", "inproc", "tcp"}))
+        ->capture_default_str();
+    sub->add_option("--fluid", options.fluid_endpoint, "connect to a fluid server already running at this endpoint");
+    sub->add_option("--dem", options.dem_endpoint, "connect to a DEM server already running at this endpoint");
+    sub->add_option("--dem-command", options.dem_command,
+                    "start this DEM process instead of dem_server; {endpoint} is replaced by its endpoint");
+    sub->add_option("--fluid-command", options.fluid_command,
+                    "start this fluid process instead of fluid_server; {endpoint} is replaced by its endpoint");
+    sub->add_option("--timeout", timeout, "seconds to wait for any server reply (overrides time.server_timeout)")
+        ->check(CLI::PositiveNumber);
+    sub->add_flag("--quiet", quiet, "no progress lines");
+  };
+
   auto* run = app.add_subcommand("run", "run a scene and write DIR/run.h5, run.xdmf, series.csv, summary.json");
   run->add_option("scene", scene_path, "scene file (protobuf text format); default: the embedded default scene");
   run->add_option("--out", out_dir, "output directory")->capture_default_str();
-  run->add_option("--transport", transport, "how to start the servers: ipc or tcp (child processes; tcp on the loopback interface) or inproc (threads)")
-      ->check(CLI::IsMember({"ipc", "inproc", "tcp"}))
-      ->capture_default_str();
-  run->add_option("--fluid", options.fluid_endpoint, "connect to a fluid server already running at this endpoint");
-  run->add_option("--dem", options.dem_endpoint, "connect to a DEM server already running at this endpoint");
-  run->add_option("--dem-command", options.dem_command,
-                  "start this DEM process instead of dem_server; {endpoint} is replaced by its endpoint");
-  run->add_option("--fluid-command", options.fluid_command,
-                  "start this fluid process instead of fluid_server; {endpoint} is replaced by its endpoint");
-  run->add_option("--timeout", timeout, "seconds to wait for any server reply (overrides time.server_timeout)")
-      ->check(CLI::PositiveNumber);
-  run->add_flag("--quiet", quiet, "no progress lines");
-  std::int64_t checkpoint_every = -1;
+  add_server_options(run);
   run->add_option("--checkpoint-every", checkpoint_every,
                   "write the complete state to DIR/checkpoint.pb every N coupling steps (atomically replaced)")
       ->check(CLI::PositiveNumber);
@@ -51,18 +58,10 @@ int main(int argc, char** argv) {
   std::string resume_dir;
   auto* resume = app.add_subcommand("resume", "continue the run in DIR from DIR/checkpoint.pb");
   resume->add_option("dir", resume_dir, "run directory holding checkpoint.pb")->required();
-  resume->add_option("--transport", transport, "ipc or tcp (child processes) or inproc (threads)")
-      ->check(CLI::IsMember({"ipc", "inproc", "tcp"}))
-      ->capture_default_str();
-  resume->add_option("--fluid", options.fluid_endpoint, "connect to a fluid server already running at this endpoint");
-  resume->add_option("--dem", options.dem_endpoint, "connect to a DEM server already running at this endpoint");
-  resume->add_option("--dem-command", options.dem_command, "start this DEM process; {endpoint} is replaced");
-  resume->add_option("--fluid-command", options.fluid_command, "start this fluid process; {endpoint} is replaced");
-  resume->add_option("--timeout", timeout, "seconds to wait for any server reply")->check(CLI::PositiveNumber);
+  add_server_options(resume);
   resume->add_option("--checkpoint-every", checkpoint_every,
                      "checkpoint interval from here on (default: the one the run was started with)")
       ->check(CLI::PositiveNumber);
-  resume->add_flag("--quiet", quiet, "no progress lines");
 
   auto* check = app.add_subcommand("check", "validate a scene and print the derived lattice parameters");
   check->add_option("scene", scene_path, "scene file; default: the embedded default scene");

@@ -19,6 +19,22 @@ namespace it {
 
 namespace fs = std::filesystem;
 
+// A small adhesive suspension in a periodic duct (without time and output blocks): a pair that
+// bonds at once (gap 10 nm, closing at 5 cm/s), a particle on the floor (wall contact, adhesive)
+// and a free one, so that a run carries pair and wall springs, JKR warm starts and a flow.
+inline const char* const kAdhesiveDuctBody = R"(domain { size { x: 24e-6 y: 16e-6 z: 16e-6 } periodic_x: true }
+gravity { z: -9.81 }
+fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.65 pressure_gradient { x: 5e6 } }
+particles {
+  contact_model: JKR youngs_modulus: 0.99e9 poisson_ratio: 0.31 surface_energy: 3e-3
+  restitution: 0.6 friction: 0.3 critical_rolling_angle: 0.01
+  particle { radius: 2.5e-6 density: 1400 position { x: 6e-6 y: 8e-6 z: 8e-6 } velocity { x: 0.05 } }
+  particle { radius: 2.5e-6 density: 1400 position { x: 11.01e-6 y: 8e-6 z: 8e-6 } }
+  particle { radius: 2.5e-6 density: 1400 position { x: 16e-6 y: 8e-6 z: 2.5e-6 } }
+  particle { radius: 2.5e-6 density: 1400 position { x: 20e-6 y: 5e-6 z: 11e-6 } }
+}
+)";
+
 inline fs::path out_dir(const std::string& tag) {
   fs::path p = fs::temp_directory_path() / ("lbmdem_it_" + tag + "_" + std::to_string(getpid()));
   fs::remove_all(p);

@@ -24,24 +24,11 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
-// A small adhesive suspension in a periodic duct: a pair that bonds at once (gap 10 nm, closing
-// at 5 cm/s), a particle on the floor (wall contact, adhesive) and a free one, so that the
-// checkpoint carries pair and wall springs, JKR warm starts and the fluid's populations.
-const char* kAdhesiveDuct = R"(name: "checkpointed adhesive duct"
-domain { size { x: 24e-6 y: 16e-6 z: 16e-6 } periodic_x: true }
-gravity { z: -9.81 }
-fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.65 pressure_gradient { x: 5e6 } }
-particles {
-  contact_model: JKR youngs_modulus: 0.99e9 poisson_ratio: 0.31 surface_energy: 3e-3
-  restitution: 0.6 friction: 0.3 critical_rolling_angle: 0.01
-  particle { radius: 2.5e-6 density: 1400 position { x: 6e-6 y: 8e-6 z: 8e-6 } velocity { x: 0.05 } }
-  particle { radius: 2.5e-6 density: 1400 position { x: 11.01e-6 y: 8e-6 z: 8e-6 } }
-  particle { radius: 2.5e-6 density: 1400 position { x: 16e-6 y: 8e-6 z: 2.5e-6 } }
-  particle { radius: 2.5e-6 density: 1400 position { x: 20e-6 y: 5e-6 z: 11e-6 } }
-}
-time { steps: 300 }
-output { field_interval: 60 particle_interval: 30 report_interval: 30 }
-)";
+// The shared adhesive duct (process_helpers.hpp): its checkpoint carries pair and wall springs,
+// JKR warm starts and the fluid's populations.
+const std::string kAdhesiveDuct = std::string("name: \"checkpointed adhesive duct\"\n") + it::kAdhesiveDuctBody +
+                                  "time { steps: 300 }\n"
+                                  "output { field_interval: 60 particle_interval: 30 report_interval: 30 }\n";
 
 const char* kFluidOnly = R"(name: "checkpointed duct"
 domain { size { x: 8e-6 y: 12e-6 z: 12e-6 } periodic_x: true }

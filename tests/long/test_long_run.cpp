@@ -15,21 +15,9 @@ namespace {
 
 using namespace std::chrono_literals;
 
-const char* kLongDuct = R"scene(name: "100000-step adhesive duct (memory)"
-domain { size { x: 24e-6 y: 16e-6 z: 16e-6 } periodic_x: true }
-gravity { z: -9.81 }
-fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.65 pressure_gradient { x: 5e6 } }
-particles {
-  contact_model: JKR youngs_modulus: 0.99e9 poisson_ratio: 0.31 surface_energy: 3e-3
-  restitution: 0.6 friction: 0.3 critical_rolling_angle: 0.01
-  particle { radius: 2.5e-6 density: 1400 position { x: 6e-6 y: 8e-6 z: 8e-6 } velocity { x: 0.05 } }
-  particle { radius: 2.5e-6 density: 1400 position { x: 11.01e-6 y: 8e-6 z: 8e-6 } }
-  particle { radius: 2.5e-6 density: 1400 position { x: 16e-6 y: 8e-6 z: 2.51e-6 } }
-  particle { radius: 2.5e-6 density: 1400 position { x: 20e-6 y: 5e-6 z: 11e-6 } }
-}
-time { steps: 100000 }
-output { field_interval: 20000 particle_interval: 10000 report_interval: 1000 }
-)scene";
+const std::string kLongDuct = std::string("name: \"100000-step adhesive duct (memory)\"\n") + it::kAdhesiveDuctBody +
+                              "time { steps: 100000 }\n"
+                              "output { field_interval: 20000 particle_interval: 10000 report_interval: 1000 }\n";
 
 TEST(LongRun, HundredThousandCoupledStepsKeepAFlatMemoryFootprint) {
   const auto dir = it::out_dir("long_memory");
