@@ -99,7 +99,7 @@ void add_entry(CoveredCell& c, const CoverEntry& e, std::int64_t& dropped) {
 }  // namespace
 
 void build_coverage(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method,
-                    int sampling_points, double tau, Coverage& coverage) {
+                    int sampling_points, double tau, Coverage& coverage, int threads) {
   if (coverage.slot.empty() && !particles.empty()) coverage.slot.assign(static_cast<std::size_t>(g.cells), -1);
   for (const CoveredCell& c : coverage.cells) coverage.slot[static_cast<std::size_t>(c.cell)] = -1;
   coverage.cells.clear();
@@ -116,8 +116,16 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
     return interior ? 0u : link_mask(g, x, y, z);
   };
 
-  for (std::size_t pi = 0; pi < particles.size(); ++pi) {
-    const ParticleState& p = particles[pi];
+  // 1. Per particle (in parallel), the cells it covers, in the order of the serial loops.
+  const std::int64_t np = static_cast<std::int64_t>(particles.size());
+  std::vector<std::vector<CoverCandidate>>& found = coverage.scratch;
+  if (found.size() < particles.size()) found.resize(particles.size());
+  constexpr std::int64_t kMinParticlesForThreads = 16;
+#pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (np >= kMinParticlesForThreads)
+  for (std::int64_t pi = 0; pi < np; ++pi) {
+    const ParticleState& p = particles[static_cast<std::size_t>(pi)];
+    std::vector<CoverCandidate>& list = found[static_cast<std::size_t>(pi)];
+    list.clear();
     const double offset = method == SolidFractionMethod::kLinear ? jones_williams_offset(p.radius) : 0.0;
     // Beyond this distance from the centre every method gives eps = 0 (linear: d >= offset; plain:
     // d >= 1/2; sampling: d >= sqrt(3)/2), so those cells are skipped before the square root.
@@ -151,30 +159,45 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
           const int x = wrap_index(i, n[0]), y = wrap_index(j, n[1]), z = wrap_index(k, n[2]);
           const std::int64_t cell = x + static_cast<std::int64_t>(g.nx) * (y + static_cast<std::int64_t>(g.ny) * z);
           if (g.solid[static_cast<std::size_t>(cell)]) continue;
-          std::int32_t& slot = coverage.slot[static_cast<std::size_t>(cell)];
-          if (slot < 0) {
-            slot = static_cast<std::int32_t>(coverage.cells.size());
-            CoveredCell& c = coverage.cells.emplace_back();
-            c.cell = cell;
-            c.x = x;
-            c.y = y;
-            c.z = z;
-            c.link_mask = mask_of(x, y, z);
-          }
-          CoverEntry e;
+          CoverCandidate& c = list.emplace_back();
+          c.cell = cell;
+          c.x = x;
+          c.y = y;
+          c.z = z;
+          c.link_mask = mask_of(x, y, z);
+          CoverEntry& e = c.entry;
           e.particle = static_cast<std::int32_t>(pi);
           e.eps = eps;
           e.offset = r;
           const auto& w = p.angular_velocity;
           e.solid_velocity = {p.velocity[0] + w[1] * r[2] - w[2] * r[1], p.velocity[1] + w[2] * r[0] - w[0] * r[2],
                               p.velocity[2] + w[0] * r[1] - w[1] * r[0]};
-          add_entry(coverage.cells[static_cast<std::size_t>(slot)], e, coverage.dropped_entries);
         }
   }
 
+  // 2. Merge in particle order (serial): the covered-cell order and each cell's entries are those
+  // of a serial build, whatever the thread count.
+  for (std::int64_t pi = 0; pi < np; ++pi)
+    for (const CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
+      std::int32_t& slot = coverage.slot[static_cast<std::size_t>(cand.cell)];
+      if (slot < 0) {
+        slot = static_cast<std::int32_t>(coverage.cells.size());
+        CoveredCell& c = coverage.cells.emplace_back();
+        c.cell = cand.cell;
+        c.x = cand.x;
+        c.y = cand.y;
+        c.z = cand.z;
+        c.link_mask = cand.link_mask;
+      }
+      add_entry(coverage.cells[static_cast<std::size_t>(slot)], cand.entry, coverage.dropped_entries);
+    }
+
   // Weights, Eq. 10 (see the header for the eps_t > 1 case).
   const double t = tau - 0.5;
-  for (CoveredCell& c : coverage.cells) {
+  const std::int64_t nc = static_cast<std::int64_t>(coverage.cells.size());
+#pragma omp parallel for schedule(static) num_threads(threads) if (nc >= 2048)
+  for (std::int64_t k = 0; k < nc; ++k) {
+    CoveredCell& c = coverage.cells[static_cast<std::size_t>(k)];
     const double denominator = (1.0 - std::min(c.eps_total, 1.0)) + t;
     double b = 0;
     for (int e = 0; e < c.count; ++e) {

@@ -42,6 +42,14 @@ struct CoverEntry {
   std::array<double, 3> solid_velocity{};  // u_s = v + omega x r
 };
 
+// A cell one particle reaches (build_coverage's work list, before the merge into the cells).
+struct CoverCandidate {
+  std::int64_t cell;
+  std::int32_t x, y, z;
+  std::uint32_t link_mask;
+  CoverEntry entry;
+};
+
 struct CoveredCell {
   std::int64_t cell = 0;
   std::int32_t x = 0, y = 0, z = 0;
@@ -57,9 +65,15 @@ struct Coverage {
   // Per lattice cell: index into `cells`, or -1. Empty until particles are first set.
   std::vector<std::int32_t> slot;
   std::int64_t dropped_entries = 0;  // entries lost to the kMaxParticlesPerCell limit
+  // build_coverage's per-particle work lists, kept between builds (no allocation per step).
+  std::vector<std::vector<CoverCandidate>> scratch;
 
   bool covered(std::int64_t cell) const { return !slot.empty() && slot[static_cast<std::size_t>(cell)] >= 0; }
-  std::size_t bytes() const { return cells.capacity() * sizeof(CoveredCell) + slot.capacity() * sizeof(std::int32_t); }
+  std::size_t bytes() const {
+    std::size_t b = cells.capacity() * sizeof(CoveredCell) + slot.capacity() * sizeof(std::int32_t);
+    for (const auto& list : scratch) b += list.capacity() * sizeof(CoverCandidate);
+    return b;
+  }
 };
 
 // Throws std::invalid_argument naming the particle id for a state the coverage cannot use
@@ -67,8 +81,10 @@ struct Coverage {
 void validate_particles(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method);
 
 // Rebuilds `coverage` for these particles (clearing the previous one in O(previously covered)).
-// Wall-solid cells are never covered. Serial; cost ~ (2 R + 3)^3 cells per particle.
+// Wall-solid cells are never covered. Cost ~ (2 R + 3)^3 cells per particle: the particles'
+// cells are found on `threads` threads, then merged in particle order on one, so the result does
+// not depend on the thread count.
 void build_coverage(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method,
-                    int sampling_points, double tau, Coverage& coverage);
+                    int sampling_points, double tau, Coverage& coverage, int threads = 1);
 
 }  // namespace fluid

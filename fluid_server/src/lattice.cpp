@@ -141,7 +141,8 @@ template <class Real>
 void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& particles) {
   validate_particles(geometry_, particles, setup_.solid_fraction_method);  // throws before any change
   particles_ = particles;
-  build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage_);
+  build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage_,
+                 threads_);
   exchange_.assign(coverage_.cells.size(), Exchange{});
   imb_out_.assign(coverage_.cells.size() * D3Q19::kQ, Real(0));
   load_sum_.assign(particles_.size(), HydroLoad{});

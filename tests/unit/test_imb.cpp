@@ -212,6 +212,42 @@ TEST(Weights, OverlappingSpheresKeepTotalWeightAtMostOne) {
     }
 }
 
+TEST(Coverage, ThreadedBuildEqualsSerialBuild) {
+  // The particles' cells are found in parallel and merged in particle order: the same cells in
+  // the same order with the same entries, bit for bit, on 1 and 3 threads (a rebuild reuses the
+  // work lists). Many overlapping spheres, some wrapped across the periodic faces, so that cells
+  // hold several entries and some drop one.
+  FluidSetup s = periodic_box(16, 0.7);
+  const Geometry g = build_geometry(s);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> pos(0.0, 16.0), vel(-0.02, 0.02);
+  std::vector<ParticleState> ps;
+  for (int i = 0; i < 40; ++i)
+    ps.push_back(sphere(1.5 + 0.05 * i, {pos(rng), pos(rng), pos(rng)}, {vel(rng), vel(rng), vel(rng)},
+                        {vel(rng), vel(rng), vel(rng)}));
+  Coverage one, three;
+  build_coverage(g, ps, SolidFractionMethod::kLinear, 8, s.tau, one, 1);
+  build_coverage(g, {sphere(2.0, {3, 3, 3})}, SolidFractionMethod::kLinear, 8, s.tau, three, 3);
+  build_coverage(g, ps, SolidFractionMethod::kLinear, 8, s.tau, three, 3);
+  ASSERT_EQ(one.cells.size(), three.cells.size());
+  EXPECT_EQ(one.dropped_entries, three.dropped_entries);
+  EXPECT_EQ(one.slot, three.slot);
+  for (std::size_t k = 0; k < one.cells.size(); ++k) {
+    const CoveredCell &a = one.cells[k], &b = three.cells[k];
+    ASSERT_EQ(a.cell, b.cell);
+    EXPECT_EQ(a.link_mask, b.link_mask);
+    ASSERT_EQ(a.count, b.count);
+    EXPECT_EQ(a.eps_total, b.eps_total);
+    EXPECT_EQ(a.weight, b.weight);
+    for (int e = 0; e < a.count; ++e) {
+      EXPECT_EQ(a.entry[e].particle, b.entry[e].particle);
+      EXPECT_EQ(a.entry[e].weight, b.entry[e].weight);
+      EXPECT_EQ(a.entry[e].offset, b.entry[e].offset);
+      EXPECT_EQ(a.entry[e].solid_velocity, b.entry[e].solid_velocity);
+    }
+  }
+}
+
 // --- The covered-cell collision -------------------------------------------------------------
 
 CoveredCell two_particle_cell() {
