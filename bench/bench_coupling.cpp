@@ -248,19 +248,21 @@ int main(int argc, char** argv) {
     Row& rb = add("skip: messages, 8^3 cells, one for the run, ipc", b, 1, 512, n);
     print(rb);
   }
-  {  // instability checks (issue 6 part 1): default interval against every step
+  {  // instability checks (issue 6 part 1): every step against only the last step
+    constexpr int kDefaultInterval = 200;  // scene.proto, Stability.check_interval
     const Result a = run(duct_scene(0.01, s_steps, 2) + "stability { check_interval: 1 }\n", coord::Transport::kIpc,
                          "check_a");
-    const Result b = run(duct_scene(0.01, s_steps, 2) + "stability { check_interval: 100 }\n", coord::Transport::kIpc,
-                         "check_b");
+    const Result b = run(duct_scene(0.01, s_steps, 2) + "stability { check_interval: 1000000 }\n",
+                         coord::Transport::kIpc, "check_b");
     Row& ra = add("checks: every step", a, 2, cells, s_steps);
     ra.note = "fluid " + std::to_string(a.summary.fluid_seconds() / s_steps * 1e3) + " ms/step";
     print(ra);
-    Row& rb = add("checks: every 100 steps (default)", b, 2, cells, s_steps);
-    const double per_check = (a.summary.fluid_seconds() - b.summary.fluid_seconds()) / (s_steps - s_steps / 100);
-    rb.note = "a check costs " + std::to_string(per_check * 1e3) + " ms: " +
-              std::to_string(100 * per_check / 100 / (b.summary.fluid_seconds() / s_steps)) +
-              " % of the step at the default interval";
+    Row& rb = add("checks: only at the last step", b, 2, cells, s_steps);
+    const double per_check = (a.summary.fluid_seconds() - b.summary.fluid_seconds()) / (s_steps - 1);
+    const double step = b.summary.fluid_seconds() / s_steps;
+    rb.note = "a check costs " + std::to_string(per_check * 1e3) + " ms = " + std::to_string(per_check / step) +
+              " steps: " + std::to_string(100 * per_check / kDefaultInterval / step) +
+              " % of the run at the default interval (" + std::to_string(kDefaultInterval) + ")";
     print(rb);
   }
   if (!json.empty()) {

@@ -25,10 +25,12 @@ for a in "$@"; do
     *) echo "usage: $0 [--quick] [--study] [--stability]" >&2; exit 2 ;;
   esac
 done
-export OMP_PROC_BIND="${OMP_PROC_BIND:-close}"
+# Threads pinned for the kernel benchmark only: a pinned coordinator would pass its one-core
+# mask to in-process servers (launch.cpp resets it for child processes).
+bind="${OMP_PROC_BIND:-close}"
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
-"$build/bench/bench_fluid" "${quick[@]}" --json "$tmp/fluid.json"
+OMP_PROC_BIND="$bind" "$build/bench/bench_fluid" "${quick[@]}" --json "$tmp/fluid.json"
 echo
 "$build/bench/bench_dem" "${quick[@]}"
 echo

@@ -5,6 +5,7 @@
 #include <sys/socket.h>
 
 #include <fcntl.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
@@ -49,6 +50,13 @@ pid_t fork_exec(const std::vector<std::string>& argv) {
     sigset_t none;
     sigemptyset(&none);
     sigprocmask(SIG_SETMASK, &none, nullptr);
+    // Every CPU: with OMP_PROC_BIND set, libgomp pins the coordinator's initial thread to one
+    // core when it loads, and a child inherits that mask (measured: a 2-thread fluid server at
+    // 1-thread speed). The kernel keeps the mask within the cgroup's cpuset.
+    cpu_set_t all;
+    CPU_ZERO(&all);
+    for (int c = 0; c < CPU_SETSIZE; ++c) CPU_SET(c, &all);
+    sched_setaffinity(0, sizeof all, &all);
     execvp(args[0], args.data());
     const std::string msg = std::string("cannot start ") + argv[0] + ": " + std::strerror(errno) + "\n";
     (void)!write(2, msg.data(), msg.size());

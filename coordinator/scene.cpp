@@ -587,7 +587,7 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
     const sc::Stability& st = s.stability();
     if (st.has_check_interval() && st.check_interval() < 1)
       wst.fail("check_interval", "must be >= 1 step, got " + std::to_string(st.check_interval()));
-    r.check_interval = st.has_check_interval() ? st.check_interval() : std::min<std::int64_t>(100, r.report_interval);
+    r.check_interval = st.has_check_interval() ? st.check_interval() : std::min<std::int64_t>(200, r.report_interval);
     auto limit = [&](const char* field, bool has, double v, double dflt, double lo, double hi, bool hi_open) {
       if (!has) return dflt;
       if (!std::isfinite(v) || !(v > lo) || (hi_open ? !(v < hi) : !(v <= hi)))

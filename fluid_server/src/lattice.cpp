@@ -317,33 +317,68 @@ Health LatticeSolver<Real>::health() const {
       for (std::int64_t k = geometry_.run_begin[r]; k < geometry_.run_begin[r + 1]; ++k) {
         const int x0 = geometry_.runs[k].x0, x1 = geometry_.runs[k].x1;
         const std::uint32_t mask = geometry_.runs[k].link_mask;
-        for (int x = x0; x < x1; ++x) rho[x] = jx[x] = jy[x] = jz[x] = 0;
+        // f*_q of cell x (aa_layout.hpp, state_slot): slot opp(q) of the cell itself in the
+        // collided layout or across a link; else slot q of the cell x + c_q (runs exclude the
+        // x faces, so x + c_qx stays in the row).
+        const Real* src[kQ];
         for (int q = 0; q < kQ; ++q) {
-          // f*_q of cell x (aa_layout.hpp, state_slot): slot opp(q) of the cell itself in the
-          // collided layout or across a link; else slot q of the cell x + c_q (runs exclude the
-          // x faces, so x + c_qx stays in the row).
           const int p = D3Q19::opposite(q);
           const auto& cq = D3Q19::kC[q];
-          const Real* __restrict src;
           if (layout == AaLayout::kCollided || (mask & (1u << p))) {
-            src = a + p * stride_ + row;
+            src[q] = a + p * stride_ + row;
           } else {
             const int ys = wrap_once(y + cq[1], ny), zs = wrap_once(z + cq[2], nz);
-            src = a + q * stride_ + (static_cast<std::int64_t>(zs) * ny + ys) * nx + cq[0];
-          }
-          const double cx = cq[0], cy = cq[1], cz = cq[2];
-#pragma GCC ivdep
-          for (int x = x0; x < x1; ++x) {
-            const double v = static_cast<double>(src[x]);
-            rho[x] += v;
-            jx[x] += cx * v;
-            jy[x] += cy * v;
-            jz[x] += cz * v;
+            src[q] = a + q * stride_ + (static_cast<std::int64_t>(zs) * ny + ys) * nx + cq[0];
           }
         }
-        for (int x = x0; x < x1; ++x)
-          account(row + x, rho[x], (jx[x] - 0.5 * force_[0]) / rho[x], (jy[x] - 0.5 * force_[1]) / rho[x],
-                  (jz[x] - 0.5 * force_[2]) / rho[x]);
+        // All 19 directions of a cell at once (constant c_q: the products fold into adds), the
+        // x loop vectorised; the checks below in a second, scalar loop.
+#pragma GCC ivdep
+        for (int x = x0; x < x1; ++x) {
+          double m_rho = 0, m_x = 0, m_y = 0, m_z = 0;
+#pragma GCC unroll 19
+          for (int q = 0; q < kQ; ++q) {
+            const double v = static_cast<double>(src[q][x]);
+            m_rho += v;
+            m_x += D3Q19::kC[q][0] * v;
+            m_y += D3Q19::kC[q][1] * v;
+            m_z += D3Q19::kC[q][2] * v;
+          }
+          rho[x] = m_rho;
+          jx[x] = m_x;
+          jy[x] = m_y;
+          jz[x] = m_z;
+        }
+        // The checks of a run, vectorised; a run with any non-finite, non-positive or
+        // supersonic cell is redone cell by cell (account() finds the first bad one).
+        const double hx = 0.5 * force_[0], hy = 0.5 * force_[1], hz = 0.5 * force_[2], cs2 = cs * cs;
+        double run_min = std::numeric_limits<double>::infinity(), run_max = -run_min, run_u2 = 0;
+        double run_x = 0, run_y = 0, run_z = 0;
+        int run_bad = 0;
+#pragma omp simd reduction(min : run_min) reduction(max : run_max, run_u2) reduction(+ : run_x, run_y, run_z, run_bad)
+        for (int x = x0; x < x1; ++x) {
+          const double r_c = rho[x];
+          const double ux = (jx[x] - hx) / r_c, uy = (jy[x] - hy) / r_c, uz = (jz[x] - hz) / r_c;
+          const double u2 = ux * ux + uy * uy + uz * uz;
+          run_bad += (r_c > 0 && u2 < cs2) ? 0 : 1;  // NaN compares false: counted as bad
+          run_min = std::min(run_min, r_c);
+          run_max = std::max(run_max, r_c);
+          run_u2 = std::max(run_u2, u2);
+          run_x += ux;
+          run_y += uy;
+          run_z += uz;
+        }
+        if (run_bad == 0) {
+          min_rho = std::min(min_rho, run_min);
+          max_rho = std::max(max_rho, run_max);
+          max_u2 = std::max(max_u2, run_u2);
+          sum_ux += run_x;
+          sum_uy += run_y;
+          sum_uz += run_z;
+        } else {
+          for (int x = x0; x < x1; ++x)
+            account(row + x, rho[x], (jx[x] - hx) / rho[x], (jy[x] - hy) / rho[x], (jz[x] - hz) / rho[x]);
+        }
       }
       for (std::int64_t k = geometry_.dirty_begin[r]; k < geometry_.dirty_begin[r + 1]; ++k) {
         const int x = geometry_.dirty[k].x;
