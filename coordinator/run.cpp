@@ -267,7 +267,11 @@ void CouplingRun::start(Server& server, const std::string& role) {
   if (!given.empty()) {
     server.endpoint = given;
   } else if (opt_.transport == Transport::kInproc) {
-    server.endpoint = "inproc://lbmdem-" + role + "-" + std::to_string(reinterpret_cast<std::uintptr_t>(this));
+    // A name never used before in this process: a run's CouplingRun may sit at the address of
+    // the previous one, and ZeroMQ can lose a connect to an inproc name that was bound before
+    // (seen: the second of two runs in one process waiting for hello forever).
+    static std::atomic<std::uint64_t> inproc_runs{0};
+    server.endpoint = "inproc://lbmdem-" + role + "-" + std::to_string(++inproc_runs);
     const std::string ep = server.endpoint;
     // The thread ends when the coordinator goes silent for long, so it never outlives a run.
     const auto idle = std::chrono::milliseconds(long(1000 * (opt_.timeout.value_or(s_.server_timeout) + 30)));
