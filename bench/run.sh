@@ -11,18 +11,21 @@
 #   bench_stability_map (with --stability) the stability stress map (about 10 minutes on one core,
 #                      1 with --quick): writes bench/stability_map.csv (full sweep only) and
 #                      bench/stability_map.png
-# Usage: bench/run.sh [--quick] [--study] [--stability]
+#   --long-run         100 000 coupled steps of bench/long_run.pbtxt (about a minute), printing
+#                      each process's resident memory at the first report and at the end
+# Usage: bench/run.sh [--quick] [--study] [--stability] [--long-run]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${BUILD_DIR:-$here/build-release}"
 BUILD_DIR="$build" "$here/scripts/setup.sh" -DCMAKE_BUILD_TYPE=Release
-quick=() study=no stability=no
+quick=() study=no stability=no long_run=no
 for a in "$@"; do
   case "$a" in
     --quick) quick=(--quick) ;;
     --study) study=yes ;;
     --stability) stability=yes ;;
-    *) echo "usage: $0 [--quick] [--study] [--stability]" >&2; exit 2 ;;
+    --long-run) long_run=yes ;;
+    *) echo "usage: $0 [--quick] [--study] [--stability] [--long-run]" >&2; exit 2 ;;
   esac
 done
 # Threads pinned for the kernel benchmark only: a pinned coordinator would pass its one-core
@@ -58,4 +61,10 @@ if [ "$stability" = yes ]; then
     "$build/bench/bench_stability_map" --csv "$here/bench/stability_map.csv"
     /usr/bin/python3 "$here/tools/plot_stability_map.py" || echo "plot skipped (python3-matplotlib missing?)"
   fi
+fi
+if [ "$long_run" = yes ]; then
+  echo
+  out="$(mktemp -d)"
+  "$build/coordinator" run "$here/bench/long_run.pbtxt" --out "$out" --quiet 2>&1 | grep -E "memory at step|done," || true
+  rm -rf "$out"
 fi
