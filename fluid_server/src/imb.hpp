@@ -44,7 +44,7 @@ using Exchange = std::array<std::array<double, 3>, kMaxParticlesPerCell>;
 
 // kLanes covered cells in structure-of-arrays form, for the vectorised IMB collision
 // (ImbCollision::batch): each lane is one cell, every lane runs the same operations in the same
-// order as ImbCollision::operator() does for one cell. Entries beyond a cell's count have weight 0
+// order for every cell. Entries beyond a cell's count have weight 0
 // (their exchange is garbage, never read): they add 0 * Omega = 0 to fout, which changes no value.
 struct ImbBatch {
   static constexpr int kLanes = 8;
@@ -81,47 +81,12 @@ struct ImbCollision {
       : omega(1.0 / tau), force_prefactor(1.0 - 0.5 / tau), force{f[0], f[1], f[2]} {}
 
   // fin: pre-collision (streamed) populations of the covered cell c; fout: post-collision;
-  // exchange[e]: X of entry e of c.
-  void operator()(const double* fin, double* fout, const CoveredCell& c, Exchange& exchange) const {
-    constexpr int kQ = D3Q19::kQ;
-    double rho = 0;
-#pragma GCC unroll 19
-    for (int q = 0; q < kQ; ++q) rho += fin[q];
-    double jx, jy, jz;
-    BgkGuoCollision<double>::moments(fin, jx, jy, jz);
-    const double u[3] = {(jx + 0.5 * force[0]) / rho, (jy + 0.5 * force[1]) / rho, (jz + 0.5 * force[2]) / rho};
-    const double uf = u[0] * force[0] + u[1] * force[1] + u[2] * force[2];
-    double feq[kQ];
-    equilibria(rho, u, feq);
-    const double fluid_weight = 1.0 - c.weight;  // 1 - B
-#pragma GCC unroll 19
-    for (int q = 0; q < kQ; ++q) {
-      const auto& cq = D3Q19::kC[q];
-      const double cu = cq[0] * u[0] + cq[1] * u[1] + cq[2] * u[2];
-      const double cf = cq[0] * force[0] + cq[1] * force[1] + cq[2] * force[2];
-      const double source = force_prefactor * D3Q19::weight(q) * (3.0 * (cf - uf) + 9.0 * cu * cf);
-      fout[q] = fin[q] + fluid_weight * (source - omega * (fin[q] - feq[q]));
-    }
-    for (int e = 0; e < c.count; ++e) {
-      const CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
-      const double us[3] = {entry.solid_velocity[0], entry.solid_velocity[1], entry.solid_velocity[2]};
-      double feq_solid[kQ];
-      equilibria(rho, us, feq_solid);
-      double x[3] = {0, 0, 0};
-#pragma GCC unroll 19
-      for (int q = 0; q < kQ; ++q) {
-        const int o = D3Q19::opposite(q);
-        const double omega_s = (fin[o] - feq[o]) + (feq_solid[q] - fin[q]);  // Eq. 11
-        const double b_omega = entry.weight * omega_s;
-        fout[q] += b_omega;
-        for (int a = 0; a < 3; ++a) x[a] += D3Q19::kC[q][a] * b_omega;
-      }
-      exchange[static_cast<std::size_t>(e)] = {x[0], x[1], x[2]};
-    }
-  }
+  // exchange[e]: X of entry e of c. One cell through batch() (imb.cpp), so that the tests of this
+  // collision, the bit-for-bit oracle (pull_oracle.hpp) and the fast pass run the same code.
+  void operator()(const double* fin, double* fout, const CoveredCell& c, Exchange& exchange) const;
 
-  // The collision of the batch's kLanes cells (see ImbBatch), lane by lane the operations of
-  // operator() in the same order, vectorised across the lanes.
+  // Eqs. 9-11 for the batch's kLanes cells (see ImbBatch): BGK with Guo forcing weighted by
+  // 1 - B, plus B_p Omega_s,p (Eq. 11) of each entry, vectorised across the lanes.
   void batch(ImbBatch& b) const {
     constexpr int kQ = D3Q19::kQ, kLanes = ImbBatch::kLanes;
 #pragma GCC ivdep
@@ -211,12 +176,9 @@ inline void collide_imb_textbook(const double* fin, double* fout, double tau, co
   }
 }
 
-// The batch collision, out of line (imb.cpp), and one covered cell's IMB collision through it
-// (the cell in every lane): the fast pass and the bit-for-bit oracle (pull_oracle.hpp) run the
-// same compiled code, so their bits agree.
+// The batch collision, out of line (imb.cpp): the fast pass and ImbCollision::operator() (one
+// cell, used by the bit-for-bit oracle) run the same compiled code, so their bits agree.
 void collide_covered_batch(const ImbCollision& imb, ImbBatch& b);
-void collide_covered_cell(const ImbCollision& imb, const double* fin, double* fout, const CoveredCell& c,
-                          Exchange& exchange);
 
 // The covered cells in place (AA pattern, stream_collide.hpp): a covered cell's input slots are
 // overwritten by the plain fast sweep, so a fast step with particles is

@@ -332,7 +332,7 @@ Health LatticeSolver<Real>::health() const {
           }
         }
         // All 19 directions of a cell at once (constant c_q: the products fold into adds), the
-        // x loop vectorised; the checks below in a second, scalar loop.
+        // x loop vectorised; the checks in a second, scalar loop (a vectorised one was no faster).
 #pragma GCC ivdep
         for (int x = x0; x < x1; ++x) {
           double m_rho = 0, m_x = 0, m_y = 0, m_z = 0;
@@ -349,36 +349,9 @@ Health LatticeSolver<Real>::health() const {
           jy[x] = m_y;
           jz[x] = m_z;
         }
-        // The checks of a run, vectorised; a run with any non-finite, non-positive or
-        // supersonic cell is redone cell by cell (account() finds the first bad one).
-        const double hx = 0.5 * force_[0], hy = 0.5 * force_[1], hz = 0.5 * force_[2], cs2 = cs * cs;
-        double run_min = std::numeric_limits<double>::infinity(), run_max = -run_min, run_u2 = 0;
-        double run_x = 0, run_y = 0, run_z = 0;
-        int run_bad = 0;
-#pragma omp simd reduction(min : run_min) reduction(max : run_max, run_u2) reduction(+ : run_x, run_y, run_z, run_bad)
-        for (int x = x0; x < x1; ++x) {
-          const double r_c = rho[x];
-          const double ux = (jx[x] - hx) / r_c, uy = (jy[x] - hy) / r_c, uz = (jz[x] - hz) / r_c;
-          const double u2 = ux * ux + uy * uy + uz * uz;
-          run_bad += (r_c > 0 && u2 < cs2) ? 0 : 1;  // NaN compares false: counted as bad
-          run_min = std::min(run_min, r_c);
-          run_max = std::max(run_max, r_c);
-          run_u2 = std::max(run_u2, u2);
-          run_x += ux;
-          run_y += uy;
-          run_z += uz;
-        }
-        if (run_bad == 0) {
-          min_rho = std::min(min_rho, run_min);
-          max_rho = std::max(max_rho, run_max);
-          max_u2 = std::max(max_u2, run_u2);
-          sum_ux += run_x;
-          sum_uy += run_y;
-          sum_uz += run_z;
-        } else {
-          for (int x = x0; x < x1; ++x)
-            account(row + x, rho[x], (jx[x] - hx) / rho[x], (jy[x] - hy) / rho[x], (jz[x] - hz) / rho[x]);
-        }
+        for (int x = x0; x < x1; ++x)
+          account(row + x, rho[x], (jx[x] - 0.5 * force_[0]) / rho[x], (jy[x] - 0.5 * force_[1]) / rho[x],
+                  (jz[x] - 0.5 * force_[2]) / rho[x]);
       }
       for (std::int64_t k = geometry_.dirty_begin[r]; k < geometry_.dirty_begin[r + 1]; ++k) {
         const int x = geometry_.dirty[k].x;
@@ -388,7 +361,6 @@ Health LatticeSolver<Real>::health() const {
       }
     }
   }
-  (void)nz;
   Health h;
   if (geometry_.fluid_cells > 0 && min_rho <= max_rho) {
     h.min_density = min_rho;

@@ -70,7 +70,7 @@ std::vector<double> pull_steps_fast_collision(const FluidSetup& setup, const std
             const std::size_t slot = static_cast<std::size_t>(coverage.slot[static_cast<std::size_t>(cell)]);
             double fin_d[kQ], fout_d[kQ];
             for (int q = 0; q < kQ; ++q) fin_d[q] = static_cast<double>(fin[q]);
-            collide_covered_cell(imb, fin_d, fout_d, coverage.cells[slot], exchange[slot]);
+            imb(fin_d, fout_d, coverage.cells[slot], exchange[slot]);
             for (int q = 0; q < kQ; ++q) dst[q * cells + cell] = static_cast<Real>(fout_d[q]);
           } else {
             collide_through_run_body(bgk, fin, std::make_integer_sequence<int, kQ>{});

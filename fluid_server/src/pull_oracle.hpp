@@ -3,7 +3,7 @@
 // The plain two-array pull scheme of the reference kernel (stream_collide_reference: f_q(x) =
 // f*_q(x - c_q), or f*_opp(q)(x) across a link; modulo indexing; canonical layout), but with the
 // fast kernel's own compiled collisions: BgkGuoCollision through the same loop as the fast runs
-// (aa_run_body), and collide_covered_cell for cells the particles cover. Every cell then gets
+// (aa_run_body), and ImbCollision::operator() for cells the particles cover. Every cell then gets
 // the same inputs and the same arithmetic as in the fast kernel, so a difference is an indexing
 // error, not round-off. The reference kernel (textbook loops) stays the oracle of the physics.
 // Compiled in fluid_core with the kernel's flags (pull_oracle.cpp): the same formulas compiled
