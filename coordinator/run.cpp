@@ -215,6 +215,13 @@ class CouplingRun {
   std::string fluid_cause(double max_speed) const;
   std::string dem_cause() const;
   std::string worst_cell(std::int64_t step, bool speed);
+  // " at cell (x, y, z)" of a lattice index, or "" for -1.
+  std::string at_cell(std::int64_t cell) const {
+    if (cell < 0) return "";
+    const auto& f = s_.fluid;
+    const std::int64_t x = cell % f.nx, y = (cell / f.nx) % f.ny, z = cell / (std::int64_t(f.nx) * f.ny);
+    return " at cell (" + std::to_string(x) + ", " + std::to_string(y) + ", " + std::to_string(z) + ")";
+  }
   std::string overlapping_pair(const pb::ParticleStates& p) const;
   void write_fields(std::int64_t step);
   void write_particles(std::int64_t step);
@@ -435,11 +442,7 @@ std::string CouplingRun::worst_cell(std::int64_t step, bool speed) {
     if (v > value) value = v, worst = c;
   }
   if (worst < 0) return "";
-  const std::int64_t x = worst % f.nx, y = (worst / f.nx) % f.ny, z = worst / (std::int64_t(f.nx) * f.ny);
-  std::ostringstream out;
-  out << " at cell (" << x << ", " << y << ", " << z << ") [" << (speed ? "lattice speed " : "density deviation ")
-      << value << "]";
-  return out.str();
+  return at_cell(worst) + " [" + (speed ? "lattice speed " : "density deviation ") + num(value) + "]";
 }
 
 void CouplingRun::check_fluid_health(const pb::Health& h, std::int64_t step) {
@@ -447,15 +450,9 @@ void CouplingRun::check_fluid_health(const pb::Health& h, std::int64_t step) {
   fluid_health_ = h;
   have_fluid_health_ = true;
   max_mach_ = std::max(max_mach_, h.max_speed() / cs);
-  const auto& f = s_.fluid;
-  auto where = [&](std::int64_t cell) {
-    if (cell < 0) return std::string();
-    const std::int64_t x = cell % f.nx, y = (cell / f.nx) % f.ny, z = cell / (std::int64_t(f.nx) * f.ny);
-    return " at cell (" + std::to_string(x) + ", " + std::to_string(y) + ", " + std::to_string(z) + ")";
-  };
   const std::string at = "fluid became unstable at step " + std::to_string(step) + ": ";
   if (!h.finite())
-    throw Unstable(at + "non-finite populations" + where(h.first_bad_index()) + "; " + fluid_cause(NAN));
+    throw Unstable(at + "non-finite populations" + at_cell(h.first_bad_index()) + "; " + fluid_cause(NAN));
   if (h.max_speed() > s_.max_lattice_speed)
     throw Unstable(at + "lattice speed " + num(h.max_speed()) + " above the limit " +
                    num(s_.max_lattice_speed) + " (stability.max_lattice_speed)" + worst_cell(step, true) +
