@@ -86,6 +86,18 @@ pb::Envelope error_reply(const pb::Envelope& request, const std::string& message
   return reply;
 }
 
+void run_after_reply(ServeResult& result) {
+  if (!result.after_reply) return;
+  const std::function<void()> work = std::move(result.after_reply);
+  result.after_reply = nullptr;
+  try {
+    work();
+  } catch (const std::exception& e) {
+    result.failed_after_reply = e.what();
+    if (result.failed_after_reply.empty()) result.failed_after_reply = "unnamed error";
+  }
+}
+
 bool serve(zmq::socket_t& socket, const Handler& handler, std::chrono::milliseconds idle_timeout) {
   auto last = std::chrono::steady_clock::now();
   ServeResult result;
@@ -101,7 +113,10 @@ bool serve(zmq::socket_t& socket, const Handler& handler, std::chrono::milliseco
     if (!socket.recv(msg, zmq::recv_flags::dontwait)) continue;
     last = std::chrono::steady_clock::now();
     pb::Envelope request, reply;
-    if (!request.ParseFromArray(msg.data(), static_cast<int>(msg.size()))) {
+    if (!result.failed_after_reply.empty()) {
+      request.ParseFromArray(msg.data(), static_cast<int>(msg.size()));  // for its sequence, if it decodes
+      reply = error_reply(request, "the work left after an earlier reply failed: " + result.failed_after_reply);
+    } else if (!request.ParseFromArray(msg.data(), static_cast<int>(msg.size()))) {
       reply = error_reply(request, "malformed message: " + std::to_string(msg.size()) +
                                        " bytes do not decode as an Envelope");
     } else if (request.protocol_version() != kProtocolVersion) {
@@ -124,6 +139,7 @@ bool serve(zmq::socket_t& socket, const Handler& handler, std::chrono::milliseco
     std::string bytes;
     reply.SerializeToString(&bytes);
     socket.send(zmq::buffer(bytes), zmq::send_flags::none);
+    run_after_reply(result);
     last = std::chrono::steady_clock::now();
   }
   return true;

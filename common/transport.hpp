@@ -61,6 +61,11 @@ class Client {
 // not decode is answered with an error reply, never a crash.
 struct ServeResult {
   bool stop = false;  // set by the handler after a shutdown request
+  // Work the handler leaves for after its reply is sent (the fluid's sweep, overlapping the
+  // coordinator's exchange with the DEM). Runs before the next request is read; if it throws,
+  // that next request is answered with an error reply carrying the message.
+  std::function<void()> after_reply;
+  std::string failed_after_reply;  // set by the loop: what after_reply threw (then sticky)
 };
 using Handler = std::function<pb::Envelope(const pb::Envelope& request, ServeResult& result)>;
 
@@ -68,6 +73,9 @@ using Handler = std::function<pb::Envelope(const pb::Envelope& request, ServeRes
 // (return false) when no request arrives for that long (the coordinator is gone).
 bool serve(zmq::socket_t& socket, const Handler& handler,
            std::chrono::milliseconds idle_timeout = std::chrono::milliseconds(0));
+
+// Runs and clears result.after_reply; what it throws goes to result.failed_after_reply.
+void run_after_reply(ServeResult& result);
 
 // Replies for the server loop.
 pb::Envelope error_reply(const pb::Envelope& request, const std::string& message);

@@ -261,6 +261,12 @@ class CouplingRun {
   Clock::time_point t_loop_end_;
   bool loop_ended_ = false;
   double fluid_wait_ = 0, dem_wait_ = 0;  // wall time inside the advance requests
+  // DEM compute hidden behind the fluid's sweep: the fluid answered step n with its loads before
+  // its sweep (completes_after_reply) and reports that sweep's time with step n + 1; the DEM's
+  // step n ran during it, up to the shorter of the two.
+  double dem_overlapped_ = 0;
+  bool fluid_split_ = false;      // the latest fluid reply came before its sweep
+  double split_dem_seconds_ = -1;  // DEM compute of that step, until the next fluid reply
   double fluid_seconds_ = 0, dem_seconds_ = 0, output_seconds_ = 0;
   double max_mach_ = 0, max_overlap_ = 0, max_particle_speed_ = 0;
   bool tty_ = false;
@@ -692,6 +698,9 @@ void CouplingRun::loop() {
                                 "reply is for step " + std::to_string(reply.advanced().step()) + ", expected " +
                                     std::to_string(target));
       fluid_seconds_ += reply.advanced().compute_seconds();
+      if (split_dem_seconds_ >= 0) dem_overlapped_ += std::min(split_dem_seconds_, reply.advanced().deferred_seconds());
+      split_dem_seconds_ = -1;
+      fluid_split_ = reply.advanced().completes_after_reply();
       if (event) check_fluid_health(reply.advanced().health(), target);
       if (s_.has_particles) {
         const auto& l = reply.advanced().loads();
@@ -717,6 +726,7 @@ void CouplingRun::loop() {
       dem_wait_ += seconds_since(t_req);
       check_dem_reply(reply, target);  // 5. refuse a reply whose step, sub-steps or clock differ
       dem_seconds_ += reply.advanced().compute_seconds();
+      if (fluid_split_) split_dem_seconds_ = reply.advanced().compute_seconds();
       states_ = reply.advanced().particles();
       if (event) contact_pairs_.assign(reply.advanced().contact_pairs().begin(), reply.advanced().contact_pairs().end());
       for (int i = 0; i < states_.id_size(); ++i) {
@@ -762,7 +772,8 @@ void CouplingRun::write_summary(const std::string& status, const std::string& me
   sum.set_fluid_seconds(fluid_seconds_);
   sum.set_dem_seconds(dem_seconds_);
   sum.set_output_seconds(output_seconds_);
-  sum.set_coupling_seconds(std::max(0.0, wall - fluid_seconds_ - dem_seconds_ - output_seconds_));
+  sum.set_coupling_seconds(std::max(0.0, wall - fluid_seconds_ - (dem_seconds_ - dem_overlapped_) - output_seconds_));
+  sum.set_dem_overlapped_seconds(dem_overlapped_);
   sum.set_fluid_wait_overhead_seconds(std::max(0.0, fluid_wait_ - fluid_seconds_));
   sum.set_dem_wait_overhead_seconds(std::max(0.0, dem_wait_ - dem_seconds_));
   sum.set_max_mach(max_mach_);
@@ -831,6 +842,7 @@ void CouplingRun::write_checkpoint() {
   co->set_max_particle_speed(max_particle_speed_);
   co->set_fluid_seconds(fluid_seconds_);
   co->set_dem_seconds(dem_seconds_);
+  co->set_dem_overlapped_seconds(dem_overlapped_);
   co->set_output_seconds(output_seconds_);
   co->set_wall_seconds(wall_seconds());
   if (s_.has_fluid) co->set_precision(s_.fluid.precision);
@@ -876,6 +888,7 @@ void CouplingRun::restore_servers(const ck::Checkpoint& c) {
   max_particle_speed_ = co.max_particle_speed();
   fluid_seconds_ = co.fluid_seconds();
   dem_seconds_ = co.dem_seconds();
+  dem_overlapped_ = co.dem_overlapped_seconds();
   output_seconds_ = co.output_seconds();
   wall_offset_ = co.wall_seconds();
   log_ << "coordinator: resumed at step " << step_ << " of " << s_.steps << "\n";

@@ -41,7 +41,7 @@ pb::Envelope FluidService::handle(const pb::Envelope& request, lbmdem::ServeResu
       if (!request.setup().has_fluid()) throw std::invalid_argument("setup carries no fluid set-up");
       return on_setup(request.setup().fluid());
     case pb::Envelope::kAdvance:
-      return on_advance(request);
+      return on_advance(request, result);
     case pb::Envelope::kSnapshotRequest:
       return on_snapshot(request.snapshot_request());
     case pb::Envelope::kCheckpointRequest:
@@ -91,7 +91,7 @@ pb::Envelope FluidService::on_setup(const pb::FluidSetup& s) {
   return reply;
 }
 
-pb::Envelope FluidService::on_advance(const pb::Envelope& request) {
+pb::Envelope FluidService::on_advance(const pb::Envelope& request, lbmdem::ServeResult& result) {
   if (!solver_) throw std::logic_error("advance before setup");
   const auto& adv = request.advance();
   if (adv.steps() < 1) throw std::invalid_argument("advance needs steps >= 1");
@@ -125,15 +125,31 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request) {
                                 std::to_string(adv.steps()) + " steps does not match the fluid clock " +
                                 std::to_string(solver_->step_count()));
   const auto t0 = std::chrono::steady_clock::now();
-  solver_->advance(adv.steps());
+  // A coupling step with particles and no health asked (every step but the checks): the loads
+  // go back first and the sweep runs after the reply, while the coordinator takes the loads to
+  // the DEM and brings the next positions (begin_step + end_step give advance(1)'s bits).
+  const bool split = n > 0 && adv.steps() == 1 && !adv.health();
+  if (split) {
+    solver_->begin_step();
+    result.after_reply = [this] {
+      const auto t = std::chrono::steady_clock::now();
+      solver_->end_step();
+      deferred_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+    };
+  } else {
+    solver_->advance(adv.steps());
+  }
   // Health is a pass over the lattice: only when the coordinator asks (report steps).
   const fluid::Health h = adv.health() ? solver_->health() : fluid::Health{};
   const double seconds =
       coverage_seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const std::int64_t step = solver_->step_count() + (split ? 1 : 0);
   pb::Envelope reply;
-  reply.set_step(solver_->step_count());
+  reply.set_step(step);
   auto* out = reply.mutable_advanced();
-  out->set_step(solver_->step_count());
+  out->set_step(step);
+  out->set_completes_after_reply(split);
+  out->set_deferred_seconds(deferred_seconds_);
   auto* health = out->mutable_health();
   health->set_finite(h.finite);
   health->set_min_density(h.min_density);
@@ -153,7 +169,8 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request) {
         l->set_torque(3 * i + a, loads[std::size_t(i)].torque[a]);
       }
   }
-  out->set_compute_seconds(seconds);
+  out->set_compute_seconds(seconds + deferred_seconds_);
+  deferred_seconds_ = 0;
   return reply;
 }
 

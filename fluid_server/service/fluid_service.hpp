@@ -20,7 +20,7 @@ class FluidService {
 
  private:
   lbmdem::pb::Envelope on_setup(const lbmdem::pb::FluidSetup& setup);
-  lbmdem::pb::Envelope on_advance(const lbmdem::pb::Envelope& request);
+  lbmdem::pb::Envelope on_advance(const lbmdem::pb::Envelope& request, lbmdem::ServeResult& result);
   lbmdem::pb::Envelope on_snapshot(const lbmdem::pb::SnapshotRequest& request);
   lbmdem::pb::Envelope on_checkpoint();
   lbmdem::pb::Envelope on_restore(const lbmdem::pb::Restore& request);
@@ -28,6 +28,7 @@ class FluidService {
   std::unique_ptr<fluid::FluidSolver> solver_;
   std::vector<fluid::ParticleState> particles_;  // reused buffer
   bool had_particles_ = false;
+  double deferred_seconds_ = 0;  // end_step() time run after a reply, not yet reported
 };
 
 // Binds a REP socket on `endpoint` in `ctx` and serves until shutdown. Returns false when the

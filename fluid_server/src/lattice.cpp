@@ -97,26 +97,59 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
 // collided before it (from their input slots, which the sweep then overwrites) and their results
 // written over their slots after it (imb.hpp). Without particles: the plain step only.
 template <class Real>
-void LatticeSolver<Real>::advance(std::int64_t steps) {
-  const bool imb = !coverage_.cells.empty();
+void LatticeSolver<Real>::collide_covered() {
+  if (coverage_.cells.empty()) return;
+  imb_collide_covered<Real>(geometry_, coverage_, layout_, storage_.get(), stride_, imb_, exchange_, imb_out_, threads_);
+  accumulate_loads();  // from exchange_ only: the loads are known before the sweep
+}
+
+template <class Real>
+void LatticeSolver<Real>::sweep_and_scatter() {
   Real* a = storage_.get();
+  stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_);
+  if (!coverage_.cells.empty())
+    imb_scatter_covered<Real>(geometry_, coverage_, layout_, a, stride_, imb_out_, threads_);
+  layout_ = layout_ == AaLayout::kCollided ? AaLayout::kStreamed : AaLayout::kCollided;
+  ++steps_;
+}
+
+template <class Real>
+void LatticeSolver<Real>::require_no_pending(const char* what) const {
+  if (pending_)
+    throw std::logic_error(std::string("LatticeSolver::") + what + " between begin_step() and end_step() of step " +
+                           std::to_string(steps_ + 1));
+}
+
+template <class Real>
+void LatticeSolver<Real>::advance(std::int64_t steps) {
+  require_no_pending("advance");
   for (std::int64_t n = 0; n < steps; ++n) {
-    if (imb) imb_collide_covered<Real>(geometry_, coverage_, layout_, a, stride_, imb_, exchange_, imb_out_, threads_);
-    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_);
-    if (imb) {
-      imb_scatter_covered<Real>(geometry_, coverage_, layout_, a, stride_, imb_out_, threads_);
-      accumulate_loads();
-    }
-    layout_ = layout_ == AaLayout::kCollided ? AaLayout::kStreamed : AaLayout::kCollided;
-    ++steps_;
+    collide_covered();
+    sweep_and_scatter();
   }
   finish_loads(steps);
+}
+
+template <class Real>
+void LatticeSolver<Real>::begin_step() {
+  require_no_pending("begin_step");
+  collide_covered();
+  finish_loads(1);
+  pending_ = true;
+}
+
+template <class Real>
+void LatticeSolver<Real>::end_step() {
+  if (!pending_) throw std::logic_error("LatticeSolver::end_step without begin_step");
+  sweep_and_scatter();
+  pending_ = false;
 }
 
 // The oracle runs the two-array pull kernel on a canonical copy (scratch arrays that live only
 // while it runs), then stores the result back in layout kCollided.
 template <class Real>
 void LatticeSolver<Real>::advance_reference(std::int64_t steps) {
+  require_no_pending("advance_reference");
   const bool imb = !coverage_.cells.empty();
   const std::size_t n = static_cast<std::size_t>(D3Q19::kQ * stride_);
   std::vector<Real> scratch(2 * n);
@@ -139,6 +172,7 @@ void LatticeSolver<Real>::advance_reference(std::int64_t steps) {
 
 template <class Real>
 void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& particles) {
+  require_no_pending("set_particles");
   validate_particles(geometry_, particles, setup_.solid_fraction_method);  // throws before any change
   particles_ = particles;
   build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage_,
@@ -406,6 +440,7 @@ std::size_t LatticeSolver<Real>::bytes_allocated() const {
 
 template <class Real>
 void LatticeSolver<Real>::set_equilibrium(const Fields& fields) {
+  require_no_pending("set_equilibrium");
   const std::int64_t cells = geometry_.cells;
   if (static_cast<std::int64_t>(fields.density.size()) != cells)
     throw std::invalid_argument("Fields.density must hold nx*ny*nz = " + std::to_string(cells) + " values, got " +
@@ -437,6 +472,7 @@ std::vector<double> LatticeSolver<Real>::populations() const {
 
 template <class Real>
 void LatticeSolver<Real>::set_populations(const std::vector<double>& f) {
+  require_no_pending("set_populations");
   const std::int64_t cells = geometry_.cells;
   if (static_cast<std::int64_t>(f.size()) != D3Q19::kQ * cells)
     throw std::invalid_argument("populations must hold 19*nx*ny*nz = " + std::to_string(D3Q19::kQ * cells) +
@@ -446,6 +482,7 @@ void LatticeSolver<Real>::set_populations(const std::vector<double>& f) {
 
 template <class Real>
 void LatticeSolver<Real>::restore(std::int64_t step, const std::vector<double>& f) {
+  require_no_pending("restore");
   if (step < 0) throw std::invalid_argument("restore: step must be >= 0, got " + std::to_string(step));
   if (static_cast<std::int64_t>(f.size()) != D3Q19::kQ * geometry_.cells)
     throw std::invalid_argument("restore: populations must hold 19*nx*ny*nz = " +

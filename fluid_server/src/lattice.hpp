@@ -45,6 +45,9 @@ class LatticeSolver final : public FluidSolver {
   void advance_reference(std::int64_t steps) override;
   void set_particles(const std::vector<ParticleState>& particles) override;
   std::vector<HydroLoad> hydro_loads() const override { return loads_; }
+  void begin_step() override;
+  void end_step() override;
+  bool step_pending() const override { return pending_; }
 
  private:
   struct FreeDeleter {
@@ -65,6 +68,12 @@ class LatticeSolver final : public FluidSolver {
   void accumulate_loads();
   // Turns the load sums of `steps` steps into hydro_loads() (mean, plus V_p F).
   void finish_loads(std::int64_t steps);
+  // Throws std::logic_error naming `what` while a begun step is not ended.
+  void require_no_pending(const char* what) const;
+  // The halves of one step: the covered cells' collision and loads, then the sweep and the
+  // covered cells' results (flips the layout, counts the step).
+  void collide_covered();
+  void sweep_and_scatter();
 
   FluidSetup setup_;
   Geometry geometry_;
@@ -76,6 +85,7 @@ class LatticeSolver final : public FluidSolver {
   std::unique_ptr<Real[], FreeDeleter> storage_;  // the one population array A
   AaLayout layout_ = AaLayout::kCollided;
   std::int64_t steps_ = 0;
+  bool pending_ = false;  // begin_step() done, end_step() not yet
 
   // Immersed moving boundary state (set_particles()); all empty without particles.
   ImbCollision imb_;

@@ -75,7 +75,10 @@ template <class Handler, class Admit>
 bool serve_one(std::string_view bytes, Handler&& handler, Admit&& admit, lbmdem::ServeResult& result,
                pb::Envelope* reply_out = nullptr) {
   pb::Envelope request, reply;
-  if (!request.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+  if (!result.failed_after_reply.empty()) {
+    request.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()));
+    reply = lbmdem::error_reply(request, "the work left after an earlier reply failed: " + result.failed_after_reply);
+  } else if (!request.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
     reply = lbmdem::error_reply(request, "malformed message: " + std::to_string(bytes.size()) +
                                              " bytes do not decode as an Envelope");
   } else if (request.protocol_version() != lbmdem::kProtocolVersion) {
@@ -97,6 +100,7 @@ bool serve_one(std::string_view bytes, Handler&& handler, Admit&& admit, lbmdem:
   reply.set_protocol_version(lbmdem::kProtocolVersion);
   std::string out;
   reply.SerializeToString(&out);
+  lbmdem::run_after_reply(result);  // the loop runs it after sending the reply
   if (reply_out) *reply_out = std::move(reply);
   return true;
 }

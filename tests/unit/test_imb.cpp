@@ -614,6 +614,72 @@ TEST_P(ImbBothPrecisions, ResultDoesNotDependOnThreadCount) {
   }
 }
 
+TEST_P(ImbBothPrecisions, LoadsFirstStepGivesTheBitsOfAdvance) {
+  // begin_step() + end_step() (the coupling's loads-first step) against advance(1), particles
+  // moving between steps, odd and even step counts (both AA layouts), with and without particles.
+  const int nx = 14, ny = 12, nz = 11;
+  FluidSetup s;
+  s.nx = nx;
+  s.ny = ny;
+  s.nz = nz;
+  s.periodic = {true, false, false};
+  s.tau = 0.7;
+  s.body_force = {1e-4, 2e-5, -3e-5};
+  mark_solid_box(s.solid, nx, ny, nz, {9.0, 8.0, 6.0}, {11.0, 10.0, 8.0});
+  std::vector<ParticleState> ps = {sphere(2.5, {0.7, 6.2, 5.4}, {0.02, 0, 0.01}, {0, 0.01, 0}),
+                                   sphere(2.0, {6.0, 3.0, 8.0}, {0, 0.01, 0}, {0, 0, -0.01}),
+                                   sphere(2.0, {8.5, 3.2, 8.1}, {-0.01, 0, 0}, {0, 0, 0})};
+  const auto f0 = random_populations(nx * ny * nz, 23);
+  auto whole = make_fluid_solver(s, GetParam());
+  auto split = make_fluid_solver(s, GetParam());
+  whole->set_populations(f0);
+  split->set_populations(f0);
+  for (int step = 1; step <= 6; ++step) {
+    const bool particles = step != 4;  // one step without: the plain sweep alone
+    for (auto& p : ps) p.position[0] += 0.37;
+    whole->set_particles(particles ? ps : std::vector<ParticleState>{});
+    split->set_particles(particles ? ps : std::vector<ParticleState>{});
+    const Fields before = split->fields();
+    whole->advance(1);
+    split->begin_step();
+    EXPECT_TRUE(split->step_pending());
+    EXPECT_EQ(split->step_count(), step - 1);
+    // The loads are final before the sweep; the lattice still holds the state before the step.
+    const auto lw = whole->hydro_loads(), ls = split->hydro_loads();
+    ASSERT_EQ(lw.size(), ls.size());
+    for (std::size_t p = 0; p < lw.size(); ++p) {
+      EXPECT_EQ(lw[p].force, ls[p].force) << "step " << step << " particle " << p;
+      EXPECT_EQ(lw[p].torque, ls[p].torque) << "step " << step << " particle " << p;
+    }
+    EXPECT_EQ(split->fields().density, before.density) << "step " << step;
+    split->end_step();
+    EXPECT_FALSE(split->step_pending());
+    EXPECT_EQ(split->step_count(), step);
+    EXPECT_EQ(split->populations(), whole->populations()) << "step " << step;
+  }
+}
+
+TEST(Solver, HalfDoneStepRefusesEveryStateChange) {
+  FluidSetup s = periodic_box(12);
+  auto solver = make_fluid_solver(s, Precision::kDouble);
+  EXPECT_THROW(solver->end_step(), std::logic_error);  // nothing begun
+  solver->set_particles({sphere(2.5, {6, 6, 6})});
+  solver->begin_step();
+  const auto f = solver->populations();
+  EXPECT_THROW(solver->advance(1), std::logic_error);
+  EXPECT_THROW(solver->begin_step(), std::logic_error);
+  EXPECT_THROW(solver->advance_reference(1), std::logic_error);
+  EXPECT_THROW(solver->set_particles({}), std::logic_error);
+  EXPECT_THROW(solver->set_populations(f), std::logic_error);
+  EXPECT_THROW(solver->restore(0, f), std::logic_error);
+  EXPECT_THROW(solver->set_equilibrium(solver->fields()), std::logic_error);
+  EXPECT_EQ(solver->populations(), f);  // nothing changed by the refused calls
+  solver->end_step();
+  EXPECT_EQ(solver->step_count(), 1);
+  solver->advance(1);  // and the solver goes on
+  EXPECT_EQ(solver->step_count(), 2);
+}
+
 INSTANTIATE_TEST_SUITE_P(Imb, ImbBothPrecisions, ::testing::Values(Precision::kDouble, Precision::kFloat),
                          [](const auto& info) { return info.param == Precision::kDouble ? "Double" : "Float"; });
 

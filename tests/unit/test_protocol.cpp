@@ -176,4 +176,119 @@ TEST(Protocol, DemServiceRefusesContactParametersItCannotHonour) {
   EXPECT_THROW(dem_service::DemService("hertz"), std::invalid_argument);
 }
 
+TEST(Protocol, WorkAfterTheReplyRunsAfterItIsSentAndItsFailureIsReported) {
+  const std::string ep = endpoint("after-reply");
+  zmq::socket_t rep(lbmdem::process_context(), zmq::socket_type::rep);
+  rep.set(zmq::sockopt::linger, 0);
+  rep.bind(ep);
+  std::atomic<bool> reply_seen{false}, work_saw_reply{false};
+  int request_count = 0;
+  auto handler = [&](const pb::Envelope&, lbmdem::ServeResult& result) {
+    ++request_count;
+    if (request_count == 1)  // waits (at most 5 s) until the client holds the reply
+      result.after_reply = [&] {
+        for (int i = 0; i < 500 && !reply_seen; ++i) std::this_thread::sleep_for(10ms);
+        work_saw_reply = reply_seen.load();
+      };
+    if (request_count == 2) result.after_reply = [] { throw std::runtime_error("sweep failed"); };
+    pb::Envelope reply;
+    reply.mutable_ack();
+    return reply;
+  };
+  std::thread server([&] { lbmdem::serve(rep, handler, 500ms); });  // ends 0.5 s after the last request
+  {
+    lbmdem::Client client(lbmdem::process_context(), "server", ep, 10000ms);
+    pb::Envelope hello;
+    hello.mutable_hello();
+    client.request(hello);
+    reply_seen = true;
+    client.request(hello);  // answered after the first request's work; its own work throws
+    try {
+      client.request(hello);
+      ADD_FAILURE() << "no error after the failed work";
+    } catch (const lbmdem::PeerError& e) {
+      EXPECT_NE(std::string(e.what()).find("the work left after an earlier reply failed: sweep failed"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+  server.join();
+  EXPECT_TRUE(work_saw_reply);  // the work ran only once the reply had arrived
+  EXPECT_EQ(request_count, 2);  // the third request was refused without reaching the handler
+}
+
+TEST(Protocol, FluidServiceAnswersLoadsBeforeTheSweepWithTheBitsOfAWholeStep) {
+  // Advance with particles and no health asked: the reply carries the step's loads, says the
+  // sweep comes after it, and the later replies count that sweep's time; loads and state equal a
+  // solver that advances whole steps.
+  fluid_service::FluidService service;
+  lbmdem::ServeResult result;
+  pb::Envelope setup;
+  auto* f = setup.mutable_setup()->mutable_fluid();
+  f->set_nx(16);
+  f->set_ny(12);
+  f->set_nz(12);
+  f->set_periodic_x(true);
+  f->set_tau(0.7);
+  f->add_body_force(1e-5);
+  f->add_body_force(0);
+  f->add_body_force(0);
+  f->set_threads(1);
+  service.handle(setup, result);
+  fluid::FluidSetup s;
+  s.nx = 16;
+  s.ny = 12;
+  s.nz = 12;
+  s.periodic = {true, false, false};
+  s.tau = 0.7;
+  s.body_force = {1e-5, 0, 0};
+  s.threads = 1;
+  auto whole = fluid::make_fluid_solver(s, fluid::Precision::kDouble);
+  fluid::ParticleState p;
+  p.id = 7;
+  p.radius = 2.5;
+  p.position = {5.0, 6.0, 6.0};
+  p.velocity = {0.01, 0, 0};
+  for (int step = 1; step <= 4; ++step) {
+    p.position[0] += 0.3;
+    pb::Envelope adv;
+    adv.set_step(step);
+    auto* a = adv.mutable_advance();
+    a->set_steps(1);
+    a->set_health(step == 4);  // a check step: a whole step before the reply
+    auto* ps = a->mutable_particles();
+    ps->add_id(p.id);
+    ps->add_radius(p.radius);
+    for (int d = 0; d < 3; ++d) {
+      ps->add_position(p.position[d]);
+      ps->add_velocity(p.velocity[d]);
+      ps->add_angular_velocity(0);
+    }
+    const pb::Envelope reply = service.handle(adv, result);
+    whole->set_particles({p});
+    whole->advance(1);
+    const auto& r = reply.advanced();
+    EXPECT_EQ(r.step(), step);
+    EXPECT_EQ(r.completes_after_reply(), step < 4);
+    EXPECT_EQ(bool(result.after_reply), step < 4);
+    if (step > 1) {
+      EXPECT_GT(r.deferred_seconds(), 0) << "step " << step;  // the previous sweep
+    }
+    EXPECT_GE(r.compute_seconds(), r.deferred_seconds());
+    for (int d = 0; d < 3; ++d) {
+      EXPECT_EQ(r.loads().force(d), whole->hydro_loads()[0].force[d]) << "step " << step;
+      EXPECT_EQ(r.loads().torque(d), whole->hydro_loads()[0].torque[d]) << "step " << step;
+    }
+    lbmdem::run_after_reply(result);
+    EXPECT_TRUE(result.failed_after_reply.empty());
+  }
+  pb::Envelope snap;
+  snap.mutable_snapshot_request()->set_fields(true);
+  const pb::Envelope reply = service.handle(snap, result);
+  const fluid::Fields expected = whole->fields();
+  ASSERT_EQ(reply.snapshot().velocity_size(), static_cast<int>(expected.velocity.size()));
+  for (int i = 0; i < reply.snapshot().velocity_size(); ++i)
+    ASSERT_EQ(reply.snapshot().velocity(i), expected.velocity[std::size_t(i)]) << "entry " << i;
+}
+
 }  // namespace

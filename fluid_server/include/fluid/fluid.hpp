@@ -127,7 +127,8 @@ class FluidSolver {
 
   // --- Immersed moving boundary (paper Wang et al. 2023, section 2.2, Eqs. 9-14) ---
   //
-  // Coupling step, as the coordinator runs it: set_particles(states); advance(1); hydro_loads().
+  // Coupling step: set_particles(states); advance(1); hydro_loads(). fluid_server runs it loads
+  // first: set_particles(states); begin_step(); hydro_loads(); (reply) end_step() (see below).
   //
   // set_particles computes the coverage of the lattice by these spheres and keeps it (positions
   // and velocities frozen) for every following step until the next call; an empty list removes
@@ -166,6 +167,20 @@ class FluidSolver {
   // F = G L^3 per sphere of an array (sum B falls short of V_p by 1-3 %: B < eps in part-covered
   // cells). Zeros before the first step with these particles.
   virtual std::vector<HydroLoad> hydro_loads() const = 0;
+
+  // --- One step in two halves, loads first (the coupling overlaps the DEM with the sweep) ---
+  //
+  // begin_step() collides the covered cells of the coming step into a side buffer and makes
+  // hydro_loads() that step's loads (as advance(1) would leave them); the lattice is not touched,
+  // so fields(), health(), populations() still describe the state before the step. end_step()
+  // streams and collides every cell, writes the covered cells' results and completes the step.
+  // begin_step(); end_step() gives the same bits as advance(1), with or without particles.
+  // Between the two calls (step_pending()) every call that changes the state (advance,
+  // begin_step, set_particles, set_equilibrium, set_populations, restore, advance_reference)
+  // throws std::logic_error, and end_step() outside them does too.
+  virtual void begin_step() = 0;
+  virtual void end_step() = 0;
+  virtual bool step_pending() const = 0;
 };
 
 // Most particles kept per covered cell (see set_particles()).
