@@ -102,7 +102,6 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
                     int sampling_points, double tau, Coverage& coverage, int threads) {
   if (coverage.slot.empty() && !particles.empty()) coverage.slot.assign(static_cast<std::size_t>(g.cells), -1);
   for (const CoveredCell& c : coverage.cells) coverage.slot[static_cast<std::size_t>(c.cell)] = -1;
-  coverage.cells.clear();
   coverage.dropped_entries = 0;
   const int n[3] = {g.nx, g.ny, g.nz};
   // Without solid cells, a cell at least one cell away from every wall has no boundary link:
@@ -175,29 +174,69 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
         }
   }
 
-  // 2. Merge in particle order (serial): the covered-cell order and each cell's entries are those
-  // of a serial build, whatever the thread count.
+  // 2. Merge in particle order: the covered-cell order and each cell's entries are those of a
+  // serial build, whatever the thread count. Serial: a slot for each newly reached cell and each
+  // candidate's place (cell, entry) in it, a few bytes per candidate. Parallel: the copies.
+  std::vector<std::int32_t>& count = coverage.entry_count;
+  count.clear();
+  bool overfull = false;
   for (std::int64_t pi = 0; pi < np; ++pi)
-    for (const CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
+    for (CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
       std::int32_t& slot = coverage.slot[static_cast<std::size_t>(cand.cell)];
       if (slot < 0) {
-        slot = static_cast<std::int32_t>(coverage.cells.size());
-        CoveredCell& c = coverage.cells.emplace_back();
-        c.cell = cand.cell;
-        c.x = cand.x;
-        c.y = cand.y;
-        c.z = cand.z;
-        c.link_mask = cand.link_mask;
+        slot = static_cast<std::int32_t>(count.size());
+        count.push_back(0);
       }
-      add_entry(coverage.cells[static_cast<std::size_t>(slot)], cand.entry, coverage.dropped_entries);
+      cand.target = slot;
+      cand.rank = count[static_cast<std::size_t>(slot)]++;
+      overfull = overfull || cand.rank >= kMaxParticlesPerCell;
     }
+  const std::int64_t nc = static_cast<std::int64_t>(count.size());
+  coverage.cells.resize(static_cast<std::size_t>(nc));  // kept elements are overwritten below
+  CoveredCell* cells = coverage.cells.data();
+  if (!overfull) {
+#pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (np >= kMinParticlesForThreads)
+    for (std::int64_t pi = 0; pi < np; ++pi)
+      for (const CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
+        CoveredCell& c = cells[cand.target];  // threads write different entries of a shared cell
+        if (cand.rank == 0) {
+          c.cell = cand.cell;
+          c.x = cand.x;
+          c.y = cand.y;
+          c.z = cand.z;
+          c.link_mask = cand.link_mask;
+        }
+        c.entry[static_cast<std::size_t>(cand.rank)] = cand.entry;
+      }
+  } else {
+    // More than kMaxParticlesPerCell particles in some cell (a DEM failure, rare): serially, in
+    // particle order, keeping the largest shares.
+    for (std::int64_t pi = 0; pi < np; ++pi)
+      for (const CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
+        CoveredCell& c = cells[cand.target];
+        if (cand.rank == 0) {
+          c = CoveredCell{};
+          c.cell = cand.cell;
+          c.x = cand.x;
+          c.y = cand.y;
+          c.z = cand.z;
+          c.link_mask = cand.link_mask;
+        }
+        add_entry(c, cand.entry, coverage.dropped_entries);
+      }
+  }
 
   // Weights, Eq. 10 (see the header for the eps_t > 1 case).
   const double t = tau - 0.5;
-  const std::int64_t nc = static_cast<std::int64_t>(coverage.cells.size());
 #pragma omp parallel for schedule(static) num_threads(threads) if (nc >= 2048)
   for (std::int64_t k = 0; k < nc; ++k) {
-    CoveredCell& c = coverage.cells[static_cast<std::size_t>(k)];
+    CoveredCell& c = cells[k];
+    if (!overfull) {  // eps_t summed in particle order, as add_entry does
+      c.count = count[static_cast<std::size_t>(k)];
+      double eps_total = 0;
+      for (int e = 0; e < c.count; ++e) eps_total += c.entry[static_cast<std::size_t>(e)].eps;
+      c.eps_total = eps_total;
+    }
     const double denominator = (1.0 - std::min(c.eps_total, 1.0)) + t;
     double b = 0;
     for (int e = 0; e < c.count; ++e) {

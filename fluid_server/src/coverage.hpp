@@ -48,13 +48,15 @@ struct CoverCandidate {
   std::int32_t x, y, z;
   std::uint32_t link_mask;
   CoverEntry entry;
+  std::int32_t target = -1;  // the merge: index of the covered cell,
+  std::int32_t rank = -1;    // and of this entry in it (its particle order among the cell's)
 };
 
 struct CoveredCell {
   std::int64_t cell = 0;
   std::int32_t x = 0, y = 0, z = 0;
   std::uint32_t link_mask = 0;  // as Geometry's: bit q set = direction q bounces back
-  std::int32_t count = 0;       // entries in use
+  std::int32_t count = 0;       // entries in use (those beyond are unspecified)
   double eps_total = 0;         // eps_t = sum_p eps_p (before any drop), not clamped
   double weight = 0;            // B = sum_p B_p <= 1
   std::array<CoverEntry, kMaxParticlesPerCell> entry{};
@@ -67,11 +69,13 @@ struct Coverage {
   std::int64_t dropped_entries = 0;  // entries lost to the kMaxParticlesPerCell limit
   // build_coverage's per-particle work lists, kept between builds (no allocation per step).
   std::vector<std::vector<CoverCandidate>> scratch;
+  std::vector<std::int32_t> entry_count;  // the merge's entries per covered cell
 
   bool covered(std::int64_t cell) const { return !slot.empty() && slot[static_cast<std::size_t>(cell)] >= 0; }
   std::size_t bytes() const {
     std::size_t b = cells.capacity() * sizeof(CoveredCell) + slot.capacity() * sizeof(std::int32_t);
     for (const auto& list : scratch) b += list.capacity() * sizeof(CoverCandidate);
+    b += entry_count.capacity() * sizeof(std::int32_t);
     return b;
   }
 };

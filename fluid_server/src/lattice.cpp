@@ -177,8 +177,9 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
   particles_ = particles;
   build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage_,
                  threads_);
-  exchange_.assign(coverage_.cells.size(), Exchange{});
-  imb_out_.assign(coverage_.cells.size() * D3Q19::kQ, Real(0));
+  // Both written in full by each step's collision before they are read: no clearing per step.
+  exchange_.resize(coverage_.cells.size());
+  imb_out_.resize(coverage_.cells.size() * D3Q19::kQ);
   load_sum_.assign(particles_.size(), HydroLoad{});
   loads_.assign(particles_.size(), HydroLoad{});
 }

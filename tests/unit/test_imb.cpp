@@ -248,6 +248,52 @@ TEST(Coverage, ThreadedBuildEqualsSerialBuild) {
   }
 }
 
+TEST(Coverage, ParallelMergeEqualsSerialMerge) {
+  // Without a cell of more than kMaxParticlesPerCell particles the merge copies the entries in
+  // parallel; with one it runs serially in particle order. Adding five small spheres on one far
+  // cell (last in particle order, so their cells come last) switches to the serial merge: the
+  // other particles' cells must come out the same, in the same order, bit for bit.
+  FluidSetup s = periodic_box(32, 0.7);
+  const Geometry g = build_geometry(s);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> pos(2.0, 20.0), vel(-0.02, 0.02);
+  std::vector<ParticleState> ps;
+  for (int i = 0; i < 30; ++i)  // overlapping, so that cells hold 2-4 entries
+    ps.push_back(sphere(2.0 + 0.03 * i, {pos(rng), pos(rng), pos(rng)}, {vel(rng), vel(rng), vel(rng)},
+                        {vel(rng), vel(rng), vel(rng)}));
+  Coverage parallel, serial;
+  build_coverage(g, ps, SolidFractionMethod::kLinear, 8, s.tau, parallel, 2);
+  ASSERT_EQ(parallel.dropped_entries, 0);
+  int shared = 0;
+  for (const CoveredCell& c : parallel.cells) shared += c.count > 1;
+  EXPECT_GT(shared, 20);
+  std::vector<ParticleState> more = ps;
+  for (int i = 0; i < 5; ++i) more.push_back(sphere(1.0, {27.5 + 0.01 * i, 27.5, 27.5}));
+  build_coverage(g, {sphere(3.0, {8, 8, 8})}, SolidFractionMethod::kLinear, 8, s.tau, serial, 2);  // a reused one
+  build_coverage(g, more, SolidFractionMethod::kLinear, 8, s.tau, serial, 2);
+  ASSERT_GT(serial.dropped_entries, 0);  // the serial merge ran
+  ASSERT_GT(serial.cells.size(), parallel.cells.size());
+  for (std::size_t k = 0; k < parallel.cells.size(); ++k) {
+    const CoveredCell &a = parallel.cells[k], &b = serial.cells[k];
+    ASSERT_EQ(a.cell, b.cell) << k;
+    EXPECT_EQ(a.x, b.x);
+    EXPECT_EQ(a.y, b.y);
+    EXPECT_EQ(a.z, b.z);
+    EXPECT_EQ(a.link_mask, b.link_mask);
+    ASSERT_EQ(a.count, b.count) << k;
+    EXPECT_EQ(a.eps_total, b.eps_total) << k;
+    EXPECT_EQ(a.weight, b.weight) << k;
+    for (int e = 0; e < a.count; ++e) {
+      EXPECT_EQ(a.entry[e].particle, b.entry[e].particle);
+      EXPECT_EQ(a.entry[e].eps, b.entry[e].eps);
+      EXPECT_EQ(a.entry[e].weight, b.entry[e].weight);
+      EXPECT_EQ(a.entry[e].offset, b.entry[e].offset);
+      EXPECT_EQ(a.entry[e].solid_velocity, b.entry[e].solid_velocity);
+    }
+    EXPECT_EQ(serial.slot[static_cast<std::size_t>(a.cell)], static_cast<std::int32_t>(k));
+  }
+}
+
 // --- The covered-cell collision -------------------------------------------------------------
 
 CoveredCell two_particle_cell() {
