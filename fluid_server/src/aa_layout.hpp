@@ -40,4 +40,8 @@ inline std::int64_t state_slot(const Geometry& g, AaLayout layout, std::int64_t 
   return layout == AaLayout::kCollided ? p * stride + cell : neighbour_slot(g, stride, x, y, z, cell, p, mask);
 }
 
+// Rows per block of the in-place sweep (stream_collide_aa): the unit in which it hands finished
+// rows to the covered cells' scatter (imb.hpp).
+inline constexpr int kRowBlock = 16;
+
 }  // namespace fluid

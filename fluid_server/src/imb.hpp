@@ -186,12 +186,13 @@ void collide_covered_batch(const ImbCollision& imb, ImbBatch& b);
 //      same slots, with the same link rules, as the sweep reads for it at this layout), run the
 //      IMB collision in double, keep the 19 results (as Real) in `out`;
 //   2. the plain sweep over every fluid cell (covered ones with plain BGK, overwritten next);
-//   3. imb_scatter_covered: write each covered cell's results over its slots (fout_opp(p) into
-//      input slot p, as the sweep does). A cell's slots belong to it alone, so the
-//      scatter touches no other cell and the covered cells are independent.
+//   3. ImbScatterBlock, inside the sweep after each block of rows: write each covered cell's
+//      results over its slots (fout_opp(p) into input slot p, as the sweep does). A cell's slots
+//      belong to it alone, so the scatter touches no other cell and the covered cells are
+//      independent.
 // Uncovered cells are untouched, so without particles a step is exactly the plain one.
-// The slots are scattered over the 110 MB-sized array and mostly not in cache: both passes are
-// bound by the latency of those misses, so they keep the per-cell work lean (CoveredSlots: a cell
+// The slots are scattered over the 110 MB-sized array and mostly not in cache before the sweep:
+// the gather is bound by the latency of those misses, so it keeps the per-cell work lean (CoveredSlots: a cell
 // away from the faces with no link, nearly all of them, takes its 19 slots as constant offsets from
 // its own index) and prefetch the slots of a cell kPrefetchAhead places ahead.
 
@@ -275,34 +276,51 @@ void imb_collide_covered(const Geometry& g, const Coverage& coverage, AaLayout l
   }
 }
 
+// The covered cells by row block of the sweep (kRowBlock rows), for the scatter inside it.
+struct CoveredByBlock {
+  std::vector<std::int64_t> start;  // [blocks + 1]: block b's cells are index[start[b], start[b + 1])
+  std::vector<std::int32_t> index;  // covered-cell indices, block by block, ascending within one
+
+  // Counting sort of coverage.cells by block, O(cells + blocks).
+  void build(const Geometry& g, const Coverage& coverage) {
+    const std::int64_t blocks = (g.rows() + kRowBlock - 1) / kRowBlock;
+    start.assign(static_cast<std::size_t>(blocks + 1), 0);
+    const std::int64_t block_cells = std::int64_t(kRowBlock) * g.nx;
+    for (const CoveredCell& c : coverage.cells) ++start[static_cast<std::size_t>(c.cell / block_cells + 1)];
+    for (std::int64_t b = 0; b < blocks; ++b) start[b + 1] += start[b];
+    index.resize(coverage.cells.size());
+    std::vector<std::int64_t> next(start.begin(), start.end() - 1);
+    for (std::size_t k = 0; k < coverage.cells.size(); ++k)
+      index[static_cast<std::size_t>(next[static_cast<std::size_t>(coverage.cells[k].cell / block_cells)]++)] =
+          static_cast<std::int32_t>(k);
+  }
+  std::size_t bytes() const { return start.capacity() * sizeof(std::int64_t) + index.capacity() * sizeof(std::int32_t); }
+};
+
+// Step 3 inside the sweep: stream_collide_aa calls this after each block of rows, so the covered
+// cells of those rows write their results over their slots while the sweep's lines are still in
+// cache (their slots lie in the block's rows and the rows next to them, which the neighbour step
+// has just read and written). A cell's slots are its own for the step, so writing them once the
+// sweep has passed the cell is all that is needed, from whichever thread.
 template <class Real>
-void imb_scatter_covered(const Geometry& g, const Coverage& coverage, AaLayout layout, Real* a, std::int64_t stride,
-                         const std::vector<Real>& out, int threads) {
-  constexpr int kQ = D3Q19::kQ;
-  const std::int64_t n = static_cast<std::int64_t>(coverage.cells.size());
-  const CoveredSlots slots_of(g, layout, stride);
-  const CoveredCell* cells = coverage.cells.data();
-  constexpr std::int64_t kMinCellsForThreads = 2048;
-#pragma omp parallel num_threads(threads) if (n >= kMinCellsForThreads)
-  {
-    const int nt = omp_get_num_threads(), t = omp_get_thread_num();
-    const std::int64_t k0 = n * t / nt, k1 = n * (t + 1) / nt;
+struct ImbScatterBlock {
+  CoveredSlots slots_of;
+  const CoveredCell* cells;
+  const CoveredByBlock* by_block;
+  const Real* out;  // imb_collide_covered's results, 19 per covered cell
+  Real* a;
+
+  void operator()(std::int64_t b) const {
+    constexpr int kQ = D3Q19::kQ;
     std::int64_t slot[kQ];
-    for (std::int64_t k = k0; k < std::min(k1, k0 + kPrefetchAhead); ++k) {
+    for (std::int64_t i = by_block->start[static_cast<std::size_t>(b)]; i < by_block->start[static_cast<std::size_t>(b + 1)]; ++i) {
+      const std::int64_t k = by_block->index[static_cast<std::size_t>(i)];
       slots_of(cells[k], slot);
-      for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 1, 3);
-    }
-    for (std::int64_t k = k0; k < k1; ++k) {
-      if (k + kPrefetchAhead < k1) {
-        slots_of(cells[k + kPrefetchAhead], slot);
-        for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 1, 3);
-      }
-      slots_of(cells[k], slot);
-      const Real* o = out.data() + k * kQ;
+      const Real* o = out + k * kQ;
 #pragma GCC unroll 19
       for (int p = 0; p < kQ; ++p) a[slot[p]] = o[D3Q19::opposite(p)];
     }
   }
-}
+};
 
 }  // namespace fluid

@@ -95,7 +95,7 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
 
 // A step is the in-place fast kernel over every fluid cell; with particles the covered cells are
 // collided before it (from their input slots, which the sweep then overwrites) and their results
-// written over their slots after it (imb.hpp). Without particles: the plain step only.
+// written over their slots inside it, after each block of rows (imb.hpp). Without particles: the plain step only.
 template <class Real>
 void LatticeSolver<Real>::collide_covered() {
   if (coverage_.cells.empty()) return;
@@ -106,9 +106,13 @@ void LatticeSolver<Real>::collide_covered() {
 template <class Real>
 void LatticeSolver<Real>::sweep_and_scatter() {
   Real* a = storage_.get();
-  stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_);
-  if (!coverage_.cells.empty())
-    imb_scatter_covered<Real>(geometry_, coverage_, layout_, a, stride_, imb_out_, threads_);
+  if (coverage_.cells.empty()) {
+    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_);
+  } else {
+    const ImbScatterBlock<Real> scatter{CoveredSlots(geometry_, layout_, stride_), coverage_.cells.data(),
+                                        &covered_by_block_, imb_out_.data(), a};
+    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_, scatter);
+  }
   layout_ = layout_ == AaLayout::kCollided ? AaLayout::kStreamed : AaLayout::kCollided;
   ++steps_;
 }
@@ -178,6 +182,7 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
   build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage_,
                  threads_);
   // Both written in full by each step's collision before they are read: no clearing per step.
+  covered_by_block_.build(geometry_, coverage_);
   exchange_.resize(coverage_.cells.size());
   imb_out_.resize(coverage_.cells.size() * D3Q19::kQ);
   load_sum_.assign(particles_.size(), HydroLoad{});
@@ -436,7 +441,7 @@ template <class Real>
 std::size_t LatticeSolver<Real>::bytes_allocated() const {
   return static_cast<std::size_t>(D3Q19::kQ * stride_) * sizeof(Real) + geometry_.table_bytes() + segments_.bytes() +
          setup_.solid.capacity() * sizeof(std::uint8_t) + coverage_.bytes() +
-         exchange_.capacity() * sizeof(Exchange) + imb_out_.capacity() * sizeof(Real);
+         exchange_.capacity() * sizeof(Exchange) + imb_out_.capacity() * sizeof(Real) + covered_by_block_.bytes();
 }
 
 template <class Real>

@@ -130,30 +130,41 @@ template <class Real, int N, int... Q>
 // neighbour step the dirty cells (x = 0, nx - 1) gather with their link mask. Every path runs
 // the same loop over the same BgkGuoCollision, so a cell gives the same bits whichever path it
 // takes (tested: a periodic lattice shifted by one cell gives the shifted result bit for bit).
+// Both steps go over the rows in blocks of kRowBlock; `after_block(b)` is called by the thread
+// that did block b (rows [b kRowBlock, (b + 1) kRowBlock)) once its cells are written, while they
+// are in cache (the IMB writes its covered cells' results there, imb.hpp).
 // \post layout flips (the caller keeps it).
-template <class Real>
+struct NoBlockWork {
+  void operator()(std::int64_t) const {}
+};
+
+template <class Real, class AfterBlock = NoBlockWork>
 void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayout layout, Real* a,
-                       std::int64_t stride, const BgkGuoCollision<Real>& collide, int threads) {
+                       std::int64_t stride, const BgkGuoCollision<Real>& collide, int threads,
+                       const AfterBlock& after_block = AfterBlock{}) {
   constexpr int kQ = D3Q19::kQ;
   constexpr auto seq = std::make_integer_sequence<int, kQ>{};
   const std::int64_t rows = g.rows();
   const int nx = g.nx, ny = g.ny, nz = g.nz;
+  const std::int64_t blocks = (rows + kRowBlock - 1) / kRowBlock;
   if (layout == AaLayout::kStreamed) {
 #pragma omp parallel for schedule(static) num_threads(threads)
-    for (std::int64_t r = 0; r < rows; ++r) {
-      const std::int64_t row = r * nx;
-      for (std::int64_t k = segments.begin[r]; k < segments.begin[r + 1]; ++k) {
-        const int x0 = segments.seg[k][0], n = segments.seg[k][1] - x0;
-        aa_local_run(collide, a, stride, row + x0, n, seq);
+    for (std::int64_t b = 0; b < blocks; ++b) {
+      const std::int64_t r_end = std::min(rows, (b + 1) * kRowBlock);
+      for (std::int64_t r = b * kRowBlock; r < r_end; ++r) {
+        const std::int64_t row = r * nx;
+        for (std::int64_t k = segments.begin[r]; k < segments.begin[r + 1]; ++k) {
+          const int x0 = segments.seg[k][0], n = segments.seg[k][1] - x0;
+          aa_local_run(collide, a, stride, row + x0, n, seq);
+        }
       }
+      after_block(b);
     }
     return;
   }
-  // Rows in blocks: the dirty cells of a block (at most 2 per row) are gathered into a small
-  // buffer and collided together through the same vectorised loop, then scattered back (their
-  // slots are their own, so when does not matter).
-  constexpr int kRowBlock = 16;
-  const std::int64_t blocks = (rows + kRowBlock - 1) / kRowBlock;
+  // The dirty cells of a block (at most 2 per row) are gathered into a small buffer and
+  // collided together through the same vectorised loop, then scattered back (their slots are
+  // their own, so when does not matter).
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (std::int64_t b = 0; b < blocks; ++b) {
     alignas(64) Real buf[kQ][2 * kRowBlock];
@@ -197,6 +208,7 @@ void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayou
       for (int q = 0; q < kQ; ++q)
         for (int i = 0; i < dirty_n; ++i) a[slot[q][i]] = buf[q][i];
     }
+    after_block(b);
   }
   (void)nz;
 }
