@@ -83,6 +83,14 @@ void validate_particles(const Geometry& g, const std::vector<ParticleState>& par
 
 namespace {
 
+// wrap_index without a division for the indices of a sphere's box (nearly all within [0, n)).
+inline int wrap_near(int i, int n) {
+  if (static_cast<unsigned>(i) < static_cast<unsigned>(n)) return i;
+  if (i < 0 && i >= -n) return i + n;
+  if (i >= n && i < 2 * n) return i - n;
+  return wrap_index(i, n);
+}
+
 // Adds particle p's share eps to the cell, keeping the kMaxParticlesPerCell largest shares.
 void add_entry(CoveredCell& c, const CoverEntry& e, std::int64_t& dropped) {
   c.eps_total += e.eps;
@@ -115,7 +123,30 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
     return interior ? 0u : link_mask(g, x, y, z);
   };
 
-  // 1. Per particle (in parallel), the cells it covers, in the order of the serial loops.
+  // Weights of one cell, Eq. 10 (see the header for the eps_t > 1 case); eps_total and count set.
+  const double t = tau - 0.5;
+  auto weigh = [t](CoveredCell& c) {
+    const double denominator = (1.0 - std::min(c.eps_total, 1.0)) + t;
+    double b = 0;
+    for (int e = 0; e < c.count; ++e) {
+      CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
+      entry.weight = entry.eps * t / denominator;
+      b += entry.weight;
+    }
+    if (b > 1.0) {
+      const double scale = 1.0 / b;
+      b = 0;
+      for (int e = 0; e < c.count; ++e) {
+        CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
+        entry.weight *= scale;
+        b += entry.weight;
+      }
+    }
+    c.weight = b;
+  };
+
+  // 1. Per particle (in parallel), the cells it covers (eps > 0), in the order of the loops
+  // below: z, y, x over the sphere's box, each row cut to the chord within `reach`.
   const std::int64_t np = static_cast<std::int64_t>(particles.size());
   std::vector<std::vector<CoverCandidate>>& found = coverage.scratch;
   if (found.size() < particles.size()) found.resize(particles.size());
@@ -149,36 +180,36 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
       }
     }
     for (int k = lo[2]; k <= hi[2]; ++k)
-      for (int j = lo[1]; j <= hi[1]; ++j)
-        for (int i = lo[0]; i <= hi[0]; ++i) {
-          const std::array<double, 3> r{i + 0.5 - p.position[0], j + 0.5 - p.position[1], k + 0.5 - p.position[2]};
+      for (int j = lo[1]; j <= hi[1]; ++j) {
+        const double ry = j + 0.5 - p.position[1], rz = k + 0.5 - p.position[2];
+        const double rest = reach2 - (ry * ry + rz * rz);
+        if (!(rest > 0)) continue;
+        const int y = wrap_near(j, n[1]), z = wrap_near(k, n[2]);
+        const std::int64_t row = static_cast<std::int64_t>(g.nx) * (y + static_cast<std::int64_t>(g.ny) * z);
+        // The chord, one cell wider on each side than r_x^2 < rest needs (the test below decides).
+        const double half = std::sqrt(rest);
+        const int i0 = std::max(lo[0], static_cast<int>(std::floor(p.position[0] - 0.5 - half)) - 1);
+        const int i1 = std::min(hi[0], static_cast<int>(std::ceil(p.position[0] - 0.5 + half)) + 1);
+        for (int i = i0; i <= i1; ++i) {
+          const std::array<double, 3> r{i + 0.5 - p.position[0], ry, rz};
           if (!(r[0] * r[0] + r[1] * r[1] + r[2] * r[2] < reach2)) continue;
           const double eps = cell_solid_fraction(method, r, p.radius, offset, sampling_points);
           if (!(eps > 0)) continue;
-          const int x = wrap_index(i, n[0]), y = wrap_index(j, n[1]), z = wrap_index(k, n[2]);
-          const std::int64_t cell = x + static_cast<std::int64_t>(g.nx) * (y + static_cast<std::int64_t>(g.ny) * z);
+          const int x = wrap_near(i, n[0]);
+          const std::int64_t cell = row + x;
           if (g.solid[static_cast<std::size_t>(cell)]) continue;
-          CoverCandidate& c = list.emplace_back();
-          c.cell = cell;
-          c.x = x;
-          c.y = y;
-          c.z = z;
-          c.link_mask = mask_of(x, y, z);
-          CoverEntry& e = c.entry;
-          e.particle = static_cast<std::int32_t>(pi);
-          e.eps = eps;
-          e.offset = r;
-          const auto& w = p.angular_velocity;
-          e.solid_velocity = {p.velocity[0] + w[1] * r[2] - w[2] * r[1], p.velocity[1] + w[2] * r[0] - w[0] * r[2],
-                              p.velocity[2] + w[0] * r[1] - w[1] * r[0]};
+          list.push_back(CoverCandidate{cell, eps, {i, j, k}, {x, y, z}});
         }
+      }
   }
 
   // 2. Merge in particle order: the covered-cell order and each cell's entries are those of a
   // serial build, whatever the thread count. Serial: a slot for each newly reached cell and each
-  // candidate's place (cell, entry) in it, a few bytes per candidate. Parallel: the copies.
+  // candidate's place (cell, entry) in it, a few bytes per candidate. Parallel: the entries.
   std::vector<std::int32_t>& count = coverage.entry_count;
+  std::vector<std::int32_t>& shared = coverage.shared_cells;
   count.clear();
+  shared.clear();
   bool overfull = false;
   for (std::int64_t pi = 0; pi < np; ++pi)
     for (CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
@@ -189,25 +220,57 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
       }
       cand.target = slot;
       cand.rank = count[static_cast<std::size_t>(slot)]++;
+      if (cand.rank == 1) shared.push_back(slot);
       overfull = overfull || cand.rank >= kMaxParticlesPerCell;
     }
   const std::int64_t nc = static_cast<std::int64_t>(count.size());
   coverage.cells.resize(static_cast<std::size_t>(nc));  // kept elements are overwritten below
   CoveredCell* cells = coverage.cells.data();
+  // Entry of particle p for a candidate (offset from the image the loops used; u_s = v + w x r).
+  auto entry_of = [&](std::int64_t pi, const CoverCandidate& cand) {
+    const ParticleState& p = particles[static_cast<std::size_t>(pi)];
+    CoverEntry e;
+    e.particle = static_cast<std::int32_t>(pi);
+    e.eps = cand.eps;
+    for (int a = 0; a < 3; ++a) e.offset[static_cast<std::size_t>(a)] = cand.index[a] + 0.5 - p.position[a];
+    const auto& r = e.offset;
+    const auto& w = p.angular_velocity;
+    e.solid_velocity = {p.velocity[0] + w[1] * r[2] - w[2] * r[1], p.velocity[1] + w[2] * r[0] - w[0] * r[2],
+                        p.velocity[2] + w[0] * r[1] - w[1] * r[0]};
+    return e;
+  };
+  auto header = [&](CoveredCell& c, const CoverCandidate& cand) {
+    c.cell = cand.cell;
+    c.x = cand.xyz[0];
+    c.y = cand.xyz[1];
+    c.z = cand.xyz[2];
+    c.link_mask = mask_of(c.x, c.y, c.z);
+  };
   if (!overfull) {
 #pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (np >= kMinParticlesForThreads)
     for (std::int64_t pi = 0; pi < np; ++pi)
       for (const CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
         CoveredCell& c = cells[cand.target];  // threads write different entries of a shared cell
-        if (cand.rank == 0) {
-          c.cell = cand.cell;
-          c.x = cand.x;
-          c.y = cand.y;
-          c.z = cand.z;
-          c.link_mask = cand.link_mask;
+        c.entry[static_cast<std::size_t>(cand.rank)] = entry_of(pi, cand);
+        if (cand.rank > 0) continue;
+        header(c, cand);
+        c.count = count[static_cast<std::size_t>(cand.target)];
+        if (c.count == 1) {  // most cells: complete here
+          c.eps_total = cand.eps;
+          weigh(c);
         }
-        c.entry[static_cast<std::size_t>(cand.rank)] = cand.entry;
       }
+    // Cells of several particles, once all their entries are in: eps_t in particle order (as
+    // add_entry sums it), then the weights.
+    const std::int64_t ns = static_cast<std::int64_t>(shared.size());
+#pragma omp parallel for schedule(static) num_threads(threads) if (ns >= 2048)
+    for (std::int64_t k = 0; k < ns; ++k) {
+      CoveredCell& c = cells[shared[static_cast<std::size_t>(k)]];
+      double eps_total = 0;
+      for (int e = 0; e < c.count; ++e) eps_total += c.entry[static_cast<std::size_t>(e)].eps;
+      c.eps_total = eps_total;
+      weigh(c);
+    }
   } else {
     // More than kMaxParticlesPerCell particles in some cell (a DEM failure, rare): serially, in
     // particle order, keeping the largest shares.
@@ -216,44 +279,11 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
         CoveredCell& c = cells[cand.target];
         if (cand.rank == 0) {
           c = CoveredCell{};
-          c.cell = cand.cell;
-          c.x = cand.x;
-          c.y = cand.y;
-          c.z = cand.z;
-          c.link_mask = cand.link_mask;
+          header(c, cand);
         }
-        add_entry(c, cand.entry, coverage.dropped_entries);
+        add_entry(c, entry_of(pi, cand), coverage.dropped_entries);
       }
-  }
-
-  // Weights, Eq. 10 (see the header for the eps_t > 1 case).
-  const double t = tau - 0.5;
-#pragma omp parallel for schedule(static) num_threads(threads) if (nc >= 2048)
-  for (std::int64_t k = 0; k < nc; ++k) {
-    CoveredCell& c = cells[k];
-    if (!overfull) {  // eps_t summed in particle order, as add_entry does
-      c.count = count[static_cast<std::size_t>(k)];
-      double eps_total = 0;
-      for (int e = 0; e < c.count; ++e) eps_total += c.entry[static_cast<std::size_t>(e)].eps;
-      c.eps_total = eps_total;
-    }
-    const double denominator = (1.0 - std::min(c.eps_total, 1.0)) + t;
-    double b = 0;
-    for (int e = 0; e < c.count; ++e) {
-      CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
-      entry.weight = entry.eps * t / denominator;
-      b += entry.weight;
-    }
-    if (b > 1.0) {
-      const double scale = 1.0 / b;
-      b = 0;
-      for (int e = 0; e < c.count; ++e) {
-        CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
-        entry.weight *= scale;
-        b += entry.weight;
-      }
-    }
-    c.weight = b;
+    for (std::int64_t k = 0; k < nc; ++k) weigh(cells[k]);
   }
 }
 

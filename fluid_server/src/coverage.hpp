@@ -45,9 +45,9 @@ struct CoverEntry {
 // A cell one particle reaches (build_coverage's work list, before the merge into the cells).
 struct CoverCandidate {
   std::int64_t cell;
-  std::int32_t x, y, z;
-  std::uint32_t link_mask;
-  CoverEntry entry;
+  double eps;
+  std::int32_t index[3];     // unwrapped cell indices (the image of the particle that reaches it)
+  std::int32_t xyz[3];       // the same wrapped into the lattice
   std::int32_t target = -1;  // the merge: index of the covered cell,
   std::int32_t rank = -1;    // and of this entry in it (its particle order among the cell's)
 };
@@ -70,12 +70,13 @@ struct Coverage {
   // build_coverage's per-particle work lists, kept between builds (no allocation per step).
   std::vector<std::vector<CoverCandidate>> scratch;
   std::vector<std::int32_t> entry_count;  // the merge's entries per covered cell
+  std::vector<std::int32_t> shared_cells;  // the merge's cells of more than one particle
 
   bool covered(std::int64_t cell) const { return !slot.empty() && slot[static_cast<std::size_t>(cell)] >= 0; }
   std::size_t bytes() const {
     std::size_t b = cells.capacity() * sizeof(CoveredCell) + slot.capacity() * sizeof(std::int32_t);
     for (const auto& list : scratch) b += list.capacity() * sizeof(CoverCandidate);
-    b += entry_count.capacity() * sizeof(std::int32_t);
+    b += (entry_count.capacity() + shared_cells.capacity()) * sizeof(std::int32_t);
     return b;
   }
 };

@@ -248,6 +248,58 @@ TEST(Coverage, ThreadedBuildEqualsSerialBuild) {
   }
 }
 
+TEST(Coverage, EveryCellWithASolidFractionIsCoveredAndNoOther) {
+  // Against a search of the whole lattice: for each particle and each cell, the minimum-image
+  // offset and the rule's eps; the build (which visits only each sphere's chords) must hold
+  // exactly the cells with eps > 0, each with that particle's eps and offset. Periodic in x and
+  // y (spheres across the faces), walls in z (a sphere cut by one), all three rules.
+  FluidSetup s = periodic_box(18, 0.7);
+  s.nz = 14;
+  s.periodic = {true, true, false};
+  const Geometry g = build_geometry(s);
+  const std::vector<ParticleState> ps = {sphere(2.5, {0.3, 17.6, 7.0}), sphere(3.2, {9.1, 9.4, 1.2}),
+                                         sphere(1.3, {12.2, 3.7, 9.9}), sphere(2.0, {13.0, 4.5, 10.5})};
+  for (SolidFractionMethod m : {SolidFractionMethod::kLinear, SolidFractionMethod::kPlain, SolidFractionMethod::kSampling}) {
+    Coverage c;
+    build_coverage(g, ps, m, 4, s.tau, c, 2);
+    std::size_t expected_entries = 0, entries = 0;
+    for (const CoveredCell& cell : c.cells) entries += static_cast<std::size_t>(cell.count);
+    for (std::size_t pi = 0; pi < ps.size(); ++pi) {
+      const ParticleState& p = ps[pi];
+      const double offset = m == SolidFractionMethod::kLinear ? jones_williams_offset(p.radius) : 0.0;
+      for (int z = 0; z < g.nz; ++z)
+        for (int y = 0; y < g.ny; ++y)
+          for (int x = 0; x < g.nx; ++x) {
+            const int idx[3] = {x, y, z};
+            const int n[3] = {g.nx, g.ny, g.nz};
+            std::array<double, 3> r;
+            for (int a = 0; a < 3; ++a) {
+              r[a] = idx[a] + 0.5 - p.position[a];
+              if (s.periodic[a]) r[a] -= n[a] * std::round(r[a] / n[a]);  // minimum image
+            }
+            const double eps = cell_solid_fraction(m, r, p.radius, offset, 4);
+            const std::int64_t cell = x + std::int64_t(g.nx) * (y + std::int64_t(g.ny) * z);
+            const std::int32_t k = c.slot[static_cast<std::size_t>(cell)];
+            const CoverEntry* found = nullptr;
+            if (k >= 0)
+              for (int e = 0; e < c.cells[static_cast<std::size_t>(k)].count; ++e)
+                if (c.cells[static_cast<std::size_t>(k)].entry[e].particle == static_cast<std::int32_t>(pi))
+                  found = &c.cells[static_cast<std::size_t>(k)].entry[e];
+            if (!(eps > 0)) {
+              EXPECT_EQ(found, nullptr) << "cell " << x << "," << y << "," << z << " particle " << pi;
+              continue;
+            }
+            ++expected_entries;
+            ASSERT_NE(found, nullptr) << "cell " << x << "," << y << "," << z << " particle " << pi << " eps " << eps;
+            EXPECT_NEAR(found->eps, eps, 1e-15);
+            for (int a = 0; a < 3; ++a) EXPECT_NEAR(found->offset[a], r[a], 1e-12);
+          }
+    }
+    EXPECT_EQ(entries, expected_entries);
+    EXPECT_GT(expected_entries, 200u);
+  }
+}
+
 TEST(Coverage, ParallelMergeEqualsSerialMerge) {
   // Without a cell of more than kMaxParticlesPerCell particles the merge copies the entries in
   // parallel; with one it runs serially in particle order. Adding five small spheres on one far
