@@ -686,6 +686,44 @@ TEST_P(ImbBothPrecisions, FastKernelMatchesPullKernelBitForBit) {
   }
 }
 
+TEST_P(ImbBothPrecisions, MovingParticlesOnTwoThreadsMatchPullKernelBitForBit) {
+  // The covered cells' results are written inside the sweep, per block of rows, by the thread
+  // that swept it. Over 2 threads (a lattice above the 16384-cell threshold), with particles
+  // moving between steps (cells enter and leave the coverage), walls in z and periodic y (rows
+  // that wrap), against the serial pull kernel.
+  FluidSetup s;
+  s.nx = 30;
+  s.ny = 24;
+  s.nz = 24;
+  s.periodic = {true, true, false};
+  s.tau = 0.7;
+  s.body_force = {1e-4, 0, 2e-5};
+  s.threads = 2;
+  std::vector<ParticleState> ps;
+  for (int i = 0; i < 7; ++i)
+    ps.push_back(sphere(2.4 + 0.2 * i, {2.0 + 4.1 * i, 1.0 + 3.3 * i, 2.0 + 3.0 * i}, {0.01, 0.0, 0.005}, {0, 0.01, 0}));
+  const auto f0 = random_populations(s.nx * s.ny * s.nz, 29);
+  auto fast = make_fluid_solver(s, GetParam());
+  fast->set_populations(f0);
+  std::vector<double> expected = f0;
+  for (int step = 1; step <= 5; ++step) {
+    for (auto& p : ps) {
+      p.position[0] += 0.45;
+      p.position[1] -= 0.3;
+    }
+    fast->set_particles(ps);
+    fast->advance(1);
+    std::vector<HydroLoad> loads;
+    expected = GetParam() == Precision::kDouble ? pull_steps_fast_collision<double>(s, expected, 1, ps, &loads)
+                                                : pull_steps_fast_collision<float>(s, expected, 1, ps, &loads);
+    ASSERT_EQ(fast->populations(), expected) << "step " << step;
+    for (std::size_t p = 0; p < ps.size(); ++p) {
+      EXPECT_EQ(fast->hydro_loads()[p].force, loads[p].force) << "particle " << p << ", step " << step;
+      EXPECT_EQ(fast->hydro_loads()[p].torque, loads[p].torque) << "particle " << p << ", step " << step;
+    }
+  }
+}
+
 TEST_P(ImbBothPrecisions, ResultDoesNotDependOnThreadCount) {
   // > 16384 fluid cells and > 2048 covered cells: both passes run threaded with 2 threads.
   FluidSetup s;
