@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <algorithm>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -170,7 +171,10 @@ int main(int argc, char** argv) {
                " % of the particle-free rate; fluid " +
                std::to_string(int(std::lround(100 * coupled[t].summary.fluid_seconds() / coupled[t].wall))) +
                " %, DEM " + std::to_string(int(std::lround(100 * coupled[t].summary.dem_seconds() / coupled[t].wall))) +
-               " %";
+               " % (" +
+               std::to_string(int(std::lround(100 * coupled[t].summary.dem_overlapped_seconds() /
+                                              std::max(1e-12, coupled[t].summary.dem_seconds())))) +
+               " % of it during the fluid's sweep)";
     print(row);
   }
   const Result coupled1 = run(duct_scene(0.01, steps, 1), coord::Transport::kIpc, "case9_1");
