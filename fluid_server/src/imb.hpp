@@ -62,11 +62,15 @@ struct ImbBatch {
   // Lane `lane` from cell c (pre-collision populations fin_c).
   void load(int lane, const CoveredCell& c) {
     weight[lane] = c.weight;
-    for (int e = 0; e < kMaxParticlesPerCell; ++e) {
-      const bool used = e < c.count;
+    // Only the used entries are read (one for most cells: the others' cache lines stay untouched).
+    for (int e = 0; e < c.count; ++e) {
       const CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
-      entry_weight[e][lane] = used ? entry.weight : 0.0;
-      for (int a = 0; a < 3; ++a) solid_velocity[e][a][lane] = used ? entry.solid_velocity[static_cast<std::size_t>(a)] : 0.0;
+      entry_weight[e][lane] = entry.weight;
+      for (int a = 0; a < 3; ++a) solid_velocity[e][a][lane] = entry.solid_velocity[static_cast<std::size_t>(a)];
+    }
+    for (int e = c.count; e < kMaxParticlesPerCell; ++e) {
+      entry_weight[e][lane] = 0.0;
+      for (int a = 0; a < 3; ++a) solid_velocity[e][a][lane] = 0.0;
     }
     entries = std::max(entries, c.count);
   }
