@@ -65,13 +65,14 @@ Result run(const std::string& text, coord::Transport transport, const std::strin
 // dx = 1 um, tau 0.65 (dt = 5e-8 s), 5 MPa/m; `phi` solid fraction of 5 um particles placed at
 // random (fixed seed) without overlap, away from the walls.
 std::string duct_scene(double phi, int steps, int threads, const std::string& extra_particles = "",
-                       double gamma = 3e-3, const std::string& model = "JKR", const std::string& output = "") {
+                       double gamma = 3e-3, const std::string& model = "JKR", const std::string& output = "",
+                       bool single = false) {
   const double lx = 200e-6, ly = 60e-6, lz = 60e-6, r = 2.5e-6;
   std::ostringstream s;
   s << "name: \"duct case 9\"\n"
     << "domain { size { x: " << lx << " y: " << ly << " z: " << lz << " } periodic_x: true }\n"
     << "fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.65 pressure_gradient { x: 5e6 } threads: "
-    << threads << " }\n"
+    << threads << (single ? " precision: FLOAT" : "") << " }\n"
     << "time { steps: " << steps << " }\n"
     << (output.empty() ? "output { field_interval: 1000000 particle_interval: 1000000 report_interval: 1000000 "
                          "write_initial: false }\n"
@@ -176,6 +177,19 @@ int main(int argc, char** argv) {
                                               std::max(1e-12, coupled[t].summary.dem_seconds())))) +
                " % of it during the fluid's sweep)";
     print(row);
+  }
+  {  // float populations (the covered cells' collision is in double either way)
+    const Result free_f = run(duct_scene(0, steps, 2, "", 3e-3, "JKR", "", true), coord::Transport::kIpc, "free_f");
+    Row& ff = add("duct 200x60x60, no particles, ipc", free_f, 2, cells, steps);
+    ff.precision = "float";
+    ff.note = "float";
+    print(ff);
+    const Result case_f = run(duct_scene(0.01, steps, 2, "", 3e-3, "JKR", "", true), coord::Transport::kIpc, "case9_f");
+    Row& cf = add("duct case 9, 1 % particles, ipc", case_f, 2, cells, steps);
+    cf.precision = "float";
+    cf.note = "float: " + std::to_string(int(std::lround(100 * free_f.wall / case_f.wall))) +
+              " % of the particle-free float rate";
+    print(cf);
   }
   const Result coupled1 = run(duct_scene(0.01, steps, 1), coord::Transport::kIpc, "case9_1");
   Row& c1 = add("duct case 9, 1 % particles, ipc", coupled1, 1, cells, steps);
