@@ -98,6 +98,38 @@ void run_after_reply(ServeResult& result) {
   }
 }
 
+bool answer(std::string_view bytes, const Handler& handler, ServeResult& result, std::string* out,
+            const std::function<bool(const pb::Envelope&)>& admit, pb::Envelope* reply_out) {
+  pb::Envelope request, reply;
+  const bool decoded = request.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()));
+  if (!result.failed_after_reply.empty()) {
+    // Nothing more is computed; a shutdown still ends the loop (with the error as its reply).
+    if (decoded && request.has_shutdown()) result.stop = true;
+    reply = error_reply(request, "the work left after an earlier reply failed: " + result.failed_after_reply);
+  } else if (!decoded) {
+    reply = error_reply(request, "malformed message: " + std::to_string(bytes.size()) +
+                                     " bytes do not decode as an Envelope");
+  } else if (request.protocol_version() != kProtocolVersion) {
+    reply = error_reply(request, "protocol version " + std::to_string(request.protocol_version()) +
+                                     " not supported, this server speaks " + std::to_string(kProtocolVersion));
+  } else {
+    if (admit && !admit(request)) return false;
+    try {
+      reply = handler(request, result);
+      reply.set_protocol_version(kProtocolVersion);
+      reply.set_sequence(request.sequence());
+      if (reply.step() == 0) reply.set_step(request.step());
+      if (!reply.has_status()) reply.mutable_status()->set_code(pb::Status::OK);
+    } catch (const std::exception& e) {
+      reply = error_reply(request, e.what());
+    }
+  }
+  reply.set_protocol_version(kProtocolVersion);  // also on error replies to malformed requests
+  reply.SerializeToString(out);
+  if (reply_out) *reply_out = std::move(reply);
+  return true;
+}
+
 bool serve(zmq::socket_t& socket, const Handler& handler, std::chrono::milliseconds idle_timeout) {
   auto last = std::chrono::steady_clock::now();
   ServeResult result;
@@ -112,32 +144,8 @@ bool serve(zmq::socket_t& socket, const Handler& handler, std::chrono::milliseco
     zmq::message_t msg;
     if (!socket.recv(msg, zmq::recv_flags::dontwait)) continue;
     last = std::chrono::steady_clock::now();
-    pb::Envelope request, reply;
-    if (!result.failed_after_reply.empty()) {
-      request.ParseFromArray(msg.data(), static_cast<int>(msg.size()));  // for its sequence, if it decodes
-      reply = error_reply(request, "the work left after an earlier reply failed: " + result.failed_after_reply);
-    } else if (!request.ParseFromArray(msg.data(), static_cast<int>(msg.size()))) {
-      reply = error_reply(request, "malformed message: " + std::to_string(msg.size()) +
-                                       " bytes do not decode as an Envelope");
-    } else if (request.protocol_version() != kProtocolVersion) {
-      reply = error_reply(request, "protocol version " + std::to_string(request.protocol_version()) +
-                                       " not supported, this server speaks " +
-                                       std::to_string(kProtocolVersion));
-    } else {
-      try {
-        reply = handler(request, result);
-        reply.set_protocol_version(kProtocolVersion);
-        reply.set_sequence(request.sequence());
-        if (reply.step() == 0) reply.set_step(request.step());
-        if (!reply.has_status()) reply.mutable_status()->set_code(pb::Status::OK);
-      } catch (const std::exception& e) {
-        reply = error_reply(request, e.what());
-      }
-    }
-    // Version must be set even on error replies to malformed requests.
-    reply.set_protocol_version(kProtocolVersion);
     std::string bytes;
-    reply.SerializeToString(&bytes);
+    answer(std::string_view(static_cast<const char*>(msg.data()), msg.size()), handler, result, &bytes);
     socket.send(zmq::buffer(bytes), zmq::send_flags::none);
     run_after_reply(result);
     last = std::chrono::steady_clock::now();

@@ -8,6 +8,7 @@
 #include <functional>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 #include <zmq.hpp>
 
@@ -73,6 +74,15 @@ using Handler = std::function<pb::Envelope(const pb::Envelope& request, ServeRes
 // (return false) when no request arrives for that long (the coordinator is gone).
 bool serve(zmq::socket_t& socket, const Handler& handler,
            std::chrono::milliseconds idle_timeout = std::chrono::milliseconds(0));
+
+// One received message -> its reply, serialised into *out: decode (or an error reply), refuse a
+// wrong protocol version, run the handler inside a try/catch (a throw becomes an error reply),
+// fill in version, sequence, step and status. After a failed after_reply every request is
+// refused (a shutdown still sets stop). The server loop's step, also run by the fuzz targets.
+// `admit` (optional) sees a decoded request before the handler: false skips it (returns false,
+// nothing written). The caller sends *out, then calls run_after_reply(result).
+bool answer(std::string_view bytes, const Handler& handler, ServeResult& result, std::string* out,
+            const std::function<bool(const pb::Envelope&)>& admit = {}, pb::Envelope* reply_out = nullptr);
 
 // Runs and clears result.after_reply; what it throws goes to result.failed_after_reply.
 void run_after_reply(ServeResult& result);

@@ -261,9 +261,11 @@ class CouplingRun {
   Clock::time_point t_loop_end_;
   bool loop_ended_ = false;
   double fluid_wait_ = 0, dem_wait_ = 0;  // wall time inside the advance requests
-  // DEM compute hidden behind the fluid's sweep: the fluid answered step n with its loads before
-  // its sweep (completes_after_reply) and reports that sweep's time with step n + 1; the DEM's
-  // step n ran during it, up to the shorter of the two.
+  double fluid_request_compute_ = 0;       // the fluid's compute inside them (not its deferred sweeps)
+  // DEM compute that could run during the fluid's sweep: the fluid answered step n with its loads
+  // before its sweep (completes_after_reply) and reports that sweep's time with step n + 1; the
+  // DEM's step n ran while it went on, for at most the shorter of the two (an upper bound: the
+  // hop to the DEM comes first, and on few cores the two share them).
   double dem_overlapped_ = 0;
   bool fluid_split_ = false;      // the latest fluid reply came before its sweep
   double split_dem_seconds_ = -1;  // DEM compute of that step, until the next fluid reply
@@ -698,6 +700,7 @@ void CouplingRun::loop() {
                                 "reply is for step " + std::to_string(reply.advanced().step()) + ", expected " +
                                     std::to_string(target));
       fluid_seconds_ += reply.advanced().compute_seconds();
+      fluid_request_compute_ += reply.advanced().compute_seconds() - reply.advanced().deferred_seconds();
       if (split_dem_seconds_ >= 0) dem_overlapped_ += std::min(split_dem_seconds_, reply.advanced().deferred_seconds());
       split_dem_seconds_ = -1;
       fluid_split_ = reply.advanced().completes_after_reply();
@@ -774,7 +777,7 @@ void CouplingRun::write_summary(const std::string& status, const std::string& me
   sum.set_output_seconds(output_seconds_);
   sum.set_coupling_seconds(std::max(0.0, wall - fluid_seconds_ - (dem_seconds_ - dem_overlapped_) - output_seconds_));
   sum.set_dem_overlapped_seconds(dem_overlapped_);
-  sum.set_fluid_wait_overhead_seconds(std::max(0.0, fluid_wait_ - fluid_seconds_));
+  sum.set_fluid_wait_overhead_seconds(std::max(0.0, fluid_wait_ - fluid_request_compute_));
   sum.set_dem_wait_overhead_seconds(std::max(0.0, dem_wait_ - dem_seconds_));
   sum.set_max_mach(max_mach_);
   sum.set_max_overlap_ratio(max_overlap_);

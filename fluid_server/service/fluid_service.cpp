@@ -86,6 +86,8 @@ pb::Envelope FluidService::on_setup(const pb::FluidSetup& s) {
   else if (s.precision() == "double" || s.precision().empty()) precision = fluid::Precision::kDouble;
   else throw std::invalid_argument("unknown precision '" + s.precision() + "'");
   solver_ = fluid::make_fluid_solver(setup, precision);  // throws std::invalid_argument
+  deferred_seconds_ = 0;
+  had_particles_ = false;
   pb::Envelope reply;
   reply.mutable_ack();
   return reply;

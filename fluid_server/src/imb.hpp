@@ -284,6 +284,7 @@ void imb_collide_covered(const Geometry& g, const Coverage& coverage, AaLayout l
 struct CoveredByBlock {
   std::vector<std::int64_t> start;  // [blocks + 1]: block b's cells are index[start[b], start[b + 1])
   std::vector<std::int32_t> index;  // covered-cell indices, block by block, ascending within one
+  std::vector<std::int64_t> next;   // build()'s cursors, kept between builds
 
   // Counting sort of coverage.cells by block, O(cells + blocks).
   void build(const Geometry& g, const Coverage& coverage) {
@@ -293,12 +294,14 @@ struct CoveredByBlock {
     for (const CoveredCell& c : coverage.cells) ++start[static_cast<std::size_t>(c.cell / block_cells + 1)];
     for (std::int64_t b = 0; b < blocks; ++b) start[b + 1] += start[b];
     index.resize(coverage.cells.size());
-    std::vector<std::int64_t> next(start.begin(), start.end() - 1);
+    next.assign(start.begin(), start.end() - 1);
     for (std::size_t k = 0; k < coverage.cells.size(); ++k)
       index[static_cast<std::size_t>(next[static_cast<std::size_t>(coverage.cells[k].cell / block_cells)]++)] =
           static_cast<std::int32_t>(k);
   }
-  std::size_t bytes() const { return start.capacity() * sizeof(std::int64_t) + index.capacity() * sizeof(std::int32_t); }
+  std::size_t bytes() const {
+    return (start.capacity() + next.capacity()) * sizeof(std::int64_t) + index.capacity() * sizeof(std::int32_t);
+  }
 };
 
 // Step 3 inside the sweep: stream_collide_aa calls this after each block of rows, so the covered

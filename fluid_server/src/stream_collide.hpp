@@ -126,6 +126,11 @@ template <class Real, int N, int... Q>
   aa_run_body<Real>(collide, n, seq, &buf[Q][0]...);
 }
 
+// after_block of a plain step: nothing.
+struct NoBlockWork {
+  void operator()(std::int64_t) const {}
+};
+
 // One fast step in place. OpenMP over rows; runs are contiguous loads in a SIMD loop; in the
 // neighbour step the dirty cells (x = 0, nx - 1) gather with their link mask. Every path runs
 // the same loop over the same BgkGuoCollision, so a cell gives the same bits whichever path it
@@ -134,10 +139,6 @@ template <class Real, int N, int... Q>
 // that did block b (rows [b kRowBlock, (b + 1) kRowBlock)) once its cells are written, while they
 // are in cache (the IMB writes its covered cells' results there, imb.hpp).
 // \post layout flips (the caller keeps it).
-struct NoBlockWork {
-  void operator()(std::int64_t) const {}
-};
-
 template <class Real, class AfterBlock = NoBlockWork>
 void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayout layout, Real* a,
                        std::int64_t stride, const BgkGuoCollision<Real>& collide, int threads,

@@ -62,46 +62,17 @@ inline std::string join_messages(const std::vector<std::string>& messages) {
   return out;
 }
 
-// What the server loop (lbmdem::serve, common/transport.cpp) does with one received message,
-// step for step: decode, refuse a wrong protocol version, run the handler inside the same
-// try/catch (a throwing handler becomes an error reply), fill in version, sequence, step and
-// status, serialise. serve() owns a ZeroMQ socket and loops until shutdown, so the step is not
-// reachable as a function; keep this in step with it.
-//
+// What the server loop (lbmdem::serve, common/transport.cpp) does with one received message:
+// lbmdem::answer (the same function), then the work left for after the reply.
 // `admit(request)` is called on a decoded request before the handler: returning false skips the
 // message (a request within the protocol but too much work for a fuzzer, see limits_on()).
 // Returns false when the message was skipped.
 template <class Handler, class Admit>
 bool serve_one(std::string_view bytes, Handler&& handler, Admit&& admit, lbmdem::ServeResult& result,
                pb::Envelope* reply_out = nullptr) {
-  pb::Envelope request, reply;
-  if (!result.failed_after_reply.empty()) {
-    request.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()));
-    reply = lbmdem::error_reply(request, "the work left after an earlier reply failed: " + result.failed_after_reply);
-  } else if (!request.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
-    reply = lbmdem::error_reply(request, "malformed message: " + std::to_string(bytes.size()) +
-                                             " bytes do not decode as an Envelope");
-  } else if (request.protocol_version() != lbmdem::kProtocolVersion) {
-    reply = lbmdem::error_reply(request, "protocol version " + std::to_string(request.protocol_version()) +
-                                             " not supported, this server speaks " +
-                                             std::to_string(lbmdem::kProtocolVersion));
-  } else {
-    if (!admit(request)) return false;
-    try {
-      reply = handler(request, result);
-      reply.set_protocol_version(lbmdem::kProtocolVersion);
-      reply.set_sequence(request.sequence());
-      if (reply.step() == 0) reply.set_step(request.step());
-      if (!reply.has_status()) reply.mutable_status()->set_code(pb::Status::OK);
-    } catch (const std::exception& e) {
-      reply = lbmdem::error_reply(request, e.what());
-    }
-  }
-  reply.set_protocol_version(lbmdem::kProtocolVersion);
   std::string out;
-  reply.SerializeToString(&out);
+  if (!lbmdem::answer(bytes, handler, result, &out, admit, reply_out)) return false;
   lbmdem::run_after_reply(result);  // the loop runs it after sending the reply
-  if (reply_out) *reply_out = std::move(reply);
   return true;
 }
 

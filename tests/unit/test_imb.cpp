@@ -699,9 +699,11 @@ TEST_P(ImbBothPrecisions, MovingParticlesOnTwoThreadsMatchPullKernelBitForBit) {
   s.tau = 0.7;
   s.body_force = {1e-4, 0, 2e-5};
   s.threads = 2;
+  // 16 particles: the coverage's search and merge run threaded too (kMinParticlesForThreads), into
+  // the reused buffers of the previous step.
   std::vector<ParticleState> ps;
-  for (int i = 0; i < 7; ++i)
-    ps.push_back(sphere(2.4 + 0.2 * i, {2.0 + 4.1 * i, 1.0 + 3.3 * i, 2.0 + 3.0 * i}, {0.01, 0.0, 0.005}, {0, 0.01, 0}));
+  for (int i = 0; i < 16; ++i)
+    ps.push_back(sphere(2.0 + 0.05 * i, {1.0 + 1.9 * i, 1.0 + 1.45 * i, 2.5 + 1.2 * i}, {0.01, 0.0, 0.005}, {0, 0.01, 0}));
   const auto f0 = random_populations(s.nx * s.ny * s.nz, 29);
   auto fast = make_fluid_solver(s, GetParam());
   fast->set_populations(f0);

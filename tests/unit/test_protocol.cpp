@@ -195,7 +195,8 @@ TEST(Protocol, WorkAfterTheReplyRunsAfterItIsSentAndItsFailureIsReported) {
     reply.mutable_ack();
     return reply;
   };
-  std::thread server([&] { lbmdem::serve(rep, handler, 500ms); });  // ends 0.5 s after the last request
+  bool stopped = false;  // serve() returns false only when its idle timeout ends it
+  std::thread server([&] { stopped = lbmdem::serve(rep, handler, 20000ms); });
   {
     lbmdem::Client client(lbmdem::process_context(), "server", ep, 10000ms);
     pb::Envelope hello;
@@ -211,10 +212,14 @@ TEST(Protocol, WorkAfterTheReplyRunsAfterItIsSentAndItsFailureIsReported) {
                 std::string::npos)
           << e.what();
     }
+    pb::Envelope shutdown;  // refused as well, but it ends the loop
+    shutdown.mutable_shutdown();
+    EXPECT_THROW(client.request(shutdown), lbmdem::PeerError);
   }
   server.join();
+  EXPECT_TRUE(stopped);
   EXPECT_TRUE(work_saw_reply);  // the work ran only once the reply had arrived
-  EXPECT_EQ(request_count, 2);  // the third request was refused without reaching the handler
+  EXPECT_EQ(request_count, 2);  // the later requests were refused without reaching the handler
 }
 
 TEST(Protocol, FluidServiceAnswersLoadsBeforeTheSweepWithTheBitsOfAWholeStep) {
@@ -271,6 +276,12 @@ TEST(Protocol, FluidServiceAnswersLoadsBeforeTheSweepWithTheBitsOfAWholeStep) {
     EXPECT_EQ(r.step(), step);
     EXPECT_EQ(r.completes_after_reply(), step < 4);
     EXPECT_EQ(bool(result.after_reply), step < 4);
+    if (step < 4) {  // the sweep is still to come: the lattice is at the step before
+      pb::Envelope snap;
+      snap.mutable_snapshot_request()->set_fields(true);
+      const pb::Envelope before = service.handle(snap, result);
+      EXPECT_EQ(before.snapshot().step(), step - 1);
+    }
     if (step > 1) {
       EXPECT_GT(r.deferred_seconds(), 0) << "step " << step;  // the previous sweep
     }
