@@ -212,6 +212,36 @@ TEST(Weights, OverlappingSpheresKeepTotalWeightAtMostOne) {
     }
 }
 
+// `count` spheres of radius r0 + dr i at random centres in [lo, hi)^3 with random velocities.
+std::vector<ParticleState> random_spheres(int count, double r0, double dr, double lo, double hi, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> pos(lo, hi), vel(-0.02, 0.02);
+  std::vector<ParticleState> ps;
+  for (int i = 0; i < count; ++i)
+    ps.push_back(sphere(r0 + dr * i, {pos(rng), pos(rng), pos(rng)}, {vel(rng), vel(rng), vel(rng)},
+                        {vel(rng), vel(rng), vel(rng)}));
+  return ps;
+}
+
+// Two builds' k-th covered cells agree bit for bit (entries in use only).
+void expect_same_cell(const CoveredCell& a, const CoveredCell& b, std::size_t k) {
+  ASSERT_EQ(a.cell, b.cell) << k;
+  EXPECT_EQ(a.x, b.x);
+  EXPECT_EQ(a.y, b.y);
+  EXPECT_EQ(a.z, b.z);
+  EXPECT_EQ(a.link_mask, b.link_mask);
+  ASSERT_EQ(a.count, b.count) << k;
+  EXPECT_EQ(a.eps_total, b.eps_total) << k;
+  EXPECT_EQ(a.weight, b.weight) << k;
+  for (int e = 0; e < a.count; ++e) {
+    EXPECT_EQ(a.entry[e].particle, b.entry[e].particle);
+    EXPECT_EQ(a.entry[e].eps, b.entry[e].eps);
+    EXPECT_EQ(a.entry[e].weight, b.entry[e].weight);
+    EXPECT_EQ(a.entry[e].offset, b.entry[e].offset);
+    EXPECT_EQ(a.entry[e].solid_velocity, b.entry[e].solid_velocity);
+  }
+}
+
 TEST(Coverage, ThreadedBuildEqualsSerialBuild) {
   // The particles' cells are found in parallel and merged in particle order: the same cells in
   // the same order with the same entries, bit for bit, on 1 and 3 threads (a rebuild reuses the
@@ -219,12 +249,7 @@ TEST(Coverage, ThreadedBuildEqualsSerialBuild) {
   // hold several entries and some drop one.
   FluidSetup s = periodic_box(16, 0.7);
   const Geometry g = build_geometry(s);
-  std::mt19937 rng(5);
-  std::uniform_real_distribution<double> pos(0.0, 16.0), vel(-0.02, 0.02);
-  std::vector<ParticleState> ps;
-  for (int i = 0; i < 40; ++i)
-    ps.push_back(sphere(1.5 + 0.05 * i, {pos(rng), pos(rng), pos(rng)}, {vel(rng), vel(rng), vel(rng)},
-                        {vel(rng), vel(rng), vel(rng)}));
+  const std::vector<ParticleState> ps = random_spheres(40, 1.5, 0.05, 0.0, 16.0, 5);
   Coverage one, three;
   build_coverage(g, ps, SolidFractionMethod::kLinear, 8, s.tau, one, 1);
   build_coverage(g, {sphere(2.0, {3, 3, 3})}, SolidFractionMethod::kLinear, 8, s.tau, three, 3);
@@ -232,20 +257,7 @@ TEST(Coverage, ThreadedBuildEqualsSerialBuild) {
   ASSERT_EQ(one.cells.size(), three.cells.size());
   EXPECT_EQ(one.dropped_entries, three.dropped_entries);
   EXPECT_EQ(one.slot, three.slot);
-  for (std::size_t k = 0; k < one.cells.size(); ++k) {
-    const CoveredCell &a = one.cells[k], &b = three.cells[k];
-    ASSERT_EQ(a.cell, b.cell);
-    EXPECT_EQ(a.link_mask, b.link_mask);
-    ASSERT_EQ(a.count, b.count);
-    EXPECT_EQ(a.eps_total, b.eps_total);
-    EXPECT_EQ(a.weight, b.weight);
-    for (int e = 0; e < a.count; ++e) {
-      EXPECT_EQ(a.entry[e].particle, b.entry[e].particle);
-      EXPECT_EQ(a.entry[e].weight, b.entry[e].weight);
-      EXPECT_EQ(a.entry[e].offset, b.entry[e].offset);
-      EXPECT_EQ(a.entry[e].solid_velocity, b.entry[e].solid_velocity);
-    }
-  }
+  for (std::size_t k = 0; k < one.cells.size(); ++k) expect_same_cell(one.cells[k], three.cells[k], k);
 }
 
 TEST(Coverage, EveryCellWithASolidFractionIsCoveredAndNoOther) {
@@ -307,12 +319,7 @@ TEST(Coverage, ParallelMergeEqualsSerialMerge) {
   // other particles' cells must come out the same, in the same order, bit for bit.
   FluidSetup s = periodic_box(32, 0.7);
   const Geometry g = build_geometry(s);
-  std::mt19937 rng(11);
-  std::uniform_real_distribution<double> pos(2.0, 20.0), vel(-0.02, 0.02);
-  std::vector<ParticleState> ps;
-  for (int i = 0; i < 30; ++i)  // overlapping, so that cells hold 2-4 entries
-    ps.push_back(sphere(2.0 + 0.03 * i, {pos(rng), pos(rng), pos(rng)}, {vel(rng), vel(rng), vel(rng)},
-                        {vel(rng), vel(rng), vel(rng)}));
+  const std::vector<ParticleState> ps = random_spheres(30, 2.0, 0.03, 2.0, 20.0, 11);  // overlapping: 2-4 entries
   Coverage parallel, serial;
   build_coverage(g, ps, SolidFractionMethod::kLinear, 8, s.tau, parallel, 2);
   ASSERT_EQ(parallel.dropped_entries, 0);
@@ -326,23 +333,8 @@ TEST(Coverage, ParallelMergeEqualsSerialMerge) {
   ASSERT_GT(serial.dropped_entries, 0);  // the serial merge ran
   ASSERT_GT(serial.cells.size(), parallel.cells.size());
   for (std::size_t k = 0; k < parallel.cells.size(); ++k) {
-    const CoveredCell &a = parallel.cells[k], &b = serial.cells[k];
-    ASSERT_EQ(a.cell, b.cell) << k;
-    EXPECT_EQ(a.x, b.x);
-    EXPECT_EQ(a.y, b.y);
-    EXPECT_EQ(a.z, b.z);
-    EXPECT_EQ(a.link_mask, b.link_mask);
-    ASSERT_EQ(a.count, b.count) << k;
-    EXPECT_EQ(a.eps_total, b.eps_total) << k;
-    EXPECT_EQ(a.weight, b.weight) << k;
-    for (int e = 0; e < a.count; ++e) {
-      EXPECT_EQ(a.entry[e].particle, b.entry[e].particle);
-      EXPECT_EQ(a.entry[e].eps, b.entry[e].eps);
-      EXPECT_EQ(a.entry[e].weight, b.entry[e].weight);
-      EXPECT_EQ(a.entry[e].offset, b.entry[e].offset);
-      EXPECT_EQ(a.entry[e].solid_velocity, b.entry[e].solid_velocity);
-    }
-    EXPECT_EQ(serial.slot[static_cast<std::size_t>(a.cell)], static_cast<std::int32_t>(k));
+    expect_same_cell(parallel.cells[k], serial.cells[k], k);
+    EXPECT_EQ(serial.slot[static_cast<std::size_t>(parallel.cells[k].cell)], static_cast<std::int32_t>(k));
   }
 }
 
