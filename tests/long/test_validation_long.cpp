@@ -5,6 +5,7 @@
 #include <google/protobuf/util/json_util.h>
 #include <hdf5.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -28,6 +29,7 @@ struct CaseRun {
   lbmdem::summary::Summary summary;
   Series series;
   coord::ResolvedScene scene;
+  fs::path out_dir;
 };
 
 CaseRun run_scene_file(const std::string& name) {
@@ -35,7 +37,12 @@ CaseRun run_scene_file(const std::string& name) {
   r.scene = coord::load_scene_file(std::string(LBMDEM_SOURCE_DIR) + "/scenes/validation/" + name);
   coord::RunOptions opt;
   opt.transport = coord::Transport::kInproc;
-  opt.out_dir = fs::temp_directory_path() / ("lbmdem_long_" + name);
+  // Per test and scene: ctest runs the tests in parallel (scripts/test.sh --long: -j2), and two
+  // tests run dkt.pbtxt (one run.h5 for both would collide on HDF5's file lock).
+  std::string test = ::testing::UnitTest::GetInstance()->current_test_info()->name();
+  std::replace(test.begin(), test.end(), '/', '_');  // parameterised tests: "Name/Param"
+  opt.out_dir = fs::temp_directory_path() / ("lbmdem_long_" + test + "_" + name);
+  r.out_dir = opt.out_dir;
   opt.progress = false;
   std::ostringstream log;
   EXPECT_EQ(coord::run_scene(r.scene, opt, log), 0) << log.str();
@@ -152,7 +159,7 @@ std::vector<std::vector<double>> particle_positions(const fs::path& file) {
 TEST(Dkt, DraftingKissingTumbling) {
   const CaseRun r = run_scene_file("dkt.pbtxt");
   EXPECT_LT(r.summary.max_overlap_ratio(), 0.01);  // never more than 1 % of the radius
-  const auto frames = particle_positions(fs::temp_directory_path() / "lbmdem_long_dkt.pbtxt" / "run.h5");
+  const auto frames = particle_positions(r.out_dir / "run.h5");
   ASSERT_GT(frames.size(), 10u);
   const double radius = 5e-4;
   // Particle 0 of the arrays is id 1, the trailing one, starting 12.5 cells above id 2.
@@ -180,7 +187,7 @@ TEST(Dkt, DraftingKissingTumbling) {
 TEST(Dkt, AdhesivePairStaysBondedAndSettlesFaster) {
   const CaseRun plain = run_scene_file("dkt.pbtxt");
   const CaseRun sticky = run_scene_file("dkt_adhesive.pbtxt");
-  const auto frames = particle_positions(fs::temp_directory_path() / "lbmdem_long_dkt_adhesive.pbtxt" / "run.h5");
+  const auto frames = particle_positions(sticky.out_dir / "run.h5");
   ASSERT_GT(frames.size(), 10u);
   const double radius = 5e-4;
   auto gap = [&](const std::vector<double>& p) {
