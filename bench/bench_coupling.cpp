@@ -116,23 +116,31 @@ struct Row {
 
 std::vector<Row> rows;
 
-Row& add(const std::string& name, const Result& r, int threads, std::int64_t cells, std::int64_t steps) {
-  Row row;
-  row.name = name;
-  row.threads = threads;
-  row.mlups = r.wall > 0 ? double(cells) * steps / r.wall * 1e-6 : 0;
-  row.seconds_per_step = r.wall / double(steps);
-  const auto& s = r.summary;
-  row.overhead_fraction = r.wall > 0 ? s.coupling_seconds() / r.wall : 0;
-  rows.push_back(row);
-  return rows.back();
-}
-
 void print(const Row& r) {
   std::printf("%-46s %7d %9.2f %11.3f %10.1f%%  %s\n", r.name.c_str(), r.threads, r.mlups, r.seconds_per_step * 1e3,
               100 * r.overhead_fraction, r.note.c_str());
   std::fflush(stdout);
 }
+
+// Records a row (and prints it).
+void add(const std::string& name, const Result& r, int threads, std::int64_t cells, std::int64_t steps,
+         const std::string& note = "", const std::string& precision = "double") {
+  Row row;
+  row.name = name;
+  row.threads = threads;
+  row.note = note;
+  row.precision = precision;
+  row.mlups = r.wall > 0 ? double(cells) * steps / r.wall * 1e-6 : 0;
+  row.seconds_per_step = r.wall / double(steps);
+  const auto& s = r.summary;
+  row.overhead_fraction = r.wall > 0 ? s.coupling_seconds() / r.wall : 0;
+  rows.push_back(row);
+  print(rows.back());
+}
+
+// "x.xxx ms/step" of `seconds` over `steps`.
+std::string ms_per_step(double seconds, int steps) { return std::to_string(seconds / steps * 1e3) + " ms/step"; }
+
 
 }  // namespace
 
@@ -157,45 +165,38 @@ int main(int argc, char** argv) {
 
   // 3-5. Duct case 9 against the particle-free duct, by transport and thread count.
   const Result free1 = run(duct_scene(0, steps, 1), coord::Transport::kIpc, "free1");
-  print(add("duct 200x60x60, no particles, ipc", free1, 1, cells, steps));
+  add("duct 200x60x60, no particles, ipc", free1, 1, cells, steps);
   const Result free2 = run(duct_scene(0, steps, 2), coord::Transport::kIpc, "free2");
-  Row& f2 = add("duct 200x60x60, no particles, ipc", free2, 2, cells, steps);
-  f2.note = "efficiency 1->2 threads " + std::to_string(int(std::lround(100 * free1.wall / (2 * free2.wall)))) + " %";
-  print(f2);
+  add("duct 200x60x60, no particles, ipc", free2, 2, cells, steps,
+      "efficiency 1->2 threads " + std::to_string(int(std::lround(100 * free1.wall / (2 * free2.wall)))) + " %");
   Result coupled[3];
   const char* tname[3] = {"inproc", "ipc", "tcp"};
   const coord::Transport tr[3] = {coord::Transport::kInproc, coord::Transport::kIpc, coord::Transport::kTcp};
   for (int t = 0; t < 3; ++t) {
     coupled[t] = run(duct_scene(0.01, steps, 2), tr[t], std::string("case9_") + tname[t]);
-    Row& row = add(std::string("duct case 9, 1 % particles, ") + tname[t], coupled[t], 2, cells, steps);
-    row.note = std::to_string(int(std::lround(100 * free2.wall / coupled[t].wall))) +
+    add(std::string("duct case 9, 1 % particles, ") + tname[t], coupled[t], 2, cells, steps,
+        std::to_string(int(std::lround(100 * free2.wall / coupled[t].wall))) +
                " % of the particle-free rate; fluid " +
                std::to_string(int(std::lround(100 * coupled[t].summary.fluid_seconds() / coupled[t].wall))) +
                " %, DEM " + std::to_string(int(std::lround(100 * coupled[t].summary.dem_seconds() / coupled[t].wall))) +
                " % (" +
                std::to_string(int(std::lround(100 * coupled[t].summary.dem_overlapped_seconds() /
                                               std::max(1e-12, coupled[t].summary.dem_seconds())))) +
-               " % of it during the fluid's sweep)";
-    print(row);
+               " % of it during the fluid's sweep)");
   }
   {  // float populations (the covered cells' collision is in double either way)
     const Result free_f = run(duct_scene(0, steps, 2, "", 3e-3, "JKR", "", true), coord::Transport::kIpc, "free_f");
-    Row& ff = add("duct 200x60x60, no particles, ipc", free_f, 2, cells, steps);
-    ff.precision = "float";
-    ff.note = "float";
-    print(ff);
+    add("duct 200x60x60, no particles, ipc", free_f, 2, cells, steps, "float", "float");
     const Result case_f = run(duct_scene(0.01, steps, 2, "", 3e-3, "JKR", "", true), coord::Transport::kIpc, "case9_f");
-    Row& cf = add("duct case 9, 1 % particles, ipc", case_f, 2, cells, steps);
-    cf.precision = "float";
-    cf.note = "float: " + std::to_string(int(std::lround(100 * free_f.wall / case_f.wall))) +
-              " % of the particle-free float rate";
-    print(cf);
+    add("duct case 9, 1 % particles, ipc", case_f, 2, cells, steps,
+        "float: " + std::to_string(int(std::lround(100 * free_f.wall / case_f.wall))) +
+            " % of the particle-free float rate",
+        "float");
   }
   const Result coupled1 = run(duct_scene(0.01, steps, 1), coord::Transport::kIpc, "case9_1");
-  Row& c1 = add("duct case 9, 1 % particles, ipc", coupled1, 1, cells, steps);
-  c1.note = "coupled step efficiency 1->2 threads " +
-            std::to_string(int(std::lround(100 * coupled1.wall / (2 * coupled[1].wall)))) + " %";
-  print(c1);
+  add("duct case 9, 1 % particles, ipc", coupled1, 1, cells, steps,
+      "coupled step efficiency 1->2 threads " +
+            std::to_string(int(std::lround(100 * coupled1.wall / (2 * coupled[1].wall)))) + " %");
 
   // 6. Skip what a scene does not need: each with and without.
   std::printf("\nSkipped work (with / without the feature; small runs, 2 threads, ipc)\n");
@@ -203,12 +204,10 @@ int main(int argc, char** argv) {
   {  // no IMB work without particles, and plain BGK on the cells no particle covers
     const Result a = run(duct_scene(0.01, s_steps, 2), coord::Transport::kIpc, "skip_imb_a");
     const Result b = run(duct_scene(0, s_steps, 2), coord::Transport::kIpc, "skip_imb_b");
-    Row& ra = add("skip: IMB, 110 particles (IMB on covered cells)", a, 2, cells, s_steps);
-    ra.note = "fluid " + std::to_string(a.summary.fluid_seconds() / s_steps * 1e3) + " ms/step";
-    print(ra);
-    Row& rb = add("skip: IMB, no particles (no IMB, no DEM server)", b, 2, cells, s_steps);
-    rb.note = "fluid " + std::to_string(b.summary.fluid_seconds() / s_steps * 1e3) + " ms/step";
-    print(rb);
+    add("skip: IMB, 110 particles (IMB on covered cells)", a, 2, cells, s_steps,
+        "fluid " + ms_per_step(a.summary.fluid_seconds(), s_steps));
+    add("skip: IMB, no particles (no IMB, no DEM server)", b, 2, cells, s_steps,
+        "fluid " + ms_per_step(b.summary.fluid_seconds(), s_steps));
   }
   {  // no adhesion work when gamma = 0; no rolling/twisting work in a model without them
     for (const auto& [label, model, gamma] :
@@ -216,9 +215,8 @@ int main(int argc, char** argv) {
           {"skip: adhesion, JKR gamma 0 (Hertz branch)", "JKR", 0.0},
           {"skip: rotation resistance, LINEAR (none)", "LINEAR", 0.0}}) {
       const Result r = run(duct_scene(0.05, s_steps, 2, "", gamma, model), coord::Transport::kIpc, "skip_dem");
-      Row& row = add(label, r, 2, cells, s_steps);
-      row.note = "DEM " + std::to_string(r.summary.dem_seconds() / s_steps * 1e3) + " ms/step (5 % solids)";
-      print(row);
+      add(label, r, 2, cells, s_steps,
+          "DEM " + ms_per_step(r.summary.dem_seconds(), s_steps) + " (5 % solids)");
     }
   }
   {  // no work on solid cells: the same fluid cells, padded with solid obstacle cells
@@ -229,22 +227,18 @@ int main(int argc, char** argv) {
                    "periodic_x: true obstacles { box { lo { x: 0 y: 6e-05 z: 0 } hi { x: 0.0002 y: 0.00012 z: 6e-05 } } } }");
     const Result a = run(base, coord::Transport::kIpc, "skip_solid_a");
     const Result b = run(padded, coord::Transport::kIpc, "skip_solid_b");
-    Row& ra = add("skip: solid cells, 720k fluid cells", a, 2, cells, s_steps);
-    print(ra);
-    Row& rb = add("skip: solid cells, same + 720k solid cells", b, 2, cells, s_steps);
-    rb.note = "rate per fluid cell; " + std::to_string(int(std::lround(100 * a.wall / b.wall))) + " % of the unpadded";
-    print(rb);
+    add("skip: solid cells, 720k fluid cells", a, 2, cells, s_steps);
+    add("skip: solid cells, same + 720k solid cells", b, 2, cells, s_steps,
+        "rate per fluid cell; " + std::to_string(int(std::lround(100 * a.wall / b.wall))) + " % of the unpadded");
   }
   {  // no output work between intervals
     const std::string every = "output { field_interval: 10 particle_interval: 10 report_interval: 10 }\n";
     const Result a = run(duct_scene(0.01, s_steps, 2, "", 3e-3, "JKR", every), coord::Transport::kIpc, "skip_out_a");
     const Result b = run(duct_scene(0.01, s_steps, 2), coord::Transport::kIpc, "skip_out_b");
-    Row& ra = add("skip: output, fields every 10 steps", a, 2, cells, s_steps);
-    ra.note = "output " + std::to_string(a.summary.output_seconds() / s_steps * 1e3) + " ms/step";
-    print(ra);
-    Row& rb = add("skip: output, no frame in the run", b, 2, cells, s_steps);
-    rb.note = "output " + std::to_string(b.summary.output_seconds() / s_steps * 1e3) + " ms/step";
-    print(rb);
+    add("skip: output, fields every 10 steps", a, 2, cells, s_steps,
+        "output " + ms_per_step(a.summary.output_seconds(), s_steps));
+    add("skip: output, no frame in the run", b, 2, cells, s_steps,
+        "output " + ms_per_step(b.summary.output_seconds(), s_steps));
   }
   {  // no per-step exchange without particles: the fluid advances to the next event in one
      // message. A tiny lattice (8^3 cells) so that the message round trip itself shows.
@@ -258,13 +252,11 @@ int main(int argc, char** argv) {
     };
     for (int t = 0; t < 3; ++t) {
       const Result a = run(tiny(1), tr[t], std::string("msg_") + tname[t]);
-      Row& ra = add(std::string("skip: messages, 8^3 cells, one per step, ") + tname[t], a, 1, 512, n);
-      ra.note = "round trip " + std::to_string((a.wall - a.summary.fluid_seconds()) / n * 1e6) + " us";
-      print(ra);
+      add(std::string("skip: messages, 8^3 cells, one per step, ") + tname[t], a, 1, 512, n,
+          "round trip " + std::to_string((a.wall - a.summary.fluid_seconds()) / n * 1e6) + " us");
     }
     const Result b = run(tiny(1000000), coord::Transport::kIpc, "msg_one");
-    Row& rb = add("skip: messages, 8^3 cells, one for the run, ipc", b, 1, 512, n);
-    print(rb);
+    add("skip: messages, 8^3 cells, one for the run, ipc", b, 1, 512, n);
   }
   {  // instability checks (issue 6 part 1): every step against only the last step
     constexpr int kDefaultInterval = 200;  // scene.proto, Stability.check_interval
@@ -272,16 +264,14 @@ int main(int argc, char** argv) {
                          "check_a");
     const Result b = run(duct_scene(0.01, s_steps, 2) + "stability { check_interval: 1000000 }\n",
                          coord::Transport::kIpc, "check_b");
-    Row& ra = add("checks: every step", a, 2, cells, s_steps);
-    ra.note = "fluid " + std::to_string(a.summary.fluid_seconds() / s_steps * 1e3) + " ms/step";
-    print(ra);
-    Row& rb = add("checks: only at the last step", b, 2, cells, s_steps);
+    add("checks: every step", a, 2, cells, s_steps,
+        "fluid " + ms_per_step(a.summary.fluid_seconds(), s_steps));
     const double per_check = (a.summary.fluid_seconds() - b.summary.fluid_seconds()) / (s_steps - 1);
     const double step = b.summary.fluid_seconds() / s_steps;
-    rb.note = "a check costs " + std::to_string(per_check * 1e3) + " ms = " + std::to_string(per_check / step) +
-              " steps: " + std::to_string(100 * per_check / kDefaultInterval / step) +
-              " % of the run at the default interval (" + std::to_string(kDefaultInterval) + ")";
-    print(rb);
+    add("checks: only at the last step", b, 2, cells, s_steps,
+        "a check costs " + std::to_string(per_check * 1e3) + " ms = " + std::to_string(per_check / step) +
+            " steps: " + std::to_string(100 * per_check / kDefaultInterval / step) +
+            " % of the run at the default interval (" + std::to_string(kDefaultInterval) + ")");
   }
   if (!json.empty()) {
     std::ofstream out(json);

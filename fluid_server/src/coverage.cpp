@@ -198,7 +198,7 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
           const int x = wrap_near(i, n[0]);
           const std::int64_t cell = row + x;
           if (g.solid[static_cast<std::size_t>(cell)]) continue;
-          list.push_back(CoverCandidate{cell, eps, {i, j, k}, {x, y, z}});
+          list.push_back(CoverCandidate{cell, eps, {i, j, k}});
         }
       }
   }
@@ -241,9 +241,9 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
   };
   auto header = [&](CoveredCell& c, const CoverCandidate& cand) {
     c.cell = cand.cell;
-    c.x = cand.xyz[0];
-    c.y = cand.xyz[1];
-    c.z = cand.xyz[2];
+    c.x = wrap_near(cand.index[0], n[0]);
+    c.y = wrap_near(cand.index[1], n[1]);
+    c.z = wrap_near(cand.index[2], n[2]);
     c.link_mask = mask_of(c.x, c.y, c.z);
   };
   if (!overfull) {

@@ -47,7 +47,6 @@ struct CoverCandidate {
   std::int64_t cell;
   double eps;
   std::int32_t index[3];     // unwrapped cell indices (the image of the particle that reaches it)
-  std::int32_t xyz[3];       // the same wrapped into the lattice
   std::int32_t target = -1;  // the merge: index of the covered cell,
   std::int32_t rank = -1;    // and of this entry in it (its particle order among the cell's)
 };

@@ -319,7 +319,7 @@ template <class Real>
 Health LatticeSolver<Real>::health() const {
   constexpr int kQ = D3Q19::kQ;
   const std::int64_t rows = geometry_.rows();
-  const int nx = geometry_.nx, ny = geometry_.ny, nz = geometry_.nz;
+  const int nx = geometry_.nx, ny = geometry_.ny;
   const double cs = std::sqrt(D3Q19::kCs2);
   const Real* a = storage_.get();
   const AaLayout layout = layout_;
@@ -357,20 +357,11 @@ Health LatticeSolver<Real>::health() const {
       for (std::int64_t k = geometry_.run_begin[r]; k < geometry_.run_begin[r + 1]; ++k) {
         const int x0 = geometry_.runs[k].x0, x1 = geometry_.runs[k].x1;
         const std::uint32_t mask = geometry_.runs[k].link_mask;
-        // f*_q of cell x (aa_layout.hpp, state_slot): slot opp(q) of the cell itself in the
-        // collided layout or across a link; else slot q of the cell x + c_q (runs exclude the
-        // x faces, so x + c_qx stays in the row).
+        // f*_q of cell x: state_slot of the run's first cell, shifted by x - x0 (runs exclude
+        // the x faces, so no slot of a run wraps in x).
         const Real* src[kQ];
-        for (int q = 0; q < kQ; ++q) {
-          const int p = D3Q19::opposite(q);
-          const auto& cq = D3Q19::kC[q];
-          if (layout == AaLayout::kCollided || (mask & (1u << p))) {
-            src[q] = a + p * stride_ + row;
-          } else {
-            const int ys = wrap_once(y + cq[1], ny), zs = wrap_once(z + cq[2], nz);
-            src[q] = a + q * stride_ + (static_cast<std::int64_t>(zs) * ny + ys) * nx + cq[0];
-          }
-        }
+        for (int q = 0; q < kQ; ++q)
+          src[q] = a + state_slot(geometry_, layout, stride_, x0, y, z, row + x0, q, mask) - x0;
         // All 19 directions of a cell at once (constant c_q: the products fold into adds), the
         // x loop vectorised; the checks in a second, scalar loop (a vectorised one was no faster).
 #pragma GCC ivdep

@@ -1,11 +1,13 @@
 // Helpers shared by the fluid unit tests.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <random>
 #include <vector>
 
 #include "bgk_guo.hpp"
+#include "fluid/fluid.hpp"
 #include "d3q19.hpp"
 
 namespace fluid_test {
@@ -24,6 +26,19 @@ inline std::vector<double> random_populations(std::int64_t cells, unsigned seed)
       f[q * cells + c] = fluid::equilibrium_textbook<double>(q, rho, u) * (1.0 + 1e-3 * uni(rng));
   }
   return f;
+}
+
+// A lattice of nx x ny x nz cells with these periodic axes, tau and body force (the rest default).
+inline fluid::FluidSetup lattice_setup(int nx, int ny, int nz, std::array<bool, 3> periodic, double tau,
+                                       std::array<double, 3> body_force) {
+  fluid::FluidSetup s;
+  s.nx = nx;
+  s.ny = ny;
+  s.nz = nz;
+  s.periodic = periodic;
+  s.tau = tau;
+  s.body_force = body_force;
+  return s;
 }
 
 }  // namespace fluid_test

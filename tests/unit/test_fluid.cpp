@@ -25,6 +25,7 @@ namespace {
 constexpr int kQ = D3Q19::kQ;
 
 using fluid_test::random_populations;
+using fluid_test::lattice_setup;
 
 // A box with a wall pair in z (domain faces), periodic x and y, a solid block and a sprinkle of
 // single solid cells: every kind of link the kernels know.
@@ -502,13 +503,7 @@ TEST(Geometry, BoxAndHalfspaceMarkCellCentres) {
 // for float populations): a few ulps of rho ~ 1, so 1e-12 in double, 1e-5 in float.
 TEST(State, HealthAgreesWithFieldsInBothLayouts) {
   for (const Precision precision : {Precision::kDouble, Precision::kFloat}) {
-    FluidSetup s;
-    s.nx = 20;
-    s.ny = 9;
-    s.nz = 7;
-    s.periodic = {true, false, true};
-    s.tau = 0.7;
-    s.body_force = {2e-5, -1e-5, 3e-6};
+    FluidSetup s = lattice_setup(20, 9, 7, {true, false, true}, 0.7, {2e-5, -1e-5, 3e-6});
     s.solid.assign(std::size_t(s.nx) * s.ny * s.nz, 0);
     s.solid[std::size_t((3 * s.ny + 4) * s.nx + 10)] = 1;
     auto solver = make_fluid_solver(s, precision);

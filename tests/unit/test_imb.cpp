@@ -32,6 +32,7 @@ constexpr double kPi = 3.14159265358979323846;
 double sphere_volume(double r) { return 4.0 / 3.0 * kPi * r * r * r; }
 
 using fluid_test::random_populations;
+using fluid_test::lattice_setup;
 
 FluidSetup periodic_box(int n, double tau = 0.8) {
   FluidSetup s;
@@ -683,13 +684,7 @@ TEST_P(ImbBothPrecisions, MovingParticlesOnTwoThreadsMatchPullKernelBitForBit) {
   // that swept it. Over 2 threads (a lattice above the 16384-cell threshold), with particles
   // moving between steps (cells enter and leave the coverage), walls in z and periodic y (rows
   // that wrap), against the serial pull kernel.
-  FluidSetup s;
-  s.nx = 30;
-  s.ny = 24;
-  s.nz = 24;
-  s.periodic = {true, true, false};
-  s.tau = 0.7;
-  s.body_force = {1e-4, 0, 2e-5};
+  FluidSetup s = lattice_setup(30, 24, 24, {true, true, false}, 0.7, {1e-4, 0, 2e-5});
   s.threads = 2;
   // 16 particles: the coverage's search and merge run threaded too (kMinParticlesForThreads), into
   // the reused buffers of the previous step.
@@ -748,13 +743,7 @@ TEST_P(ImbBothPrecisions, LoadsFirstStepGivesTheBitsOfAdvance) {
   // begin_step() + end_step() (the coupling's loads-first step) against advance(1), particles
   // moving between steps, odd and even step counts (both AA layouts), with and without particles.
   const int nx = 14, ny = 12, nz = 11;
-  FluidSetup s;
-  s.nx = nx;
-  s.ny = ny;
-  s.nz = nz;
-  s.periodic = {true, false, false};
-  s.tau = 0.7;
-  s.body_force = {1e-4, 2e-5, -3e-5};
+  FluidSetup s = lattice_setup(nx, ny, nz, {true, false, false}, 0.7, {1e-4, 2e-5, -3e-5});
   mark_solid_box(s.solid, nx, ny, nz, {9.0, 8.0, 6.0}, {11.0, 10.0, 8.0});
   std::vector<ParticleState> ps = {sphere(2.5, {0.7, 6.2, 5.4}, {0.02, 0, 0.01}, {0, 0.01, 0}),
                                    sphere(2.0, {6.0, 3.0, 8.0}, {0, 0.01, 0}, {0, 0, -0.01}),
