@@ -214,8 +214,10 @@ struct CoveredSlots {
       delta[p] = l == AaLayout::kStreamed ? p * s : D3Q19::opposite(p) * s - (c[0] + nx * c[1] + nxy * c[2]);
     }
   }
-  // slot[p] = input_slot(g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask).
-  void operator()(const CoveredCell& c, std::int64_t (&slot)[D3Q19::kQ]) const {
+  // slot[p] = input_slot(g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask); c a
+  // CoveredCell or a CoveredKey.
+  template <class Cell>
+  void operator()(const Cell& c, std::int64_t (&slot)[D3Q19::kQ]) const {
     const bool interior = layout == AaLayout::kStreamed ||
                           (c.link_mask == 0 && c.x >= 1 && c.x <= g->nx - 2 && c.y >= 1 && c.y <= g->ny - 2 &&
                            c.z >= 1 && c.z <= g->nz - 2);
@@ -228,62 +230,21 @@ struct CoveredSlots {
   }
 };
 
-inline constexpr std::int64_t kPrefetchAhead = 6;  // covered cells
+// Where a covered cell is, for its slots (CoveredSlots): the part of CoveredCell the gather and
+// the scatter need, 24 B instead of the record's 336.
+struct CoveredKey {
+  std::int64_t cell;
+  std::int32_t x, y, z;
+  std::uint32_t link_mask;
+};
 
-// \pre exchange.size() == coverage.cells.size(), out.size() >= 19 coverage.cells.size();
-// \post exchange[k] holds X of cell k's entries.
-template <class Real>
-void imb_collide_covered(const Geometry& g, const Coverage& coverage, AaLayout layout, const Real* a,
-                         std::int64_t stride, const ImbCollision& imb, std::vector<Exchange>& exchange,
-                         std::vector<Real>& out, int threads) {
-  constexpr int kQ = D3Q19::kQ;
-  const std::int64_t n = static_cast<std::int64_t>(coverage.cells.size());
-  const CoveredSlots slots_of(g, layout, stride);
-  const CoveredCell* cells = coverage.cells.data();
-  constexpr std::int64_t kMinCellsForThreads = 2048;  // below this the fork/join costs more
-#pragma omp parallel num_threads(threads) if (n >= kMinCellsForThreads)
-  {
-    const int nt = omp_get_num_threads(), t = omp_get_thread_num();
-    const std::int64_t k0 = n * t / nt, k1 = n * (t + 1) / nt;
-    constexpr int kLanes = ImbBatch::kLanes;
-    std::int64_t slot[kQ];
-    for (std::int64_t k = k0; k < std::min(k1, k0 + kPrefetchAhead); ++k) {
-      slots_of(cells[k], slot);
-      for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 0, 3);
-    }
-    ImbBatch b;
-    for (std::int64_t kb = k0; kb < k1; kb += kLanes) {
-      const int lanes = static_cast<int>(std::min<std::int64_t>(kLanes, k1 - kb));
-      b.entries = 0;
-      for (int i = 0; i < kLanes; ++i) {
-        // A short last batch repeats its last cell in the spare lanes (results not kept).
-        const std::int64_t k = kb + std::min(i, lanes - 1);
-        if (i < lanes && k + kPrefetchAhead < k1) {
-          slots_of(cells[k + kPrefetchAhead], slot);
-          for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 0, 3);
-        }
-        const CoveredCell& c = cells[k];
-        slots_of(c, slot);
-        for (int p = 0; p < kQ; ++p) b.fin[p][i] = static_cast<double>(a[slot[p]]);
-        b.load(i, c);
-      }
-      collide_covered_batch(imb, b);
-      for (int i = 0; i < lanes; ++i) {
-        const std::int64_t k = kb + i;
-        Real* o = out.data() + k * kQ;
-        for (int q = 0; q < kQ; ++q) o[q] = static_cast<Real>(b.fout[q][i]);
-        Exchange& x = exchange[static_cast<std::size_t>(k)];
-        for (int e = 0; e < cells[k].count; ++e)
-          x[static_cast<std::size_t>(e)] = {b.exchange[e][0][i], b.exchange[e][1][i], b.exchange[e][2][i]};
-      }
-    }
-  }
-}
-
-// The covered cells by row block of the sweep (kRowBlock rows), for the scatter inside it.
+// The covered cells in the order of the sweep's row blocks (kRowBlock rows): the collision pass
+// goes through them in this order and leaves its results in it, so that the scatter inside the
+// sweep reads its inputs (keys and results) sequentially.
 struct CoveredByBlock {
-  std::vector<std::int64_t> start;  // [blocks + 1]: block b's cells are index[start[b], start[b + 1])
-  std::vector<std::int32_t> index;  // covered-cell indices, block by block, ascending within one
+  std::vector<std::int64_t> start;  // [blocks + 1]: block b's cells are positions [start[b], start[b + 1])
+  std::vector<std::int32_t> index;  // per position, the covered-cell index (ascending within a block)
+  std::vector<CoveredKey> key;      // per position, that cell's key
   std::vector<std::int64_t> next;   // build()'s cursors, kept between builds
 
   // Counting sort of coverage.cells by block, O(cells + blocks).
@@ -294,36 +255,96 @@ struct CoveredByBlock {
     for (const CoveredCell& c : coverage.cells) ++start[static_cast<std::size_t>(c.cell / block_cells + 1)];
     for (std::int64_t b = 0; b < blocks; ++b) start[b + 1] += start[b];
     index.resize(coverage.cells.size());
+    key.resize(coverage.cells.size());
     next.assign(start.begin(), start.end() - 1);
-    for (std::size_t k = 0; k < coverage.cells.size(); ++k)
-      index[static_cast<std::size_t>(next[static_cast<std::size_t>(coverage.cells[k].cell / block_cells)]++)] =
-          static_cast<std::int32_t>(k);
+    for (std::size_t k = 0; k < coverage.cells.size(); ++k) {
+      const CoveredCell& c = coverage.cells[k];
+      const std::int64_t i = next[static_cast<std::size_t>(c.cell / block_cells)]++;
+      index[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(k);
+      key[static_cast<std::size_t>(i)] = CoveredKey{c.cell, c.x, c.y, c.z, c.link_mask};
+    }
   }
   std::size_t bytes() const {
-    return (start.capacity() + next.capacity()) * sizeof(std::int64_t) + index.capacity() * sizeof(std::int32_t);
+    return (start.capacity() + next.capacity()) * sizeof(std::int64_t) + index.capacity() * sizeof(std::int32_t) +
+           key.capacity() * sizeof(CoveredKey);
   }
 };
+
+inline constexpr std::int64_t kPrefetchAhead = 6;  // covered cells
+
+// \pre by_block built for coverage, exchange.size() == coverage.cells.size(),
+// out.size() >= 19 coverage.cells.size();
+// \post exchange[k] holds X of cell k's entries, out[19 i ..] the results of the cell at
+// position i of by_block.
+template <class Real>
+void imb_collide_covered(const Geometry& g, const Coverage& coverage, const CoveredByBlock& by_block, AaLayout layout,
+                         const Real* a, std::int64_t stride, const ImbCollision& imb, std::vector<Exchange>& exchange,
+                         std::vector<Real>& out, int threads) {
+  constexpr int kQ = D3Q19::kQ;
+  const std::int64_t n = static_cast<std::int64_t>(coverage.cells.size());
+  const CoveredSlots slots_of(g, layout, stride);
+  const CoveredCell* cells = coverage.cells.data();
+  const std::int32_t* order = by_block.index.data();
+  const CoveredKey* keys = by_block.key.data();
+  constexpr std::int64_t kMinCellsForThreads = 2048;  // below this the fork/join costs more
+#pragma omp parallel num_threads(threads) if (n >= kMinCellsForThreads)
+  {
+    const int nt = omp_get_num_threads(), t = omp_get_thread_num();
+    const std::int64_t k0 = n * t / nt, k1 = n * (t + 1) / nt;
+    constexpr int kLanes = ImbBatch::kLanes;
+    std::int64_t slot[kQ];
+    // k: positions in by_block order (the cell is order[k]).
+    for (std::int64_t k = k0; k < std::min(k1, k0 + kPrefetchAhead); ++k) {
+      slots_of(keys[k], slot);
+      for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 0, 3);
+    }
+    ImbBatch b;
+    for (std::int64_t kb = k0; kb < k1; kb += kLanes) {
+      const int lanes = static_cast<int>(std::min<std::int64_t>(kLanes, k1 - kb));
+      b.entries = 0;
+      for (int i = 0; i < kLanes; ++i) {
+        // A short last batch repeats its last cell in the spare lanes (results not kept).
+        const std::int64_t k = kb + std::min(i, lanes - 1);
+        if (i < lanes && k + kPrefetchAhead < k1) {
+          slots_of(keys[k + kPrefetchAhead], slot);
+          for (int p = 0; p < kQ; ++p) __builtin_prefetch(a + slot[p], 0, 3);
+        }
+        slots_of(keys[k], slot);
+        for (int p = 0; p < kQ; ++p) b.fin[p][i] = static_cast<double>(a[slot[p]]);
+        b.load(i, cells[order[k]]);
+      }
+      collide_covered_batch(imb, b);
+      for (int i = 0; i < lanes; ++i) {
+        const std::int64_t pos = kb + i, k = order[pos];
+        Real* o = out.data() + pos * kQ;
+        for (int q = 0; q < kQ; ++q) o[q] = static_cast<Real>(b.fout[q][i]);
+        Exchange& x = exchange[static_cast<std::size_t>(k)];
+        for (int e = 0; e < cells[k].count; ++e)
+          x[static_cast<std::size_t>(e)] = {b.exchange[e][0][i], b.exchange[e][1][i], b.exchange[e][2][i]};
+      }
+    }
+  }
+}
 
 // Step 3 inside the sweep: stream_collide_aa calls this after each block of rows, so the covered
 // cells of those rows write their results over their slots while the sweep's lines are still in
 // cache (their slots lie in the block's rows and the rows next to them, which the neighbour step
 // has just read and written). A cell's slots are its own for the step, so writing them once the
 // sweep has passed the cell is all that is needed, from whichever thread.
+// The keys and results are read in position order, sequentially.
 template <class Real>
 struct ImbScatterBlock {
   CoveredSlots slots_of;
-  const CoveredCell* cells;
   const CoveredByBlock* by_block;
-  const Real* out;  // imb_collide_covered's results, 19 per covered cell
+  const Real* out;  // imb_collide_covered's results, 19 per position of by_block
   Real* a;
 
   void operator()(std::int64_t b) const {
     constexpr int kQ = D3Q19::kQ;
     std::int64_t slot[kQ];
     for (std::int64_t i = by_block->start[static_cast<std::size_t>(b)]; i < by_block->start[static_cast<std::size_t>(b + 1)]; ++i) {
-      const std::int64_t k = by_block->index[static_cast<std::size_t>(i)];
-      slots_of(cells[k], slot);
-      const Real* o = out + k * kQ;
+      slots_of(by_block->key[static_cast<std::size_t>(i)], slot);
+      const Real* o = out + i * kQ;
 #pragma GCC unroll 19
       for (int p = 0; p < kQ; ++p) a[slot[p]] = o[D3Q19::opposite(p)];
     }

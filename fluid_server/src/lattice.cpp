@@ -99,7 +99,7 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
 template <class Real>
 void LatticeSolver<Real>::collide_covered() {
   if (coverage_.cells.empty()) return;
-  imb_collide_covered<Real>(geometry_, coverage_, layout_, storage_.get(), stride_, imb_, exchange_, imb_out_, threads_);
+  imb_collide_covered<Real>(geometry_, coverage_, covered_by_block_, layout_, storage_.get(), stride_, imb_, exchange_, imb_out_, threads_);
   accumulate_loads();  // from exchange_ only: the loads are known before the sweep
 }
 
@@ -109,8 +109,8 @@ void LatticeSolver<Real>::sweep_and_scatter() {
   if (coverage_.cells.empty()) {
     stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_);
   } else {
-    const ImbScatterBlock<Real> scatter{CoveredSlots(geometry_, layout_, stride_), coverage_.cells.data(),
-                                        &covered_by_block_, imb_out_.data(), a};
+    const ImbScatterBlock<Real> scatter{CoveredSlots(geometry_, layout_, stride_), &covered_by_block_, imb_out_.data(),
+                                        a};
     stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_, scatter);
   }
   layout_ = layout_ == AaLayout::kCollided ? AaLayout::kStreamed : AaLayout::kCollided;
