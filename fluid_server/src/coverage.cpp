@@ -23,7 +23,7 @@ double cell_solid_fraction(SolidFractionMethod method, const std::array<double, 
   const double d = dist - radius;  // signed distance of the cell centre from the surface
   switch (method) {
     case SolidFractionMethod::kLinear:
-      return std::clamp(offset - d, 0.0, 1.0);
+      return linear_solid_fraction(dist, radius, offset);
     case SolidFractionMethod::kPlain:
       return std::clamp(0.5 - d, 0.0, 1.0);
     case SolidFractionMethod::kSampling: {
@@ -109,7 +109,13 @@ void add_entry(CoveredCell& c, const CoverEntry& e, std::int64_t& dropped) {
 void build_coverage(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method,
                     int sampling_points, double tau, Coverage& coverage, int threads) {
   if (coverage.slot.empty() && !particles.empty()) coverage.slot.assign(static_cast<std::size_t>(g.cells), -1);
-  for (const CoveredCell& c : coverage.cells) coverage.slot[static_cast<std::size_t>(c.cell)] = -1;
+  {  // the previous cells' slots, from the compact keys (the records are 336 B apart)
+    const std::int64_t nk = static_cast<std::int64_t>(coverage.keys.size());
+    const CoveredKey* keys = coverage.keys.data();
+    std::int32_t* slot = coverage.slot.data();
+#pragma omp parallel for schedule(static) num_threads(threads) if (nk >= 4096)
+    for (std::int64_t k = 0; k < nk; ++k) slot[keys[k].cell] = -1;
+  }
   coverage.dropped_entries = 0;
   const int n[3] = {g.nx, g.ny, g.nz};
   // Without solid cells, a cell at least one cell away from every wall has no boundary link:
@@ -193,11 +199,14 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
         for (int i = i0; i <= i1; ++i) {
           const std::array<double, 3> r{i + 0.5 - p.position[0], ry, rz};
           if (!(r[0] * r[0] + r[1] * r[1] + r[2] * r[2] < reach2)) continue;
-          const double eps = cell_solid_fraction(method, r, p.radius, offset, sampling_points);
+          // The linear rule (the default) inline, the others through cell_solid_fraction.
+          const double eps = method == SolidFractionMethod::kLinear
+                                 ? linear_solid_fraction(std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]), p.radius, offset)
+                                 : cell_solid_fraction(method, r, p.radius, offset, sampling_points);
           if (!(eps > 0)) continue;
           const int x = wrap_near(i, n[0]);
           const std::int64_t cell = row + x;
-          if (g.solid[static_cast<std::size_t>(cell)]) continue;
+          if (!no_solids && g.solid[static_cast<std::size_t>(cell)]) continue;
           list.push_back(CoverCandidate{cell, eps, {i, j, k}});
         }
       }
@@ -211,8 +220,14 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
   count.clear();
   shared.clear();
   bool overfull = false;
-  for (std::int64_t pi = 0; pi < np; ++pi)
-    for (CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
+  for (std::int64_t pi = 0; pi < np; ++pi) {
+    std::vector<CoverCandidate>& list = found[static_cast<std::size_t>(pi)];
+    const std::size_t nl = list.size();
+    constexpr std::size_t kAhead = 16;  // the slot map is out of cache after a sweep: its misses overlap
+    for (std::size_t i = 0; i < std::min(nl, kAhead); ++i) __builtin_prefetch(&coverage.slot[static_cast<std::size_t>(list[i].cell)], 1);
+    for (std::size_t i = 0; i < nl; ++i) {
+      if (i + kAhead < nl) __builtin_prefetch(&coverage.slot[static_cast<std::size_t>(list[i + kAhead].cell)], 1);
+      CoverCandidate& cand = list[i];
       std::int32_t& slot = coverage.slot[static_cast<std::size_t>(cand.cell)];
       if (slot < 0) {
         slot = static_cast<std::int32_t>(count.size());
@@ -223,9 +238,12 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
       if (cand.rank == 1) shared.push_back(slot);
       overfull = overfull || cand.rank >= kMaxParticlesPerCell;
     }
+  }
   const std::int64_t nc = static_cast<std::int64_t>(count.size());
   coverage.cells.resize(static_cast<std::size_t>(nc));  // kept elements are overwritten below
+  coverage.keys.resize(static_cast<std::size_t>(nc));
   CoveredCell* cells = coverage.cells.data();
+  CoveredKey* keys = coverage.keys.data();
   // Entry of particle p for a candidate (offset from the image the loops used; u_s = v + w x r).
   auto entry_of = [&](std::int64_t pi, const CoverCandidate& cand) {
     const ParticleState& p = particles[static_cast<std::size_t>(pi)];
@@ -245,6 +263,7 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
     c.y = wrap_near(cand.index[1], n[1]);
     c.z = wrap_near(cand.index[2], n[2]);
     c.link_mask = mask_of(c.x, c.y, c.z);
+    keys[cand.target] = CoveredKey{c.cell, c.x, c.y, c.z, c.link_mask};
   };
   if (!overfull) {
 #pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (np >= kMinParticlesForThreads)

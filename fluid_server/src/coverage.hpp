@@ -14,6 +14,7 @@
 // its place in that list. Building it visits only the bounding box of each sphere.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -26,6 +27,11 @@ namespace fluid {
 // f_r(R) = V_a(R) - R + 1/2 of the Jones & Williams linear approximation (physics.md section 5),
 // R in cells, R > 1/sqrt(2). f_r -> 1/2 - 1/(12 R) for large R.
 double jones_williams_offset(double radius);
+
+// kLinear's rule, eps = clamp(f_r(R) - D, 0, 1) with D = |r| - R (`offset` = f_r(R)).
+inline double linear_solid_fraction(double distance, double radius, double offset) {
+  return std::clamp(offset - (distance - radius), 0.0, 1.0);
+}
 
 // Solid fraction of the cell whose centre lies at r = x_cell - x_p from the centre of a sphere of
 // radius R. `offset` is jones_williams_offset(R) (used by kLinear only), `points` the sub-cell
@@ -61,19 +67,31 @@ struct CoveredCell {
   std::array<CoverEntry, kMaxParticlesPerCell> entry{};
 };
 
+// Where a covered cell is (its slots, the sweep's block): the part of CoveredCell that the
+// passes over all covered cells need, 24 B instead of the record's 336.
+struct CoveredKey {
+  std::int64_t cell;
+  std::int32_t x, y, z;
+  std::uint32_t link_mask;
+};
+
 struct Coverage {
   std::vector<CoveredCell> cells;  // in the order the particles first reach them
+  std::vector<CoveredKey> keys;    // per covered cell, as cells[k]'s
   // Per lattice cell: index into `cells`, or -1. Empty until particles are first set.
   std::vector<std::int32_t> slot;
   std::int64_t dropped_entries = 0;  // entries lost to the kMaxParticlesPerCell limit
-  // build_coverage's per-particle work lists, kept between builds (no allocation per step).
+  // build_coverage's per-particle work lists, kept between builds (no allocation per step);
+  // after a build without dropped entries, scratch[p] lists particle p's cells (target, rank:
+  // its entry), which is how the loads are summed per particle.
   std::vector<std::vector<CoverCandidate>> scratch;
   std::vector<std::int32_t> entry_count;  // the merge's entries per covered cell
   std::vector<std::int32_t> shared_cells;  // the merge's cells of more than one particle
 
   bool covered(std::int64_t cell) const { return !slot.empty() && slot[static_cast<std::size_t>(cell)] >= 0; }
   std::size_t bytes() const {
-    std::size_t b = cells.capacity() * sizeof(CoveredCell) + slot.capacity() * sizeof(std::int32_t);
+    std::size_t b = cells.capacity() * sizeof(CoveredCell) + keys.capacity() * sizeof(CoveredKey) +
+                    slot.capacity() * sizeof(std::int32_t);
     for (const auto& list : scratch) b += list.capacity() * sizeof(CoverCandidate);
     b += (entry_count.capacity() + shared_cells.capacity()) * sizeof(std::int32_t);
     return b;

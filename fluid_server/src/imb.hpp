@@ -184,6 +184,13 @@ inline void collide_imb_textbook(const double* fin, double* fout, double tau, co
 // cell, used by the bit-for-bit oracle) run the same compiled code, so their bits agree.
 void collide_covered_batch(const ImbCollision& imb, ImbBatch& b);
 
+// Adds each particle's -X and -r x X (Eqs. 12-13) of one step's exchanges to sum[p]. Each
+// particle's terms in a fixed order (its cells in the order it reaches them; per covered cell
+// when entries were dropped), so the sums do not depend on the thread count. Shared by the solver
+// and the bit-for-bit oracle (pull_oracle.hpp).
+void add_exchange_loads(const Coverage& coverage, const std::vector<ParticleState>& particles,
+                        const std::vector<Exchange>& exchange, std::vector<HydroLoad>& sum, int threads);
+
 // The covered cells in place (AA pattern, stream_collide.hpp): a covered cell's input slots are
 // overwritten by the plain fast sweep, so a fast step with particles is
 //   1. imb_collide_covered: before the sweep, read each covered cell's 19 input slots (the
@@ -230,14 +237,6 @@ struct CoveredSlots {
   }
 };
 
-// Where a covered cell is, for its slots (CoveredSlots): the part of CoveredCell the gather and
-// the scatter need, 24 B instead of the record's 336.
-struct CoveredKey {
-  std::int64_t cell;
-  std::int32_t x, y, z;
-  std::uint32_t link_mask;
-};
-
 // The covered cells in the order of the sweep's row blocks (kRowBlock rows): the collision pass
 // goes through them in this order and leaves its results in it, so that the scatter inside the
 // sweep reads its inputs (keys and results) sequentially.
@@ -247,21 +246,21 @@ struct CoveredByBlock {
   std::vector<CoveredKey> key;      // per position, that cell's key
   std::vector<std::int64_t> next;   // build()'s cursors, kept between builds
 
-  // Counting sort of coverage.cells by block, O(cells + blocks).
+  // Counting sort of the covered cells by block (from coverage.keys), O(cells + blocks).
   void build(const Geometry& g, const Coverage& coverage) {
     const std::int64_t blocks = (g.rows() + kRowBlock - 1) / kRowBlock;
     start.assign(static_cast<std::size_t>(blocks + 1), 0);
     const std::int64_t block_cells = std::int64_t(kRowBlock) * g.nx;
-    for (const CoveredCell& c : coverage.cells) ++start[static_cast<std::size_t>(c.cell / block_cells + 1)];
+    for (const CoveredKey& c : coverage.keys) ++start[static_cast<std::size_t>(c.cell / block_cells + 1)];
     for (std::int64_t b = 0; b < blocks; ++b) start[b + 1] += start[b];
-    index.resize(coverage.cells.size());
-    key.resize(coverage.cells.size());
+    index.resize(coverage.keys.size());
+    key.resize(coverage.keys.size());
     next.assign(start.begin(), start.end() - 1);
-    for (std::size_t k = 0; k < coverage.cells.size(); ++k) {
-      const CoveredCell& c = coverage.cells[k];
+    for (std::size_t k = 0; k < coverage.keys.size(); ++k) {
+      const CoveredKey& c = coverage.keys[k];
       const std::int64_t i = next[static_cast<std::size_t>(c.cell / block_cells)]++;
       index[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(k);
-      key[static_cast<std::size_t>(i)] = CoveredKey{c.cell, c.x, c.y, c.z, c.link_mask};
+      key[static_cast<std::size_t>(i)] = c;
     }
   }
   std::size_t bytes() const {

@@ -191,19 +191,7 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
 
 template <class Real>
 void LatticeSolver<Real>::accumulate_loads() {
-  for (std::size_t k = 0; k < coverage_.cells.size(); ++k) {
-    const CoveredCell& c = coverage_.cells[k];
-    for (int e = 0; e < c.count; ++e) {
-      const CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
-      const auto& x = exchange_[k][static_cast<std::size_t>(e)];
-      const auto& r = entry.offset;
-      HydroLoad& load = load_sum_[static_cast<std::size_t>(entry.particle)];
-      for (int a = 0; a < 3; ++a) load.force[a] -= x[a];  // Eq. 12
-      load.torque[0] -= r[1] * x[2] - r[2] * x[1];        // Eq. 13
-      load.torque[1] -= r[2] * x[0] - r[0] * x[2];
-      load.torque[2] -= r[0] * x[1] - r[1] * x[0];
-    }
-  }
+  add_exchange_loads(coverage_, particles_, exchange_, load_sum_, threads_);
 }
 
 template <class Real>

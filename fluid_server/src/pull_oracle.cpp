@@ -78,19 +78,7 @@ std::vector<double> pull_steps_fast_collision(const FluidSetup& setup, const std
           }
         }
     src.swap(dst);
-    // The load sums, as LatticeSolver::accumulate_loads does them.
-    for (std::size_t k = 0; k < coverage.cells.size(); ++k) {
-      const CoveredCell& c = coverage.cells[k];
-      for (int e = 0; e < c.count; ++e) {
-        const auto& x = exchange[k][static_cast<std::size_t>(e)];
-        const auto& r = c.entry[static_cast<std::size_t>(e)].offset;
-        HydroLoad& load = sum[static_cast<std::size_t>(c.entry[static_cast<std::size_t>(e)].particle)];
-        for (int a = 0; a < 3; ++a) load.force[a] -= x[a];
-        load.torque[0] -= r[1] * x[2] - r[2] * x[1];
-        load.torque[1] -= r[2] * x[0] - r[0] * x[2];
-        load.torque[2] -= r[0] * x[1] - r[1] * x[0];
-      }
-    }
+    add_exchange_loads(coverage, particles, exchange, sum, 1);  // as the solver sums them
   }
   if (loads) {
     constexpr double kPi = 3.14159265358979323846;
