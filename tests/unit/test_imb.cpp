@@ -339,6 +339,64 @@ TEST(Coverage, ParallelMergeEqualsSerialMerge) {
   }
 }
 
+TEST(Coverage, LoadsSummedPerParticleEqualTheSumOverCoveredCells) {
+  // add_exchange_loads sums each particle's terms over its own cells (in parallel); Eqs. 12-13
+  // sum over the covered cells and their entries. With overlapping spheres (cells of 2-4
+  // entries) and made-up exchanges, the two orders must agree to round-off: two sums of n <= 300
+  // terms differ by at most 2 n eps sum|term| (eps = 1.1e-16), under 1e-13 sum|term|. Thread
+  // counts 1 and 2 must agree bit for bit. With dropped entries the sum runs per covered cell,
+  // so it must equal the cell-order sum exactly.
+  FluidSetup s = periodic_box(32, 0.7);
+  const Geometry g = build_geometry(s);
+  std::vector<ParticleState> ps = random_spheres(30, 2.0, 0.03, 2.0, 20.0, 11);
+  for (bool drop : {false, true}) {
+    if (drop)
+      for (int i = 0; i < 5; ++i) ps.push_back(sphere(1.0, {27.5 + 0.01 * i, 27.5, 27.5}));
+    Coverage c;
+    build_coverage(g, ps, SolidFractionMethod::kLinear, 8, s.tau, c, 2);
+    ASSERT_EQ(c.dropped_entries > 0, drop);
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    std::vector<Exchange> x(c.cells.size());
+    for (Exchange& e : x)
+      for (auto& v : e)
+        for (double& component : v) component = u(rng);
+    std::vector<HydroLoad> by_cell(ps.size()), scale(ps.size());  // scale: sum |term|
+    for (std::size_t k = 0; k < c.cells.size(); ++k)
+      for (int e = 0; e < c.cells[k].count; ++e) {
+        const CoverEntry& entry = c.cells[k].entry[static_cast<std::size_t>(e)];
+        const auto& xe = x[k][static_cast<std::size_t>(e)];
+        const auto& r = entry.offset;
+        HydroLoad& l = by_cell[static_cast<std::size_t>(entry.particle)];
+        for (int a = 0; a < 3; ++a) l.force[a] -= xe[a];
+        l.torque[0] -= r[1] * xe[2] - r[2] * xe[1];
+        l.torque[1] -= r[2] * xe[0] - r[0] * xe[2];
+        l.torque[2] -= r[0] * xe[1] - r[1] * xe[0];
+        HydroLoad& m = scale[static_cast<std::size_t>(entry.particle)];
+        for (int a = 0; a < 3; ++a) m.force[a] += std::abs(xe[a]);
+        m.torque[0] += std::abs(r[1] * xe[2]) + std::abs(r[2] * xe[1]);
+        m.torque[1] += std::abs(r[2] * xe[0]) + std::abs(r[0] * xe[2]);
+        m.torque[2] += std::abs(r[0] * xe[1]) + std::abs(r[1] * xe[0]);
+      }
+    std::vector<HydroLoad> one(ps.size()), two(ps.size());
+    add_exchange_loads(c, ps, x, one, 1);
+    add_exchange_loads(c, ps, x, two, 2);
+    for (std::size_t p = 0; p < ps.size(); ++p) {
+      EXPECT_EQ(one[p].force, two[p].force) << p;
+      EXPECT_EQ(one[p].torque, two[p].torque) << p;
+      for (int a = 0; a < 3; ++a) {
+        if (drop) {
+          EXPECT_EQ(one[p].force[a], by_cell[p].force[a]) << p;
+          EXPECT_EQ(one[p].torque[a], by_cell[p].torque[a]) << p;
+        } else {
+          EXPECT_NEAR(one[p].force[a], by_cell[p].force[a], 1e-13 * scale[p].force[a]) << p;
+          EXPECT_NEAR(one[p].torque[a], by_cell[p].torque[a], 1e-13 * scale[p].torque[a]) << p;
+        }
+      }
+    }
+  }
+}
+
 // --- The covered-cell collision -------------------------------------------------------------
 
 CoveredCell two_particle_cell() {
