@@ -9,6 +9,7 @@
 //   - "skip what a scene does not need" (DESIGN.md section 8): each item with and without;
 //   - the instability checks at the default interval against checking every step.
 // Usage: bench_coupling [--quick] [--json FILE]
+//        bench_coupling --print-scene case9|free STEPS   (the duct scene, 2 fluid threads, to stdout)
 #include <google/protobuf/util/json_util.h>
 
 #include <chrono>
@@ -153,8 +154,14 @@ int main(int argc, char** argv) {
       quick = true;
     else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc)
       json = argv[++i];
-    else {
-      std::fprintf(stderr, "usage: %s [--quick] [--json FILE]\n", argv[0]);
+    else if (std::strcmp(argv[i], "--print-scene") == 0 && i + 2 < argc) {
+      // The duct scene of the case-9 rows (or, with "free", without particles) to run by hand:
+      // bench_coupling --print-scene case9|free STEPS > scene.pbtxt
+      const bool free = std::strcmp(argv[i + 1], "free") == 0;
+      std::fputs(duct_scene(free ? 0.0 : 0.01, std::atoi(argv[i + 2]), 2).c_str(), stdout);
+      return 0;
+    } else {
+      std::fprintf(stderr, "usage: %s [--quick] [--json FILE] | --print-scene case9|free STEPS\n", argv[0]);
       return 2;
     }
   }

@@ -39,6 +39,7 @@
 #include <vector>
 
 #include "aa_layout.hpp"
+#include "balanced_blocks.hpp"
 #include "bgk_guo.hpp"
 #include "coverage.hpp"
 #include "d3q19.hpp"
@@ -135,7 +136,8 @@ struct NoBlockWork {
 // neighbour step the dirty cells (x = 0, nx - 1) gather with their link mask. Every path runs
 // the same loop over the same BgkGuoCollision, so a cell gives the same bits whichever path it
 // takes (tested: a periodic lattice shifted by one cell gives the shifted result bit for bit).
-// Both steps go over the rows in blocks of kRowBlock; `after_block(b)` is called by the thread
+// Both steps go over the rows in blocks of kRowBlock (for_each_block_balanced: a static split,
+// the idle thread taking the others' last blocks); `after_block(b)` is called by the thread
 // that did block b (rows [b kRowBlock, (b + 1) kRowBlock)) once its cells are written, while they
 // are in cache (the IMB writes its covered cells' results there, imb.hpp).
 // \post layout flips (the caller keeps it).
@@ -149,8 +151,7 @@ void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayou
   const int nx = g.nx, ny = g.ny, nz = g.nz;
   const std::int64_t blocks = (rows + kRowBlock - 1) / kRowBlock;
   if (layout == AaLayout::kStreamed) {
-#pragma omp parallel for schedule(static) num_threads(threads)
-    for (std::int64_t b = 0; b < blocks; ++b) {
+    for_each_block_balanced(blocks, threads, [&](std::int64_t b) {
       const std::int64_t r_end = std::min(rows, (b + 1) * kRowBlock);
       for (std::int64_t r = b * kRowBlock; r < r_end; ++r) {
         const std::int64_t row = r * nx;
@@ -160,14 +161,13 @@ void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayou
         }
       }
       after_block(b);
-    }
+    });
     return;
   }
   // The dirty cells of a block (at most 2 per row) are gathered into a small buffer and
   // collided together through the same vectorised loop, then scattered back (their slots are
   // their own, so when does not matter).
-#pragma omp parallel for schedule(static) num_threads(threads)
-  for (std::int64_t b = 0; b < blocks; ++b) {
+  for_each_block_balanced(blocks, threads, [&](std::int64_t b) {
     alignas(64) Real buf[kQ][2 * kRowBlock];
     std::int64_t slot[kQ][2 * kRowBlock];
     int dirty_n = 0;
@@ -210,7 +210,7 @@ void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayou
         for (int i = 0; i < dirty_n; ++i) a[slot[q][i]] = buf[q][i];
     }
     after_block(b);
-  }
+  });
   (void)nz;
 }
 

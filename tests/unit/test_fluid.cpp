@@ -4,15 +4,20 @@
 // layout, memory per cell, setup validation.
 // Needs fluid_server/include and fluid_server/src on the include path (private headers).
 #include <gtest/gtest.h>
+#include <omp.h>
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
+#include "balanced_blocks.hpp"
 #include "bgk_guo.hpp"
 #include "d3q19.hpp"
 #include "fluid/fluid.hpp"
@@ -354,6 +359,30 @@ TEST_P(BothPrecisions, ShiftedLatticeGivesShiftedResultBitForBit) {
 
 INSTANTIATE_TEST_SUITE_P(Fluid, BothPrecisions, ::testing::Values(Precision::kDouble, Precision::kFloat),
                          [](const auto& info) { return info.param == Precision::kDouble ? "Double" : "Float"; });
+
+TEST(Schedule, EveryBlockOnceAndAnIdleThreadTakesTheOthersLastBlocks) {
+  // The sweep's block schedule: every block exactly once, whichever thread runs it. Thread 1's
+  // blocks are slowed (a displaced thread), so thread 0 must take some of them from the back.
+  for (int threads : {1, 2, 3}) {
+    for (std::int64_t blocks : {1, 5, 6, 225}) {
+      std::vector<std::atomic<int>> runs(static_cast<std::size_t>(blocks));
+      std::vector<int> by(static_cast<std::size_t>(blocks), -1);
+      fluid::for_each_block_balanced(blocks, threads, [&](std::int64_t b) {
+        runs[static_cast<std::size_t>(b)].fetch_add(1);
+        by[static_cast<std::size_t>(b)] = omp_get_thread_num();
+        if (omp_get_thread_num() == 1) std::this_thread::sleep_for(std::chrono::microseconds(200));
+      });
+      for (std::int64_t b = 0; b < blocks; ++b) EXPECT_EQ(runs[static_cast<std::size_t>(b)].load(), 1) << b;
+      if (threads == 2 && blocks == 225) {
+        // Thread 1 owns [112, 225) in a static split; thread 0 finishes its own 112 quickly.
+        int stolen = 0;
+        for (std::int64_t b = 112; b < blocks; ++b) stolen += by[static_cast<std::size_t>(b)] == 0;
+        EXPECT_GT(stolen, 20);
+        EXPECT_EQ(by[112], 1);  // the owner starts at the front of its range
+      }
+    }
+  }
+}
 
 TEST(Walls, SolidLayersActLikeDomainWalls) {
   // Channel of height 6: walls on the z faces, or the same channel inside solid layers.
