@@ -8,10 +8,13 @@
 #include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <stdexcept>
@@ -27,7 +30,7 @@ std::string describe(int status) {
   return "ended (status " + std::to_string(status) + ")";
 }
 
-pid_t fork_exec(const std::vector<std::string>& argv) {
+pid_t fork_exec(const std::vector<std::string>& argv, std::uint64_t slice_ns) {
   std::vector<char*> args;
   for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
   args.push_back(nullptr);
@@ -45,6 +48,7 @@ pid_t fork_exec(const std::vector<std::string>& argv) {
     // their turns in the coupling step (measured: 2.7x slower coupled steps); let them sleep
     // unless the user chose otherwise.
     setenv("OMP_WAIT_POLICY", "PASSIVE", 0);
+    set_time_slice(slice_ns);  // the coordinator's own short slice is not the fluid server's
     signal(SIGINT, SIG_DFL);
     signal(SIGTERM, SIG_DFL);
     sigset_t none;
@@ -67,13 +71,38 @@ pid_t fork_exec(const std::vector<std::string>& argv) {
 
 }  // namespace
 
-std::unique_ptr<ChildProcess> ChildProcess::spawn(const std::string& name, const std::vector<std::string>& argv) {
-  return std::unique_ptr<ChildProcess>(new ChildProcess(name, fork_exec(argv)));
+std::unique_ptr<ChildProcess> ChildProcess::spawn(const std::string& name, const std::vector<std::string>& argv,
+                                                  std::uint64_t slice_ns) {
+  return std::unique_ptr<ChildProcess>(new ChildProcess(name, fork_exec(argv, slice_ns)));
 }
 
-std::unique_ptr<ChildProcess> ChildProcess::shell(const std::string& name, const std::string& command) {
+std::unique_ptr<ChildProcess> ChildProcess::shell(const std::string& name, const std::string& command,
+                                                  std::uint64_t slice_ns) {
   // exec replaces the shell, so the pid is the server's own when the command is a single program.
-  return std::unique_ptr<ChildProcess>(new ChildProcess(name, fork_exec({"/bin/sh", "-c", "exec " + command})));
+  return std::unique_ptr<ChildProcess>(
+      new ChildProcess(name, fork_exec({"/bin/sh", "-c", "exec " + command}, slice_ns)));
+}
+
+bool set_time_slice(std::uint64_t ns) {
+  if (ns > 0) {
+    const char* off = std::getenv("LBMDEM_SHORT_SLICE");
+    if (off && std::string(off) == "0") return false;
+  }
+  // struct sched_attr (include/uapi/linux/sched/types.h); sched_runtime is the slice for
+  // SCHED_OTHER. glibc has no wrapper.
+  struct {
+    std::uint32_t size, sched_policy;
+    std::uint64_t sched_flags;
+    std::int32_t sched_nice;
+    std::uint32_t sched_priority;
+    std::uint64_t sched_runtime, sched_deadline, sched_period;
+    std::uint32_t sched_util_min, sched_util_max;
+  } attr{};
+  attr.size = sizeof attr;
+  attr.sched_policy = SCHED_OTHER;
+  attr.sched_nice = getpriority(PRIO_PROCESS, 0);  // keep the nice value
+  attr.sched_runtime = ns;
+  return syscall(SYS_sched_setattr, 0, &attr, 0u) == 0;
 }
 
 ChildProcess::~ChildProcess() { terminate(); }

@@ -1,6 +1,7 @@
 // Starting, watching and ending the server processes (or threads, for --transport inproc).
 #pragma once
 
+#include <cstdint>
 #include <sys/types.h>
 
 #include <atomic>
@@ -18,8 +19,11 @@ namespace coord {
 class ChildProcess {
  public:
   // argv[0] is the program (a path); `shell` runs `command` through /bin/sh -c.
-  static std::unique_ptr<ChildProcess> spawn(const std::string& name, const std::vector<std::string>& argv);
-  static std::unique_ptr<ChildProcess> shell(const std::string& name, const std::string& command);
+  // slice_ns: the child's time slice (set_time_slice; 0 = the default).
+  static std::unique_ptr<ChildProcess> spawn(const std::string& name, const std::vector<std::string>& argv,
+                                             std::uint64_t slice_ns = 0);
+  static std::unique_ptr<ChildProcess> shell(const std::string& name, const std::string& command,
+                                             std::uint64_t slice_ns = 0);
   ~ChildProcess();
 
   pid_t pid() const { return pid_; }
@@ -70,6 +74,19 @@ std::string executable_dir();
 // main(), so a process that will run OpenMP in-process (inproc servers) sets it and re-executes
 // itself once (unless the user set it). Child servers get it from spawn().
 void ensure_passive_openmp(char** argv);
+
+// Time slices (Linux 6.12 and later, EEVDF): a thread may ask for a slice shorter than the
+// default (100 us .. 100 ms); with PREEMPT_SHORT a waking thread with a shorter slice preempts a
+// running one with a longer slice instead of waiting for that slice to end. The coordinator and
+// the DEM server run in short bursts between long fluid sweeps, on fewer free cores than
+// runnable threads here (2 cores, 2 fluid threads): with the default slices their wake-ups
+// waited up to a slice for a core, so the next positions often reached the fluid after its
+// sweep had ended (bench/RESULTS.md). They ask for kShortSliceNs; the fluid server keeps the
+// default. Threads started later inherit a thread's slice (exec keeps it too).
+inline constexpr std::uint64_t kShortSliceNs = 100'000;
+// Sets the calling thread's slice (0: the default). False, changing nothing, where the kernel
+// does not offer it, or when LBMDEM_SHORT_SLICE=0 is set in the environment (ns > 0 only).
+bool set_time_slice(std::uint64_t ns);
 
 // A fresh private ipc:// endpoint.
 std::string private_ipc_endpoint(const std::string& tag);

@@ -292,6 +292,7 @@ void CouplingRun::start(Server& server, const std::string& role) {
     const auto idle = std::chrono::milliseconds(long(1000 * (opt_.timeout.value_or(s_.server_timeout) + 30)));
     if (role == "fluid")
       server.thread = std::make_unique<ServerThread>(server.name, [ep, idle] {
+        set_time_slice(0);  // the default slice, not the coordinator's (its OpenMP threads inherit it)
         fluid_service::serve(lbmdem::process_context(), ep, idle);
       });
     else
@@ -306,12 +307,12 @@ void CouplingRun::start(Server& server, const std::string& role) {
       if (at == std::string::npos) throw InputError("--" + role + "-command must contain {endpoint}");
       cmd.replace(at, 10, server.endpoint);
       server.name = role == "fluid" ? "fluid process" : "DEM process";
-      server.child = ChildProcess::shell(server.name, cmd);
+      server.child = ChildProcess::shell(server.name, cmd, role == "dem" ? kShortSliceNs : 0);
     } else {
       const std::string dir = opt_.server_dir.empty() ? executable_dir() : opt_.server_dir;
       std::vector<std::string> argv = {dir + "/" + server.name, "--bind", server.endpoint};
       if (role == "dem") argv.insert(argv.end(), {"--contact", s_.dem.contact_model()});
-      server.child = ChildProcess::spawn(server.name, argv);
+      server.child = ChildProcess::spawn(server.name, argv, role == "dem" ? kShortSliceNs : 0);
     }
     log_ << "coordinator: started " << server.name << " (pid " << server.child->pid() << ") on " << server.endpoint
          << "\n";

@@ -2,12 +2,19 @@
 // replies (never a crash) for malformed messages, wrong versions and bad set-ups.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <atomic>
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <string>
 #include <thread>
 
 #include "dem_service.hpp"
 #include "fluid_service.hpp"
+#include "launch.hpp"
 #include "transport.hpp"
 
 namespace {
@@ -303,3 +310,47 @@ TEST(Protocol, FluidServiceAnswersLoadsBeforeTheSweepWithTheBitsOfAWholeStep) {
 }
 
 }  // namespace
+
+// --- Time slices (launch.hpp) ---------------------------------------------------------------
+
+namespace {
+
+// se.slice of a /proc/.../sched file in ns, or -1.
+long long slice_in(const std::string& sched_file) {
+  std::ifstream in(sched_file);
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("se.slice", 0) == 0) return std::stoll(line.substr(line.find(':') + 1));
+  return -1;
+}
+
+}  // namespace
+
+TEST(Launch, ShortSliceForTheDemAndTheCoordinatorDefaultForTheFluid) {
+  // A thread's slice, and a child's: set_time_slice(kShortSliceNs) gives 100 us, 0 the default
+  // again, LBMDEM_SHORT_SLICE=0 refuses; a child spawned with 0 gets the default whatever its
+  // parent's slice, one spawned with kShortSliceNs the short one. Where the kernel has no
+  // custom slices (before 6.12) there is nothing to check.
+  std::thread([] {
+    if (!coord::set_time_slice(coord::kShortSliceNs)) GTEST_SKIP() << "no custom time slices on this kernel";
+    EXPECT_EQ(slice_in("/proc/thread-self/sched"), static_cast<long long>(coord::kShortSliceNs));
+    const std::string out = ::testing::TempDir() + "lbmdem_slice_" + std::to_string(getpid());
+    for (std::uint64_t child : {std::uint64_t(0), coord::kShortSliceNs}) {
+      auto p = coord::ChildProcess::shell("slice", "cat /proc/self/sched > " + out, child);
+      ASSERT_TRUE(p->wait_exit(std::chrono::seconds(10)));
+      const long long got = slice_in(out);
+      if (child == 0)
+        EXPECT_GT(got, static_cast<long long>(coord::kShortSliceNs));  // the default (0.7 ms x f(CPUs))
+      else
+        EXPECT_EQ(got, static_cast<long long>(child));
+    }
+    std::remove(out.c_str());
+    EXPECT_TRUE(coord::set_time_slice(0));
+    const long long normal = slice_in("/proc/thread-self/sched");
+    EXPECT_GT(normal, static_cast<long long>(coord::kShortSliceNs));
+    setenv("LBMDEM_SHORT_SLICE", "0", 1);
+    EXPECT_FALSE(coord::set_time_slice(coord::kShortSliceNs));
+    unsetenv("LBMDEM_SHORT_SLICE");
+    EXPECT_EQ(slice_in("/proc/thread-self/sched"), normal);
+  }).join();
+}
