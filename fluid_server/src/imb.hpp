@@ -195,12 +195,13 @@ void add_exchange_loads(const Coverage& coverage, const std::vector<ParticleStat
 // overwritten by the plain fast sweep, so a fast step with particles is
 //   1. imb_collide_covered: before the sweep, read each covered cell's 19 input slots (the
 //      same slots, with the same link rules, as the sweep reads for it at this layout), run the
-//      IMB collision in double, keep the 19 results (as Real) in `out`;
+//      IMB collision in double, keep the 19 results (as Real) in `out`. The cells go in the
+//      sweep's block order (CoveredByBlock), so `out` is in that order too;
 //   2. the plain sweep over every fluid cell (covered ones with plain BGK, overwritten next);
 //   3. ImbScatterBlock, inside the sweep after each block of rows: write each covered cell's
-//      results over its slots (fout_opp(p) into input slot p, as the sweep does). A cell's slots
-//      belong to it alone, so the scatter touches no other cell and the covered cells are
-//      independent.
+//      results over its slots (fout_opp(p) into input slot p, as the sweep does), reading the
+//      block's keys and results sequentially. A cell's slots belong to it alone, so the scatter
+//      touches no other cell and the covered cells are independent.
 // Uncovered cells are untouched, so without particles a step is exactly the plain one.
 // The slots are scattered over the 110 MB-sized array and mostly not in cache before the sweep:
 // the gather is bound by the latency of those misses, so it keeps the per-cell work lean (CoveredSlots: a cell
