@@ -85,24 +85,36 @@ std::unique_ptr<ChildProcess> ChildProcess::shell(const std::string& name, const
 
 bool set_time_slice(std::uint64_t ns) {
   if (ns > 0) {
-    const char* off = std::getenv("LBMDEM_SHORT_SLICE");
-    if (off && std::string(off) == "0") return false;
+    const char* off = std::getenv("LBMDEM_SHORT_SLICE");  // no allocation: also runs between fork and exec
+    if (off && std::strcmp(off, "0") == 0) return false;
   }
-  // struct sched_attr (include/uapi/linux/sched/types.h); sched_runtime is the slice for
-  // SCHED_OTHER. glibc has no wrapper.
-  struct {
+  // struct sched_attr (include/uapi/linux/sched/types.h); for the fair policies sched_runtime is
+  // the slice (0: the default). glibc has no wrapper.
+  struct Attr {
     std::uint32_t size, sched_policy;
     std::uint64_t sched_flags;
     std::int32_t sched_nice;
     std::uint32_t sched_priority;
     std::uint64_t sched_runtime, sched_deadline, sched_period;
     std::uint32_t sched_util_min, sched_util_max;
-  } attr{};
-  attr.size = sizeof attr;
-  attr.sched_policy = SCHED_OTHER;
-  attr.sched_nice = getpriority(PRIO_PROCESS, 0);  // keep the nice value
-  attr.sched_runtime = ns;
-  return syscall(SYS_sched_setattr, 0, &attr, 0u) == 0;
+  };
+  static_assert(sizeof(Attr) == 56, "struct sched_attr, version 1");
+  constexpr std::uint64_t kResetOnFork = 0x01;  // SCHED_FLAG_RESET_ON_FORK
+  Attr attr{};
+  if (syscall(SYS_sched_getattr, 0, &attr, static_cast<unsigned>(sizeof attr), 0u) != 0) return false;
+  // Only the fair policies have slices; a real-time or idle thread keeps what it has.
+  if (attr.sched_policy != SCHED_OTHER && attr.sched_policy != SCHED_BATCH) return false;
+  Attr want{};
+  want.size = sizeof want;
+  want.sched_policy = attr.sched_policy;
+  want.sched_flags = attr.sched_flags & kResetOnFork;
+  want.sched_nice = attr.sched_nice;
+  want.sched_runtime = ns;
+  if (syscall(SYS_sched_setattr, 0, &want, 0u) != 0) return false;
+  if (ns == 0) return true;
+  // Before Linux 6.12 a fair thread's sched_runtime is accepted and ignored: it reads back as 0.
+  Attr got{};
+  return syscall(SYS_sched_getattr, 0, &got, static_cast<unsigned>(sizeof got), 0u) == 0 && got.sched_runtime == ns;
 }
 
 ChildProcess::~ChildProcess() { terminate(); }

@@ -81,11 +81,14 @@ void ensure_passive_openmp(char** argv);
 // the DEM server run in short bursts between long fluid sweeps, on fewer free cores than
 // runnable threads here (2 cores, 2 fluid threads): with the default slices their wake-ups
 // waited up to a slice for a core, so the next positions often reached the fluid after its
-// sweep had ended (bench/RESULTS.md). They ask for kShortSliceNs; the fluid server keeps the
-// default. Threads started later inherit a thread's slice (exec keeps it too).
+// sweep had ended (bench/RESULTS.md). The coordinator asks for kShortSliceNs for itself and for
+// the DEM servers it starts (a DEM server it connects to keeps its own); the fluid server keeps
+// the default. Threads started later inherit a thread's slice (exec keeps it too).
 inline constexpr std::uint64_t kShortSliceNs = 100'000;
-// Sets the calling thread's slice (0: the default). False, changing nothing, where the kernel
-// does not offer it, or when LBMDEM_SHORT_SLICE=0 is set in the environment (ns > 0 only).
+// Sets the calling thread's slice (0: the default), keeping its policy, nice value and
+// reset-on-fork flag. False where the kernel does not offer slices (then nothing changes), for a
+// thread outside the fair policies (SCHED_OTHER, SCHED_BATCH; left as it is), and for ns > 0
+// when LBMDEM_SHORT_SLICE=0 is set in the environment.
 bool set_time_slice(std::uint64_t ns);
 
 // A fresh private ipc:// endpoint.

@@ -21,7 +21,7 @@ int main(int argc, char** argv) {
   // and the coordinator: they must not spin while idle (launch.hpp).
   coord::ensure_passive_openmp(argv);
   // Short bursts between the fluid's sweeps: a short slice, so that a wake-up gets a core at once
-  // (launch.hpp); the ZeroMQ I/O threads, started later, inherit it.
+  // (launch.hpp); threads started later by this one (its ZeroMQ I/O threads) inherit it.
   coord::set_time_slice(coord::kShortSliceNs);
   CLI::App app{"lbmdem coordinator: LBM-IMB-DEM coupling of fluid_server and dem_server"};
   app.require_subcommand(1);

@@ -94,7 +94,7 @@ class LatticeSolver final : public FluidSolver {
   Coverage coverage_;
   CoveredByBlock covered_by_block_;  // the covered cells by row block of the sweep
   std::vector<Exchange> exchange_;   // per covered cell, this step's X of its entries
-  std::vector<Real> imb_out_;        // per covered cell, its 19 post-collision populations
+  std::vector<Real> imb_out_;        // the covered cells' 19 post-collision populations, in block order
   std::vector<HydroLoad> load_sum_;  // Eq. 12-13 sums over the steps of the current advance
   std::vector<HydroLoad> loads_;
 };

@@ -373,12 +373,18 @@ TEST(Schedule, EveryBlockOnceAndAnIdleThreadTakesTheOthersLastBlocks) {
         if (omp_get_thread_num() == 1) std::this_thread::sleep_for(std::chrono::microseconds(200));
       });
       for (std::int64_t b = 0; b < blocks; ++b) EXPECT_EQ(runs[static_cast<std::size_t>(b)].load(), 1) << b;
-      if (threads == 2 && blocks == 225) {
-        // Thread 1 owns [112, 225) in a static split; thread 0 finishes its own 112 quickly.
+      if (threads == 2 && blocks == 225 && omp_get_max_threads() >= 2) {
+        // Thread 1 owns [112, 225) in a static split and works from its front; thread 0
+        // finishes its own 112 quickly and takes from the back: over [112, 225) a run of
+        // thread 1's blocks, then a run of thread 0's (thread 1 would have to stall for ~20 ms
+        // for fewer than 20 to be taken over).
         int stolen = 0;
         for (std::int64_t b = 112; b < blocks; ++b) stolen += by[static_cast<std::size_t>(b)] == 0;
         EXPECT_GT(stolen, 20);
-        EXPECT_EQ(by[112], 1);  // the owner starts at the front of its range
+        for (std::int64_t b = 113; b < blocks; ++b)
+          if (by[static_cast<std::size_t>(b - 1)] == 0) {
+            EXPECT_EQ(by[static_cast<std::size_t>(b)], 0) << b;
+          }
       }
     }
   }

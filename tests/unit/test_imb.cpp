@@ -355,6 +355,7 @@ TEST(Coverage, LoadsSummedPerParticleEqualTheSumOverCoveredCells) {
     Coverage c;
     build_coverage(g, ps, SolidFractionMethod::kLinear, 8, s.tau, c, 2);
     ASSERT_EQ(c.dropped_entries > 0, drop);
+    ASSERT_FALSE(c.shared_cells.empty());  // cells of several particles: entries of rank > 0
     std::mt19937 rng(3);
     std::uniform_real_distribution<double> u(-1.0, 1.0);
     std::vector<Exchange> x(c.cells.size());
