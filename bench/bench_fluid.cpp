@@ -15,6 +15,11 @@
 //    the parent), builds the solver, runs two steps (both layouts of the AA pattern) and reports
 //    its peak resident set (VmHWM of /proc/self/status) minus its resident set before building,
 //    divided by the cells; next to it the solver's own bytes_allocated() per cell.
+// 4. The fluid step with particles, the library alone (no servers, no messages): the duct with
+//    110 spheres of R = 2.5 cells placed at random without overlap (case 9's 1 %), moved by
+//    1e-3 cells per step, 2 threads; per step the coverage (set_particles), the covered cells'
+//    collision and loads (begin_step) and the sweep with their results (end_step), against a
+//    particle-free step of the same solver; alternated, best of 3 rounds.
 // Usage: bench_fluid [--quick] [--json FILE]
 //   --quick      small sizes, for a smoke run
 //   --json FILE  also write the rows as a JSON array of objects {name, precision, threads,
@@ -148,6 +153,66 @@ double measure_mlups(const fluid::FluidSetup& setup, fluid::Precision precision,
   return cells / best * 1e-6;
 }
 
+// Section 4 (see the top): per-step seconds of the particle-free step and of the three parts of
+// a step with particles, best of `rounds` alternated rounds of `steps` steps each.
+struct ParticleStep {
+  double free = 1e30, coverage = 0, collide = 0, sweep = 0;
+};
+ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precision precision, int count,
+                                   int steps, int rounds) {
+  auto solver = fluid::make_fluid_solver(setup, precision);
+  std::vector<fluid::ParticleState> ps;
+  std::uint64_t seed = 7;
+  auto uniform = [&seed] {  // splitmix64: the same placement on every machine
+    std::uint64_t z = (seed += 0x9e3779b97f4a7c15ull);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+    return static_cast<double>((z ^ (z >> 31)) >> 11) * 0x1.0p-53;
+  };
+  const double r = 2.5, margin = r + 1.0;
+  for (int tries = 0; static_cast<int>(ps.size()) < count && tries < 100000; ++tries) {
+    fluid::ParticleState p;
+    p.id = static_cast<std::int64_t>(ps.size());
+    p.radius = r;
+    p.position = {uniform() * setup.nx, margin + uniform() * (setup.ny - 2 * margin),
+                  margin + uniform() * (setup.nz - 2 * margin)};
+    p.velocity = {1e-3, 0, 0};
+    bool apart = true;
+    for (const auto& q : ps) {
+      double d2 = 0;
+      for (int a = 0; a < 3; ++a) d2 += (p.position[a] - q.position[a]) * (p.position[a] - q.position[a]);
+      apart = apart && d2 > (2 * r + 1) * (2 * r + 1);
+    }
+    if (apart) ps.push_back(p);
+  }
+  solver->advance(4);
+  ParticleStep best;
+  best.coverage = best.collide = best.sweep = 1e30;
+  for (int round = 0; round < rounds; ++round) {
+    solver->set_particles({});
+    auto t0 = Clock::now();
+    solver->advance(steps);
+    best.free = std::min(best.free, seconds_since(t0) / steps);
+    double cov = 0, col = 0, swp = 0;
+    for (int n = 0; n < steps; ++n) {
+      for (auto& p : ps) p.position[0] += p.velocity[0];
+      t0 = Clock::now();
+      solver->set_particles(ps);
+      const auto t1 = Clock::now();
+      solver->begin_step();
+      const auto t2 = Clock::now();
+      solver->end_step();
+      const auto t3 = Clock::now();
+      cov += std::chrono::duration<double>(t1 - t0).count();
+      col += std::chrono::duration<double>(t2 - t1).count();
+      swp += std::chrono::duration<double>(t3 - t2).count();
+    }
+    if (cov + col + swp < (best.coverage + best.collide + best.sweep) * steps)
+      best = {best.free, cov / steps, col / steps, swp / steps};
+  }
+  return best;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -251,6 +316,22 @@ int main(int argc, char** argv) {
                 roof, 100.0 * r.mlups / roof, eff, r.bytes_per_cell);
   }
   std::printf("\nroofline MLUPS = STREAM copy bandwidth with the same thread count / (304 B double, 152 B float)\n");
+
+  const int spheres = quick ? 10 : 110;
+  std::printf("\nFluid step with particles, the library alone (%s, %d spheres of R = 2.5 cells, 2 threads;"
+              " ms per step, best of 3 alternated rounds)\n", cases[1].name.c_str(), spheres);
+  std::printf("%-6s %12s %10s %10s %10s %10s %18s\n", "real", "no particles", "coverage", "collision", "sweep",
+              "total", "particle-free rate");
+  for (fluid::Precision p : {fluid::Precision::kDouble, fluid::Precision::kFloat}) {
+    fluid::FluidSetup s = cases[1].setup;
+    s.threads = 2;
+    const ParticleStep m = measure_particle_step(s, p, spheres, quick ? 10 : 100, 3);
+    const double total = m.coverage + m.collide + m.sweep;
+    std::printf("%-6s %12.3f %10.3f %10.3f %10.3f %10.3f %17.1f%%\n", p == fluid::Precision::kDouble ? "double" : "float",
+                m.free * 1e3, m.coverage * 1e3, m.collide * 1e3, m.sweep * 1e3, total * 1e3, 100.0 * m.free / total);
+  }
+  std::printf("coverage: set_particles; collision: begin_step (covered cells, loads); sweep: end_step (the other cells,"
+              " the covered cells' results)\n");
   if (json_path) {
     std::FILE* f = std::fopen(json_path, "w");
     if (!f) {

@@ -147,7 +147,8 @@ class FluidSolver {
   //   Omega_i^s,p = f_-i - f_-i^eq(rho, u) + f_i^eq(rho, u_s,p) - f_i,
   // u_s,p = v_p + omega_p x r at the cell centre, r = x_cell - x_p taken from the periodic image
   // of the particle that covers the cell (the minimum image). Covered cells cost 10-15x a
-  // plain cell (a second pass over them after the plain sweep); uncovered cells cost as before.
+  // plain cell (a pass of their own before the sweep, their results written inside it);
+  // uncovered cells cost as before.
   //
   // Accuracy (tests/verify/test_imb_verify.cpp): with BGK the effective surface of the sphere
   // moves with tau, as with bounce-back. At 10 cells per diameter the drag of a periodic sphere
