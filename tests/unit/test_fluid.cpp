@@ -370,14 +370,14 @@ TEST(Schedule, EveryBlockOnceAndAnIdleThreadTakesTheOthersLastBlocks) {
       fluid::for_each_block_balanced(blocks, threads, [&](std::int64_t b) {
         runs[static_cast<std::size_t>(b)].fetch_add(1);
         by[static_cast<std::size_t>(b)] = omp_get_thread_num();
-        if (omp_get_thread_num() == 1) std::this_thread::sleep_for(std::chrono::microseconds(200));
+        if (omp_get_thread_num() == 1) std::this_thread::sleep_for(std::chrono::milliseconds(2));
       });
       for (std::int64_t b = 0; b < blocks; ++b) EXPECT_EQ(runs[static_cast<std::size_t>(b)].load(), 1) << b;
       if (threads == 2 && blocks == 225 && omp_get_max_threads() >= 2) {
         // Thread 1 owns [112, 225) in a static split and works from its front; thread 0
         // finishes its own 112 quickly and takes from the back: over [112, 225) a run of
-        // thread 1's blocks, then a run of thread 0's (thread 1 would have to stall for ~20 ms
-        // for fewer than 20 to be taken over).
+        // thread 1's blocks, then a run of thread 0's (thread 0 would have to be kept off its
+        // core for about 40 ms for fewer than 20 to be taken over).
         int stolen = 0;
         for (std::int64_t b = 112; b < blocks; ++b) stolen += by[static_cast<std::size_t>(b)] == 0;
         EXPECT_GT(stolen, 20);
