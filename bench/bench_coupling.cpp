@@ -146,8 +146,7 @@ std::string ms_per_step(double seconds, int steps) { return std::to_string(secon
 }  // namespace
 
 int main(int argc, char** argv) {
-  coord::ensure_passive_openmp(argv);  // as coordinator's main: idle OpenMP threads must not spin (inproc)
-  coord::set_time_slice(coord::kShortSliceNs);  // as coordinator's main (launch.hpp)
+  coord::prepare_coordinator_process(argv);  // as coordinator's main (launch.hpp)
   bool quick = false;
   std::string json;
   for (int i = 1; i < argc; ++i) {

@@ -8,7 +8,6 @@
 #include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
-#include <sys/resource.h>
 #include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -188,6 +187,11 @@ std::string executable_dir() {
   std::error_code ec;
   auto p = std::filesystem::read_symlink("/proc/self/exe", ec);
   return ec ? std::string(".") : p.parent_path().string();
+}
+
+void prepare_coordinator_process(char** argv) {
+  ensure_passive_openmp(argv);  // may re-execute: the slice is set in the process that goes on
+  set_time_slice(kShortSliceNs);
 }
 
 void ensure_passive_openmp(char** argv) {

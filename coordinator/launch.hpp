@@ -91,6 +91,11 @@ inline constexpr std::uint64_t kShortSliceNs = 100'000;
 // when LBMDEM_SHORT_SLICE=0 is set in the environment.
 bool set_time_slice(std::uint64_t ns);
 
+// The set-up of a process that runs the coordinator's loop (coordinator's main, bench_coupling):
+// ensure_passive_openmp, then a kShortSliceNs slice for it and the threads it starts later (its
+// ZeroMQ I/O threads, the inproc DEM server; the inproc fluid server resets its own).
+void prepare_coordinator_process(char** argv);
+
 // A fresh private ipc:// endpoint.
 std::string private_ipc_endpoint(const std::string& tag);
 

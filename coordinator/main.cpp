@@ -17,12 +17,9 @@
 #include "stability.hpp"
 
 int main(int argc, char** argv) {
-  // Over inproc the fluid server's OpenMP threads share this process with the DEM server thread
-  // and the coordinator: they must not spin while idle (launch.hpp).
-  coord::ensure_passive_openmp(argv);
-  // Short bursts between the fluid's sweeps: a short slice, so that a wake-up gets a core at once
-  // (launch.hpp); threads started later by this one (its ZeroMQ I/O threads) inherit it.
-  coord::set_time_slice(coord::kShortSliceNs);
+  // Idle OpenMP threads must not spin (over inproc they share this process with the DEM server
+  // and the coordinator), and the coordinator's short bursts get a short time slice (launch.hpp).
+  coord::prepare_coordinator_process(argv);
   CLI::App app{"lbmdem coordinator: LBM-IMB-DEM coupling of fluid_server and dem_server"};
   app.require_subcommand(1);
   std::string scene_path;

@@ -301,18 +301,19 @@ void CouplingRun::start(Server& server, const std::string& role) {
       });
   } else {
     server.endpoint = opt_.transport == Transport::kTcp ? loopback_tcp_endpoint() : private_ipc_endpoint(role);
+    const std::uint64_t slice = role == "dem" ? kShortSliceNs : 0;  // launch.hpp: short bursts, short slice
     if (!command.empty()) {
       std::string cmd = command;
       const auto at = cmd.find("{endpoint}");
       if (at == std::string::npos) throw InputError("--" + role + "-command must contain {endpoint}");
       cmd.replace(at, 10, server.endpoint);
       server.name = role == "fluid" ? "fluid process" : "DEM process";
-      server.child = ChildProcess::shell(server.name, cmd, role == "dem" ? kShortSliceNs : 0);
+      server.child = ChildProcess::shell(server.name, cmd, slice);
     } else {
       const std::string dir = opt_.server_dir.empty() ? executable_dir() : opt_.server_dir;
       std::vector<std::string> argv = {dir + "/" + server.name, "--bind", server.endpoint};
       if (role == "dem") argv.insert(argv.end(), {"--contact", s_.dem.contact_model()});
-      server.child = ChildProcess::spawn(server.name, argv, role == "dem" ? kShortSliceNs : 0);
+      server.child = ChildProcess::spawn(server.name, argv, slice);
     }
     log_ << "coordinator: started " << server.name << " (pid " << server.child->pid() << ") on " << server.endpoint
          << "\n";

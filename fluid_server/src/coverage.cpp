@@ -198,10 +198,11 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
         const int i1 = std::min(hi[0], static_cast<int>(std::ceil(p.position[0] - 0.5 + half)) + 1);
         for (int i = i0; i <= i1; ++i) {
           const std::array<double, 3> r{i + 0.5 - p.position[0], ry, rz};
-          if (!(r[0] * r[0] + r[1] * r[1] + r[2] * r[2] < reach2)) continue;
+          const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+          if (!(r2 < reach2)) continue;
           // The linear rule (the default) inline, the others through cell_solid_fraction.
           const double eps = method == SolidFractionMethod::kLinear
-                                 ? linear_solid_fraction(std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]), p.radius, offset)
+                                 ? linear_solid_fraction(std::sqrt(r2), p.radius, offset)
                                  : cell_solid_fraction(method, r, p.radius, offset, sampling_points);
           if (!(eps > 0)) continue;
           const int x = wrap_near(i, n[0]);

@@ -63,9 +63,7 @@ class LatticeSolver final : public FluidSolver {
   // Stores the canonical populations get(q, cell) of every cell in layout kCollided.
   template <class Get>
   void write_canonical(Get&& get);
-  // Adds -X and -r x X of this step's exchanges to the load sums, each particle's in a fixed
-  // order (its cells in the order it reaches them; per covered cell when entries were dropped),
-  // so the loads do not depend on the thread count.
+  // Adds this step's exchanges to the load sums (add_exchange_loads, imb.hpp).
   void accumulate_loads();
   // Turns the load sums of `steps` steps into hydro_loads() (mean, plus V_p F).
   void finish_loads(std::int64_t steps);
