@@ -17,11 +17,13 @@
 //    divided by the cells; next to it the solver's own bytes_allocated() per cell.
 // 4. The fluid step with particles, the library alone (no servers, no messages): the duct with
 //    110 spheres of R = 2.5 cells placed at random without overlap (case 9's 1 %), moved by
-//    1e-3 cells per step, 2 threads; per step the coverage (set_particles), the covered cells'
-//    collision and loads (begin_step) and the sweep with their results (end_step), against a
+//    1e-3 cells per step, 2 threads; per step set_particles (checks, the rows no particle
+//    reaches), begin_step (the coverage, with those rows swept meanwhile, then the covered cells'
+//    collision and loads) and end_step (the other rows, the covered cells' results), against a
 //    particle-free step of the same solver; alternated, best of 3 rounds.
-// Usage: bench_fluid [--quick] [--json FILE]
+// Usage: bench_fluid [--quick] [--json FILE] [--particle-step]
 //   --quick      small sizes, for a smoke run
+//   --particle-step  section 4 only (for profiling the step with particles)
 //   --json FILE  also write the rows as a JSON array of objects {name, precision, threads,
 //                mlups, roofline_fraction, bytes_per_cell, ...}
 #include <omp.h>
@@ -213,18 +215,38 @@ ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precis
   return best;
 }
 
+void print_particle_step(const Case& duct, bool quick) {
+  const int spheres = quick ? 10 : 110;
+  std::printf("\nFluid step with particles, the library alone (%s, %d spheres of R = 2.5 cells, 2 threads;"
+              " ms per step, best of 3 alternated rounds)\n", duct.name.c_str(), spheres);
+  std::printf("%-6s %12s %13s %10s %10s %10s %18s\n", "real", "no particles", "set_particles", "begin_step", "end_step",
+              "total", "particle-free rate");
+  for (fluid::Precision p : {fluid::Precision::kDouble, fluid::Precision::kFloat}) {
+    fluid::FluidSetup s = duct.setup;
+    s.threads = 2;
+    const ParticleStep m = measure_particle_step(s, p, spheres, quick ? 10 : 100, 3);
+    const double total = m.coverage + m.collide + m.sweep;
+    std::printf("%-6s %12.3f %13.3f %10.3f %10.3f %10.3f %17.1f%%\n", p == fluid::Precision::kDouble ? "double" : "float",
+                m.free * 1e3, m.coverage * 1e3, m.collide * 1e3, m.sweep * 1e3, total * 1e3, 100.0 * m.free / total);
+  }
+  std::printf("set_particles: checks, rows no particle reaches; begin_step: coverage (free rows swept meanwhile),"
+              " covered cells, loads; end_step: the other rows, the covered cells' results\n");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool quick = false;
+  bool quick = false, particle_step_only = false;
   const char* json_path = nullptr;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
       quick = true;
+    } else if (std::strcmp(argv[i], "--particle-step") == 0) {
+      particle_step_only = true;
     } else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) {
       json_path = argv[++i];
     } else {
-      std::fprintf(stderr, "usage: %s [--quick] [--json FILE]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--quick] [--json FILE] [--particle-step]\n", argv[0]);
       return 2;
     }
   }
@@ -244,6 +266,11 @@ int main(int argc, char** argv) {
     s.tau = 0.65;
     s.body_force = {1e-6, 0, 0};
     cases.push_back({"duct " + std::to_string(s.nx) + "x" + std::to_string(s.ny) + "x" + std::to_string(s.nz), s});
+  }
+
+  if (particle_step_only) {
+    print_particle_step(cases[1], quick);
+    return 0;
   }
 
   // Memory first: the children are forked before this process has started any OpenMP team.
@@ -317,21 +344,7 @@ int main(int argc, char** argv) {
   }
   std::printf("\nroofline MLUPS = STREAM copy bandwidth with the same thread count / (304 B double, 152 B float)\n");
 
-  const int spheres = quick ? 10 : 110;
-  std::printf("\nFluid step with particles, the library alone (%s, %d spheres of R = 2.5 cells, 2 threads;"
-              " ms per step, best of 3 alternated rounds)\n", cases[1].name.c_str(), spheres);
-  std::printf("%-6s %12s %10s %10s %10s %10s %18s\n", "real", "no particles", "coverage", "collision", "sweep",
-              "total", "particle-free rate");
-  for (fluid::Precision p : {fluid::Precision::kDouble, fluid::Precision::kFloat}) {
-    fluid::FluidSetup s = cases[1].setup;
-    s.threads = 2;
-    const ParticleStep m = measure_particle_step(s, p, spheres, quick ? 10 : 100, 3);
-    const double total = m.coverage + m.collide + m.sweep;
-    std::printf("%-6s %12.3f %10.3f %10.3f %10.3f %10.3f %17.1f%%\n", p == fluid::Precision::kDouble ? "double" : "float",
-                m.free * 1e3, m.coverage * 1e3, m.collide * 1e3, m.sweep * 1e3, total * 1e3, 100.0 * m.free / total);
-  }
-  std::printf("coverage: set_particles; collision: begin_step (covered cells, loads); sweep: end_step (the other cells,"
-              " the covered cells' results)\n");
+  print_particle_step(cases[1], quick);
   if (json_path) {
     std::FILE* f = std::fopen(json_path, "w");
     if (!f) {

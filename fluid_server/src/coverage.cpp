@@ -50,6 +50,19 @@ double cell_solid_fraction(SolidFractionMethod method, const std::array<double, 
   return 0.0;
 }
 
+double coverage_reach(SolidFractionMethod method, double radius) {
+  constexpr double kRoundOff = 1e-9;
+  switch (method) {
+    case SolidFractionMethod::kLinear:  // eps = f_r(R) - (d - R) > 0  <=>  d < R + f_r(R)
+      return radius + jones_williams_offset(radius) + kRoundOff;
+    case SolidFractionMethod::kPlain:  // eps = 1/2 - (d - R) > 0
+      return radius + 0.5 + kRoundOff;
+    case SolidFractionMethod::kSampling:  // a cell lies within sqrt(3)/2 of its centre
+      return radius + 0.8660254037844386 + kRoundOff;
+  }
+  return radius + 0.8660254037844386 + kRoundOff;
+}
+
 void validate_particles(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method) {
   const int n[3] = {g.nx, g.ny, g.nz};
   for (const ParticleState& p : particles) {

@@ -4,8 +4,11 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
+#include <atomic>
 #include <cmath>
 #include <cstdlib>
+#include <exception>
 #include <limits>
 #include <new>
 #include <stdexcept>
@@ -96,22 +99,84 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
 // A step is the in-place fast kernel over every fluid cell; with particles the covered cells are
 // collided before it (from their input slots, which the sweep then overwrites) and their results
 // written over their slots inside it, after each block of rows (imb.hpp). Without particles: the plain step only.
+//
+// With two threads, the coverage of new particle positions (a chain of small memory-bound
+// passes, most of them serial, which a second thread speeds up by a few per cent at most on this
+// machine: bench/RESULTS.md) is built on one thread while the other sweeps rows that no
+// particle reaches (free_rows_, from set_particles); then both collide the covered cells, and
+// the sweep does the remaining rows. The early rows touch none of the covered cells' slots: a
+// cell's slots are its own for the step (stream_collide.hpp), and no cell of a free row is
+// covered. Which rows go early changes no result.
 template <class Real>
-void LatticeSolver<Real>::collide_covered() {
+void LatticeSolver<Real>::refresh_coverage(int threads) {
+  if (!coverage_stale_) return;
+  build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage_,
+                 threads);
+  // Both written in full by each step's collision before they are read: no clearing per step.
+  covered_by_block_.build(geometry_, coverage_);
+  exchange_.resize(coverage_.cells.size());
+  imb_out_.resize(coverage_.cells.size() * D3Q19::kQ);
+  coverage_stale_ = false;
+}
+
+template <class Real>
+void LatticeSolver<Real>::collide_covered(int threads) {
+  refresh_coverage(threads);
   if (coverage_.cells.empty()) return;
-  imb_collide_covered<Real>(geometry_, coverage_, covered_by_block_, layout_, storage_.get(), stride_, imb_, exchange_, imb_out_, threads_);
-  accumulate_loads();  // from exchange_ only: the loads are known before the sweep
+  imb_collide_covered<Real>(geometry_, coverage_, covered_by_block_, layout_, storage_.get(), stride_, imb_, exchange_,
+                            imb_out_, threads);
+  add_exchange_loads(coverage_, particles_, exchange_, load_sum_, threads);  // the loads are known before the sweep
+}
+
+template <class Real>
+void LatticeSolver<Real>::first_half() {
+  rows_swept_early_ = 0;
+  if (overlap_particle_work_ && coverage_stale_) {
+    if (row_done_.empty()) row_done_.assign(static_cast<std::size_t>(geometry_.rows()), 0);
+    std::atomic<bool> coverage_built{false};
+    std::int64_t swept = 0;
+    std::exception_ptr failure;
+    Real* a = storage_.get();
+#pragma omp parallel num_threads(2)
+    {
+      if (omp_get_thread_num() == 0) {
+        try {
+          refresh_coverage(1);
+        } catch (...) {
+          failure = std::current_exception();
+        }
+        coverage_built.store(true, std::memory_order_release);
+      } else {
+        for (const std::int32_t r : free_rows_) {
+          if (coverage_built.load(std::memory_order_acquire)) break;
+          aa_row<Real>(geometry_, segments_, layout_, r, a, stride_, collision_);
+          row_done_[static_cast<std::size_t>(r)] = 1;
+          ++swept;
+        }
+      }
+    }
+    rows_swept_early_ = swept;
+    // Out of memory in the coverage: the early rows are swept, so the step cannot be undone;
+    // the caller reports the failure (the fluid server ends the run).
+    if (failure) std::rethrow_exception(failure);
+  }
+  collide_covered(threads_);
 }
 
 template <class Real>
 void LatticeSolver<Real>::sweep_and_scatter() {
   Real* a = storage_.get();
+  const std::uint8_t* done = rows_swept_early_ > 0 ? row_done_.data() : nullptr;
   if (coverage_.cells.empty()) {
-    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_);
+    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_, NoBlockWork{}, done);
   } else {
     const ImbScatterBlock<Real> scatter{CoveredSlots(geometry_, layout_, stride_), &covered_by_block_, imb_out_.data(),
                                         a};
-    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_, scatter);
+    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_, scatter, done);
+  }
+  if (done) {
+    for (const std::int32_t r : free_rows_) row_done_[static_cast<std::size_t>(r)] = 0;
+    rows_swept_early_ = 0;
   }
   layout_ = layout_ == AaLayout::kCollided ? AaLayout::kStreamed : AaLayout::kCollided;
   ++steps_;
@@ -128,7 +193,7 @@ template <class Real>
 void LatticeSolver<Real>::advance(std::int64_t steps) {
   require_no_pending("advance");
   for (std::int64_t n = 0; n < steps; ++n) {
-    collide_covered();
+    first_half();
     sweep_and_scatter();
   }
   finish_loads(steps);
@@ -137,7 +202,7 @@ void LatticeSolver<Real>::advance(std::int64_t steps) {
 template <class Real>
 void LatticeSolver<Real>::begin_step() {
   require_no_pending("begin_step");
-  collide_covered();
+  first_half();
   finish_loads(1);
   pending_ = true;
 }
@@ -154,6 +219,7 @@ void LatticeSolver<Real>::end_step() {
 template <class Real>
 void LatticeSolver<Real>::advance_reference(std::int64_t steps) {
   require_no_pending("advance_reference");
+  refresh_coverage(threads_);
   const bool imb = !coverage_.cells.empty();
   const std::size_t n = static_cast<std::size_t>(D3Q19::kQ * stride_);
   std::vector<Real> scratch(2 * n);
@@ -166,7 +232,7 @@ void LatticeSolver<Real>::advance_reference(std::int64_t steps) {
   for (std::int64_t k = 0; k < steps; ++k) {
     stream_collide_reference<Real>(geometry_, current, next, stride_, setup_.tau, force_, imb ? &coverage_ : nullptr,
                                    &exchange_);
-    if (imb) accumulate_loads();
+    if (imb) add_exchange_loads(coverage_, particles_, exchange_, load_sum_, threads_);
     std::swap(current, next);
     ++steps_;
   }
@@ -179,19 +245,57 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
   require_no_pending("set_particles");
   validate_particles(geometry_, particles, setup_.solid_fraction_method);  // throws before any change
   particles_ = particles;
-  build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage_,
-                 threads_);
-  // Both written in full by each step's collision before they are read: no clearing per step.
-  covered_by_block_.build(geometry_, coverage_);
-  exchange_.resize(coverage_.cells.size());
-  imb_out_.resize(coverage_.cells.size() * D3Q19::kQ);
+  // The coverage is built by the next step (first_half), or by a reader that needs it.
+  coverage_stale_ = true;
   load_sum_.assign(particles_.size(), HydroLoad{});
   loads_.assign(particles_.size(), HydroLoad{});
-}
-
-template <class Real>
-void LatticeSolver<Real>::accumulate_loads() {
-  add_exchange_loads(coverage_, particles_, exchange_, load_sum_, threads_);
+  // The rows no particle reaches: the centres of their cells lie at least coverage_reach() from
+  // every particle's centre (its periodic images included), in the y-z plane already.
+  free_rows_.clear();
+  overlap_particle_work_ = false;
+  if (threads_ != 2 || particles_.empty()) return;
+  const int ny = geometry_.ny, nz = geometry_.nz;
+  std::vector<std::uint8_t>& reached = row_reached_;
+  reached.assign(static_cast<std::size_t>(geometry_.rows()), 0);
+  for (const ParticleState& p : particles_) {
+    const double reach = coverage_reach(setup_.solid_fraction_method, p.radius);
+    const int j0 = static_cast<int>(std::floor(p.position[1] - 0.5 - reach));
+    const int j1 = static_cast<int>(std::ceil(p.position[1] - 0.5 + reach));
+    const int k0 = static_cast<int>(std::floor(p.position[2] - 0.5 - reach));
+    const int k1 = static_cast<int>(std::ceil(p.position[2] - 0.5 + reach));
+    for (int k = k0; k <= k1; ++k) {
+      if (!geometry_.periodic[2] && (k < 0 || k >= nz)) continue;
+      const double dz = k + 0.5 - p.position[2];
+      for (int j = j0; j <= j1; ++j) {
+        if (!geometry_.periodic[1] && (j < 0 || j >= ny)) continue;
+        const double dy = j + 0.5 - p.position[1];
+        if (dy * dy + dz * dz < reach * reach)
+          reached[static_cast<std::size_t>(wrap_index(j, ny) + static_cast<std::int64_t>(ny) * wrap_index(k, nz))] = 1;
+      }
+    }
+  }
+  // In runs of consecutive rows, the longest first: first_half takes them from the front, and
+  // each break between the rows it takes and those it leaves costs the sweep's 19 streams a
+  // restart (about 2 us each here; the duct of case 9 has some 250 runs of free rows).
+  std::vector<std::array<std::int32_t, 2>>& runs = free_runs_;  // [first, end)
+  runs.clear();
+  for (std::int64_t r = 0; r < geometry_.rows();) {
+    if (reached[static_cast<std::size_t>(r)]) {
+      ++r;
+      continue;
+    }
+    std::int64_t e = r;
+    while (e < geometry_.rows() && !reached[static_cast<std::size_t>(e)]) ++e;
+    runs.push_back({static_cast<std::int32_t>(r), static_cast<std::int32_t>(e)});
+    r = e;
+  }
+  std::stable_sort(runs.begin(), runs.end(),
+                   [](const auto& a, const auto& b) { return a[1] - a[0] > b[1] - b[0]; });
+  for (const auto& run : runs)
+    for (std::int32_t r = run[0]; r < run[1]; ++r) free_rows_.push_back(r);
+  // Worth it when the free rows can keep the second thread busy while the first builds the
+  // coverage (about a tenth of the sweep for the duct of case 9 on this machine).
+  overlap_particle_work_ = static_cast<std::int64_t>(free_rows_.size()) * 16 >= geometry_.rows();
 }
 
 template <class Real>
@@ -296,7 +400,12 @@ Fields LatticeSolver<Real>::fields() const {
       for (int a = 0; a < 3; ++a) out.velocity[3 * c + a] = u[a];
     });
   }
-  for (const CoveredCell& c : coverage_.cells) out.solid_fraction[c.cell] = std::min(c.eps_total, 1.0);
+  Coverage scratch;  // set_particles leaves the coverage to the next step: build it here if not built yet
+  if (coverage_stale_)
+    build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, scratch,
+                   threads_);
+  for (const CoveredCell& c : (coverage_stale_ ? scratch : coverage_).cells)
+    out.solid_fraction[c.cell] = std::min(c.eps_total, 1.0);
   return out;
 }
 
@@ -420,7 +529,9 @@ template <class Real>
 std::size_t LatticeSolver<Real>::bytes_allocated() const {
   return static_cast<std::size_t>(D3Q19::kQ * stride_) * sizeof(Real) + geometry_.table_bytes() + segments_.bytes() +
          setup_.solid.capacity() * sizeof(std::uint8_t) + coverage_.bytes() +
-         exchange_.capacity() * sizeof(Exchange) + imb_out_.capacity() * sizeof(Real) + covered_by_block_.bytes();
+         exchange_.capacity() * sizeof(Exchange) + imb_out_.capacity() * sizeof(Real) + covered_by_block_.bytes() +
+         free_rows_.capacity() * sizeof(std::int32_t) + (row_reached_.capacity() + row_done_.capacity()) +
+         free_runs_.capacity() * sizeof(std::array<std::int32_t, 2>);
 }
 
 template <class Real>

@@ -11,6 +11,7 @@
 // the covered cells).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -63,16 +64,19 @@ class LatticeSolver final : public FluidSolver {
   // Stores the canonical populations get(q, cell) of every cell in layout kCollided.
   template <class Get>
   void write_canonical(Get&& get);
-  // Adds this step's exchanges to the load sums (add_exchange_loads, imb.hpp).
-  void accumulate_loads();
   // Turns the load sums of `steps` steps into hydro_loads() (mean, plus V_p F).
   void finish_loads(std::int64_t steps);
   // Throws std::logic_error naming `what` while a begun step is not ended.
   void require_no_pending(const char* what) const;
-  // The halves of one step: the covered cells' collision and loads, then the sweep and the
-  // covered cells' results (flips the layout, counts the step).
-  void collide_covered();
+  // The halves of one step: the covered cells' collision and loads (first_half; with two threads
+  // the rows no particle reaches are swept meanwhile, lattice.cpp), then the sweep of the other
+  // rows and the covered cells' results (flips the layout, counts the step).
+  void first_half();
   void sweep_and_scatter();
+  // The coverage of particles_ if set_particles() changed them since it was built.
+  void refresh_coverage(int threads);
+  // refresh_coverage, the covered cells' collision and the loads' sums of this step, on `threads`.
+  void collide_covered(int threads);
 
   FluidSetup setup_;
   Geometry geometry_;
@@ -95,6 +99,20 @@ class LatticeSolver final : public FluidSolver {
   std::vector<Real> imb_out_;        // the covered cells' 19 post-collision populations, in block order
   std::vector<HydroLoad> load_sum_;  // Eq. 12-13 sums over the steps of the current advance
   std::vector<HydroLoad> loads_;
+  bool coverage_stale_ = false;           // particles_ set, coverage_ not rebuilt yet
+  std::vector<std::int32_t> free_rows_;   // rows no particle reaches (set_particles(); two threads only)
+  std::vector<std::uint8_t> row_reached_;  // set_particles' scratch: per row, reached by a particle
+  std::vector<std::array<std::int32_t, 2>> free_runs_;  // and the runs of free rows
+  bool overlap_particle_work_ = false;    // first_half sweeps free rows while the particle work runs
+  std::vector<std::uint8_t> row_done_;    // per row: swept by first_half in the pending step
+  std::int64_t rows_swept_early_ = 0;     // how many, in the pending or latest step (until its sweep)
+
+ public:
+  // For the tests: the rows no particle of the latest set_particles() reaches (empty unless the
+  // solver runs on two threads), and how many of them the pending step (begin_step() done,
+  // end_step() not yet) swept while the coverage was built.
+  const std::vector<std::int32_t>& free_rows() const { return free_rows_; }
+  std::int64_t rows_swept_early() const { return rows_swept_early_; }
 };
 
 }  // namespace fluid

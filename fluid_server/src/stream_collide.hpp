@@ -132,6 +132,89 @@ struct NoBlockWork {
   void operator()(std::int64_t) const {}
 };
 
+// The dirty cells of the neighbour step (at most 2 per row), gathered into a small buffer and
+// collided together through the same vectorised loop as the runs, then written back (their slots
+// are their own, so when does not matter).
+template <class Real>
+struct DirtyCells {
+  static constexpr int kCapacity = 2 * kRowBlock;
+  alignas(64) Real buf[D3Q19::kQ][kCapacity];
+  std::int64_t slot[D3Q19::kQ][kCapacity];
+  int n = 0;
+
+  void flush(const BgkGuoCollision<Real>& collide, Real* a) {
+    if (n == 0) return;
+    aa_buffer_run(collide, buf, n, std::make_integer_sequence<int, D3Q19::kQ>{});
+    for (int q = 0; q < D3Q19::kQ; ++q)
+      for (int i = 0; i < n; ++i) a[slot[q][i]] = buf[q][i];
+    n = 0;
+  }
+};
+
+// Row r of the local step (layout kStreamed): every fluid stretch, own slots only.
+template <class Real>
+inline void aa_local_row(const FluidSegments& segments, std::int64_t row_start, std::int64_t r, Real* a,
+                         std::int64_t stride, const BgkGuoCollision<Real>& collide) {
+  constexpr auto seq = std::make_integer_sequence<int, D3Q19::kQ>{};
+  for (std::int64_t k = segments.begin[r]; k < segments.begin[r + 1]; ++k) {
+    const int x0 = segments.seg[k][0], n = segments.seg[k][1] - x0;
+    aa_local_run(collide, a, stride, row_start + x0, n, seq);
+  }
+}
+
+// Row r of the neighbour step (layout kCollided): its runs, and its dirty cells into `dirty`
+// (the caller flushes it; its capacity holds the dirty cells of kRowBlock rows).
+template <class Real>
+inline void aa_neighbour_row(const Geometry& g, std::int64_t r, Real* a, std::int64_t stride,
+                             const BgkGuoCollision<Real>& collide, DirtyCells<Real>& dirty) {
+  constexpr int kQ = D3Q19::kQ;
+  constexpr auto seq = std::make_integer_sequence<int, kQ>{};
+  const std::int64_t run_b = g.run_begin[r], run_e = g.run_begin[r + 1];
+  const std::int64_t dirty_b = g.dirty_begin[r], dirty_e = g.dirty_begin[r + 1];
+  if (run_b == run_e && dirty_b == dirty_e) return;  // all solid
+  const int nx = g.nx, ny = g.ny, nz = g.nz;
+  const int y = static_cast<int>(r % ny), z = static_cast<int>(r / ny);
+  const std::int64_t row = r * nx;
+  // Offset of the slot of direction q of cell (0, y, z) when not a link: block opp(q) of the
+  // row (y - c_qy, z - c_qz) (wrapped; for a direction crossing a wall the row is never read:
+  // those cells use the link), shifted by -c_qx.
+  std::int64_t src_row[kQ];
+  for (int q = 0; q < kQ; ++q) {
+    const int ys = wrap_index(y - D3Q19::kC[q][1], ny), zs = wrap_index(z - D3Q19::kC[q][2], nz);
+    src_row[q] = D3Q19::opposite(q) * stride + (static_cast<std::int64_t>(zs) * ny + ys) * nx;
+  }
+  for (std::int64_t k = run_b; k < run_e; ++k) {
+    const int x0 = g.runs[k].x0, n = g.runs[k].x1 - x0;
+    std::int64_t src_first[kQ];
+    for (int q = 0; q < kQ; ++q) src_first[q] = src_row[q] + x0 - D3Q19::kC[q][0];
+    aa_neighbour_run(collide, a, stride, row + x0, n, src_first, g.runs[k].link_mask, seq);
+  }
+  for (std::int64_t k = dirty_b; k < dirty_e; ++k) {
+    const int x = g.dirty[k].x;
+    const std::uint32_t mask = g.dirty[k].link_mask;
+    for (int q = 0; q < kQ; ++q) {
+      const std::int64_t s =
+          mask & (1u << q) ? q * stride + row + x : src_row[q] + wrap_once(x - D3Q19::kC[q][0], nx);
+      dirty.slot[q][dirty.n] = s;
+      dirty.buf[q][dirty.n] = a[s];
+    }
+    ++dirty.n;
+  }
+}
+
+// Row r alone, in either layout (a step done row by row: sweep_rows below).
+template <class Real>
+inline void aa_row(const Geometry& g, const FluidSegments& segments, AaLayout layout, std::int64_t r, Real* a,
+                   std::int64_t stride, const BgkGuoCollision<Real>& collide) {
+  if (layout == AaLayout::kStreamed) {
+    aa_local_row(segments, r * g.nx, r, a, stride, collide);
+    return;
+  }
+  DirtyCells<Real> dirty;
+  aa_neighbour_row(g, r, a, stride, collide, dirty);
+  dirty.flush(collide, a);
+}
+
 // One fast step in place. OpenMP over rows; runs are contiguous loads in a SIMD loop; in the
 // neighbour step the dirty cells (x = 0, nx - 1) gather with their link mask. Every path runs
 // the same loop over the same BgkGuoCollision, so a cell gives the same bits whichever path it
@@ -140,78 +223,33 @@ struct NoBlockWork {
 // the idle thread taking the others' last blocks); `after_block(b)` is called by the thread
 // that did block b (rows [b kRowBlock, (b + 1) kRowBlock)) once its cells are written, while they
 // are in cache (the IMB writes its covered cells' results there, imb.hpp).
+// Rows r with done_rows[r] != 0 (done_rows null: none) were swept earlier in this step (by
+// aa_row, while the covered cells were collided: lattice.cpp) and are left out; after_block is
+// still called for every block.
 // \post layout flips (the caller keeps it).
 template <class Real, class AfterBlock = NoBlockWork>
 void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayout layout, Real* a,
                        std::int64_t stride, const BgkGuoCollision<Real>& collide, int threads,
-                       const AfterBlock& after_block = AfterBlock{}) {
-  constexpr int kQ = D3Q19::kQ;
-  constexpr auto seq = std::make_integer_sequence<int, kQ>{};
+                       const AfterBlock& after_block = AfterBlock{}, const std::uint8_t* done_rows = nullptr) {
   const std::int64_t rows = g.rows();
-  const int nx = g.nx, ny = g.ny, nz = g.nz;
   const std::int64_t blocks = (rows + kRowBlock - 1) / kRowBlock;
   if (layout == AaLayout::kStreamed) {
     for_each_block_balanced(blocks, threads, [&](std::int64_t b) {
       const std::int64_t r_end = std::min(rows, (b + 1) * kRowBlock);
-      for (std::int64_t r = b * kRowBlock; r < r_end; ++r) {
-        const std::int64_t row = r * nx;
-        for (std::int64_t k = segments.begin[r]; k < segments.begin[r + 1]; ++k) {
-          const int x0 = segments.seg[k][0], n = segments.seg[k][1] - x0;
-          aa_local_run(collide, a, stride, row + x0, n, seq);
-        }
-      }
+      for (std::int64_t r = b * kRowBlock; r < r_end; ++r)
+        if (!done_rows || !done_rows[r]) aa_local_row(segments, r * g.nx, r, a, stride, collide);
       after_block(b);
     });
     return;
   }
-  // The dirty cells of a block (at most 2 per row) are gathered into a small buffer and
-  // collided together through the same vectorised loop, then scattered back (their slots are
-  // their own, so when does not matter).
   for_each_block_balanced(blocks, threads, [&](std::int64_t b) {
-    alignas(64) Real buf[kQ][2 * kRowBlock];
-    std::int64_t slot[kQ][2 * kRowBlock];
-    int dirty_n = 0;
+    DirtyCells<Real> dirty;
     const std::int64_t r_end = std::min(rows, (b + 1) * kRowBlock);
-    for (std::int64_t r = b * kRowBlock; r < r_end; ++r) {
-      const std::int64_t run_b = g.run_begin[r], run_e = g.run_begin[r + 1];
-      const std::int64_t dirty_b = g.dirty_begin[r], dirty_e = g.dirty_begin[r + 1];
-      if (run_b == run_e && dirty_b == dirty_e) continue;  // all solid
-      const int y = static_cast<int>(r % ny), z = static_cast<int>(r / ny);
-      const std::int64_t row = r * nx;
-      // Offset of the slot of direction q of cell (0, y, z) when not a link: block opp(q) of the
-      // row (y - c_qy, z - c_qz) (wrapped; for a direction crossing a wall the row is never read:
-      // those cells use the link), shifted by -c_qx.
-      std::int64_t src_row[kQ];
-      for (int q = 0; q < kQ; ++q) {
-        const int ys = wrap_index(y - D3Q19::kC[q][1], ny), zs = wrap_index(z - D3Q19::kC[q][2], nz);
-        src_row[q] = D3Q19::opposite(q) * stride + (static_cast<std::int64_t>(zs) * ny + ys) * nx;
-      }
-      for (std::int64_t k = run_b; k < run_e; ++k) {
-        const int x0 = g.runs[k].x0, n = g.runs[k].x1 - x0;
-        std::int64_t src_first[kQ];
-        for (int q = 0; q < kQ; ++q) src_first[q] = src_row[q] + x0 - D3Q19::kC[q][0];
-        aa_neighbour_run(collide, a, stride, row + x0, n, src_first, g.runs[k].link_mask, seq);
-      }
-      for (std::int64_t k = dirty_b; k < dirty_e; ++k) {
-        const int x = g.dirty[k].x;
-        const std::uint32_t mask = g.dirty[k].link_mask;
-        for (int q = 0; q < kQ; ++q) {
-          const std::int64_t s =
-              mask & (1u << q) ? q * stride + row + x : src_row[q] + wrap_once(x - D3Q19::kC[q][0], nx);
-          slot[q][dirty_n] = s;
-          buf[q][dirty_n] = a[s];
-        }
-        ++dirty_n;
-      }
-    }
-    if (dirty_n > 0) {
-      aa_buffer_run(collide, buf, dirty_n, seq);
-      for (int q = 0; q < kQ; ++q)
-        for (int i = 0; i < dirty_n; ++i) a[slot[q][i]] = buf[q][i];
-    }
+    for (std::int64_t r = b * kRowBlock; r < r_end; ++r)
+      if (!done_rows || !done_rows[r]) aa_neighbour_row(g, r, a, stride, collide, dirty);
+    dirty.flush(collide, a);
     after_block(b);
   });
-  (void)nz;
 }
 
 // Reference kernel (the oracle): serial, cell by cell, modulo indexing, the link test done on the

@@ -9,6 +9,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -22,6 +23,8 @@
 #include "pull_oracle.hpp"
 #include "geometry.hpp"
 #include "imb.hpp"
+#include "lattice.hpp"
+#include "stream_collide.hpp"
 
 namespace fluid {
 namespace {
@@ -856,6 +859,147 @@ TEST(Solver, HalfDoneStepRefusesEveryStateChange) {
   EXPECT_EQ(solver->step_count(), 1);
   solver->advance(1);  // and the solver goes on
   EXPECT_EQ(solver->step_count(), 2);
+}
+
+// --- Rows swept while the coverage is built (LatticeSolver::first_half, lattice.cpp) ----------
+
+// Rows `early` swept one by one (aa_row), then the others by the blocked sweep that leaves them
+// out, against one whole sweep: bit for bit, both AA layouts, on 1 and 2 threads.
+template <class Real>
+void expect_early_rows_give_one_sweep(const FluidSetup& s, const std::vector<std::int32_t>& early) {
+  const Geometry g = build_geometry(s);
+  const FluidSegments segments = build_fluid_segments(g);
+  const double force[3] = {s.body_force[0], s.body_force[1], s.body_force[2]};
+  const BgkGuoCollision<Real> collide(s.tau, force);
+  const auto f = random_populations(g.cells, 31);
+  for (AaLayout layout : {AaLayout::kCollided, AaLayout::kStreamed})
+    for (int threads : {1, 2}) {
+      std::vector<Real> whole(f.begin(), f.end()), split(f.begin(), f.end());
+      stream_collide_aa<Real>(g, segments, layout, whole.data(), g.cells, collide, threads);
+      std::vector<std::uint8_t> done(static_cast<std::size_t>(g.rows()), 0);
+      for (const std::int32_t r : early) {
+        aa_row<Real>(g, segments, layout, r, split.data(), g.cells, collide);
+        done[static_cast<std::size_t>(r)] = 1;
+      }
+      stream_collide_aa<Real>(g, segments, layout, split.data(), g.cells, collide, threads, NoBlockWork{},
+                              done.data());
+      std::int64_t differ = 0;
+      for (std::size_t i = 0; i < whole.size(); ++i) differ += whole[i] != split[i] ? 1 : 0;
+      EXPECT_EQ(differ, 0) << (layout == AaLayout::kCollided ? "neighbour step" : "local step") << ", " << threads
+                           << " threads";
+    }
+}
+
+TEST(EarlyRows, SweptAloneThenLeftOutGiveTheBitsOfOneSweep) {
+  // A duct (periodic x, walls in y and z) with a solid block, and a box periodic on every axis
+  // (rows whose neighbours wrap, the dirty cells at x = 0 and nx - 1); rows taken singly, in a
+  // run, out of order, an all-solid row among them.
+  FluidSetup duct = lattice_setup(20, 12, 10, {true, false, false}, 0.7, {1e-4, 2e-5, -3e-5});
+  mark_solid_box(duct.solid, 20, 12, 10, {0.0, 0.0, 4.0}, {20.0, 12.0, 5.0});  // the rows of z = 4: solid
+  mark_solid_box(duct.solid, 20, 12, 10, {5.0, 3.0, 6.0}, {9.0, 7.0, 8.0});
+  FluidSetup box = lattice_setup(16, 10, 9, {true, true, true}, 0.8, {2e-5, -1e-5, 3e-5});
+  std::vector<std::int32_t> early;
+  for (std::int32_t r = 0; r < 90; r += 7) early.push_back(r);  // singly
+  for (std::int32_t r = 40; r < 60; ++r)
+    if (r % 7 != 0) early.push_back(r);  // a run (r = 48..59 of the duct: z = 4, solid)
+  std::reverse(early.begin(), early.end());
+  expect_early_rows_give_one_sweep<double>(duct, early);
+  expect_early_rows_give_one_sweep<float>(duct, early);
+  expect_early_rows_give_one_sweep<double>(box, early);
+  expect_early_rows_give_one_sweep<float>(box, early);
+}
+
+TEST(EarlyRows, NoCoveredCellLiesInAFreeRow) {
+  // Every rule of the solid fraction, spheres across the periodic faces of y and z (their images
+  // reach the other side) and against the walls of a duct: the rows set_particles() calls free
+  // hold no covered cell, and the rows it does not are reached (within coverage_reach in y-z).
+  for (SolidFractionMethod method : {SolidFractionMethod::kLinear, SolidFractionMethod::kPlain,
+                                     SolidFractionMethod::kSampling})
+    for (bool periodic_yz : {true, false}) {
+      FluidSetup s = lattice_setup(40, 32, 24, {true, periodic_yz, periodic_yz}, 0.7, {1e-5, 0, 0});
+      s.threads = 2;
+      s.solid_fraction_method = method;
+      LatticeSolver<double> solver(s);
+      const std::vector<ParticleState> ps = {sphere(2.3, {5.0, 0.4, 12.0}), sphere(3.1, {20.0, 16.0, 23.7}),
+                                             sphere(1.9, {33.0, 30.9, 0.8}), sphere(2.6, {11.0, 9.5, 6.0})};
+      solver.set_particles(ps);
+      const std::vector<std::int32_t> free = solver.free_rows();
+      ASSERT_FALSE(free.empty());
+      std::vector<std::uint8_t> is_free(static_cast<std::size_t>(s.ny * s.nz), 0);
+      for (const std::int32_t r : free) is_free[static_cast<std::size_t>(r)] = 1;
+      const Fields f = solver.fields();
+      std::int64_t covered = 0, in_free = 0;
+      for (std::int64_t c = 0; c < s.nx * s.ny * s.nz; ++c)
+        if (f.solid_fraction[static_cast<std::size_t>(c)] > 0) {
+          ++covered;
+          in_free += is_free[static_cast<std::size_t>(c / s.nx)];
+        }
+      EXPECT_GT(covered, 0);
+      EXPECT_EQ(in_free, 0) << "method " << static_cast<int>(method) << ", periodic y-z " << periodic_yz;
+      // Not free: within the reach of some particle (or an image) in the y-z plane.
+      for (std::int64_t r = 0; r < s.ny * s.nz; ++r) {
+        if (is_free[static_cast<std::size_t>(r)]) continue;
+        const double y = static_cast<double>(r % s.ny) + 0.5, z = static_cast<double>(r / s.ny) + 0.5;
+        bool reached = false;
+        for (const ParticleState& p : ps) {
+          double dy = std::abs(y - p.position[1]), dz = std::abs(z - p.position[2]);
+          if (periodic_yz) {
+            dy = std::min(dy, s.ny - dy);
+            dz = std::min(dz, s.nz - dz);
+          }
+          const double reach = coverage_reach(method, p.radius);
+          reached = reached || dy * dy + dz * dz < reach * reach;
+        }
+        EXPECT_TRUE(reached) << "row " << r << " is left to the sweep but no particle reaches it";
+      }
+    }
+}
+
+// Particles moving between steps on a duct of 2 threads (rows swept while the coverage is
+// built, then the loads-first step; lattice above the 16384-cell threshold) against one thread
+// (no early rows): populations and loads bit for bit, odd and even steps. How many rows go early
+// depends on the timing of the two threads, so the run counts them and asserts only that some
+// rows are free; EarlyRows.SweptAloneThenLeftOutGiveTheBitsOfOneSweep takes every split.
+template <class Real>
+void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
+  FluidSetup s = lattice_setup(40, 30, 24, {true, false, false}, 0.7, {1e-4, 0, 2e-5});
+  std::vector<ParticleState> ps;
+  for (int i = 0; i < 6; ++i)
+    ps.push_back(sphere(2.2 + 0.1 * i, {3.0 + 6.1 * i, 5.0 + 3.4 * i, 4.0 + 2.9 * i}, {0.01, 0, 0.005}, {0, 0.01, 0}));
+  const auto f0 = random_populations(s.nx * s.ny * s.nz, 37);
+  s.threads = 1;
+  auto one = make_fluid_solver(s, precision);
+  s.threads = 2;
+  LatticeSolver<Real> two(s);
+  one->set_populations(f0);
+  two.set_populations(f0);
+  std::int64_t early = 0;
+  for (int step = 1; step <= 6; ++step) {
+    for (auto& p : ps) {
+      p.position[0] += 0.45;
+      p.position[2] += 0.3;
+    }
+    one->set_particles(ps);
+    two.set_particles(ps);
+    ASSERT_GT(two.free_rows().size() * 16, static_cast<std::size_t>(s.ny * s.nz)) << "enough free rows to sweep early";
+    one->advance(1);
+    two.begin_step();
+    early += two.rows_swept_early();
+    two.end_step();
+    ASSERT_EQ(one->populations(), two.populations()) << "step " << step;
+    for (std::size_t p = 0; p < ps.size(); ++p) {
+      EXPECT_EQ(one->hydro_loads()[p].force, two.hydro_loads()[p].force) << "step " << step;
+      EXPECT_EQ(one->hydro_loads()[p].torque, two.hydro_loads()[p].torque) << "step " << step;
+    }
+  }
+  std::printf("[ info ] rows swept while the coverage was built: %lld in 6 steps\n", static_cast<long long>(early));
+}
+
+TEST_P(ImbBothPrecisions, TwoThreadsWithEarlyRowsGiveTheBitsOfOneThread) {
+  if (GetParam() == Precision::kDouble)
+    expect_two_threads_with_early_rows_give_one_thread<double>(GetParam());
+  else
+    expect_two_threads_with_early_rows_give_one_thread<float>(GetParam());
 }
 
 INSTANTIATE_TEST_SUITE_P(Imb, ImbBothPrecisions, ::testing::Values(Precision::kDouble, Precision::kFloat),
