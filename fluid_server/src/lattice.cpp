@@ -380,6 +380,7 @@ void LatticeSolver<Real>::cell_moments(int x, int y, int z, std::int64_t cell, s
 
 template <class Real>
 Fields LatticeSolver<Real>::fields() const {
+  require_no_pending("fields");  // rows swept early hold the coming step already
   Fields out;
   const std::int64_t cells = geometry_.cells, rows = geometry_.rows();
   out.density.resize(static_cast<std::size_t>(cells));
@@ -414,6 +415,7 @@ Fields LatticeSolver<Real>::fields() const {
 // per-row moment buffers; the dirty cells use cell_moments. Sums in double.
 template <class Real>
 Health LatticeSolver<Real>::health() const {
+  require_no_pending("health");
   constexpr int kQ = D3Q19::kQ;
   const std::int64_t rows = geometry_.rows();
   const int nx = geometry_.nx, ny = geometry_.ny;
@@ -505,6 +507,7 @@ Health LatticeSolver<Real>::health() const {
 
 template <class Real>
 double LatticeSolver<Real>::total_mass() const {
+  require_no_pending("total_mass");
   const std::int64_t rows = geometry_.rows();
   const Real* f = storage_.get();
   double mass = 0;
@@ -560,6 +563,7 @@ void LatticeSolver<Real>::set_equilibrium(const Fields& fields) {
 
 template <class Real>
 std::vector<double> LatticeSolver<Real>::populations() const {
+  require_no_pending("populations");
   const std::int64_t cells = geometry_.cells;
   std::vector<double> f(static_cast<std::size_t>(D3Q19::kQ * cells));
   read_canonical([&](int q, std::int64_t c, Real v) { f[q * cells + c] = static_cast<double>(v); });

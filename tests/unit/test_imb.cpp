@@ -820,19 +820,22 @@ TEST_P(ImbBothPrecisions, LoadsFirstStepGivesTheBitsOfAdvance) {
     for (auto& p : ps) p.position[0] += 0.37;
     whole->set_particles(particles ? ps : std::vector<ParticleState>{});
     split->set_particles(particles ? ps : std::vector<ParticleState>{});
-    const Fields before = split->fields();
     whole->advance(1);
     split->begin_step();
     EXPECT_TRUE(split->step_pending());
     EXPECT_EQ(split->step_count(), step - 1);
-    // The loads are final before the sweep; the lattice still holds the state before the step.
+    // The loads are final before the sweep.
     const auto lw = whole->hydro_loads(), ls = split->hydro_loads();
     ASSERT_EQ(lw.size(), ls.size());
     for (std::size_t p = 0; p < lw.size(); ++p) {
       EXPECT_EQ(lw[p].force, ls[p].force) << "step " << step << " particle " << p;
       EXPECT_EQ(lw[p].torque, ls[p].torque) << "step " << step << " particle " << p;
     }
-    EXPECT_EQ(split->fields().density, before.density) << "step " << step;
+    // Between the halves the lattice is between two steps (rows may be swept early): readers refuse.
+    EXPECT_THROW(split->fields(), std::logic_error);
+    EXPECT_THROW(split->populations(), std::logic_error);
+    EXPECT_THROW(split->health(), std::logic_error);
+    EXPECT_THROW(split->total_mass(), std::logic_error);
     split->end_step();
     EXPECT_FALSE(split->step_pending());
     EXPECT_EQ(split->step_count(), step);
@@ -845,18 +848,23 @@ TEST(Solver, HalfDoneStepRefusesEveryStateChange) {
   auto solver = make_fluid_solver(s, Precision::kDouble);
   EXPECT_THROW(solver->end_step(), std::logic_error);  // nothing begun
   solver->set_particles({sphere(2.5, {6, 6, 6})});
-  solver->begin_step();
+  auto twin = make_fluid_solver(s, Precision::kDouble);  // the same step without the refused calls
+  twin->set_particles({sphere(2.5, {6, 6, 6})});
+  twin->advance(1);
   const auto f = solver->populations();
+  solver->begin_step();
   EXPECT_THROW(solver->advance(1), std::logic_error);
   EXPECT_THROW(solver->begin_step(), std::logic_error);
   EXPECT_THROW(solver->advance_reference(1), std::logic_error);
   EXPECT_THROW(solver->set_particles({}), std::logic_error);
   EXPECT_THROW(solver->set_populations(f), std::logic_error);
   EXPECT_THROW(solver->restore(0, f), std::logic_error);
-  EXPECT_THROW(solver->set_equilibrium(solver->fields()), std::logic_error);
-  EXPECT_EQ(solver->populations(), f);  // nothing changed by the refused calls
+  EXPECT_THROW(solver->set_equilibrium(twin->fields()), std::logic_error);
+  EXPECT_THROW(solver->fields(), std::logic_error);  // and the readers: the lattice is between steps
+  EXPECT_THROW(solver->populations(), std::logic_error);
   solver->end_step();
   EXPECT_EQ(solver->step_count(), 1);
+  EXPECT_EQ(solver->populations(), twin->populations());  // nothing changed by the refused calls
   solver->advance(1);  // and the solver goes on
   EXPECT_EQ(solver->step_count(), 2);
 }

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <stdexcept>
 #include <string>
 #include <thread>
 
@@ -283,11 +284,11 @@ TEST(Protocol, FluidServiceAnswersLoadsBeforeTheSweepWithTheBitsOfAWholeStep) {
     EXPECT_EQ(r.step(), step);
     EXPECT_EQ(r.completes_after_reply(), step < 4);
     EXPECT_EQ(bool(result.after_reply), step < 4);
-    if (step < 4) {  // the sweep is still to come: the lattice is at the step before
+    if (step < 4) {  // the sweep is still to come: the lattice is between two steps, no snapshot
       pb::Envelope snap;
       snap.mutable_snapshot_request()->set_fields(true);
-      const pb::Envelope before = service.handle(snap, result);
-      EXPECT_EQ(before.snapshot().step(), step - 1);
+      lbmdem::ServeResult other;
+      EXPECT_THROW(service.handle(snap, other), std::logic_error);
     }
     if (step > 1) {
       EXPECT_GT(r.deferred_seconds(), 0) << "step " << step;  // the previous sweep

@@ -130,8 +130,8 @@ class FluidSolver {
   // Coupling step: set_particles(states); advance(1); hydro_loads(). fluid_server runs it loads
   // first: set_particles(states); begin_step(); hydro_loads(); (reply) end_step() (see below).
   //
-  // set_particles computes the coverage of the lattice by these spheres and keeps it (positions
-  // and velocities frozen) for every following step until the next call; an empty list removes
+  // set_particles sets the spheres whose coverage of the lattice (positions and velocities
+  // frozen) every following step uses until the next call; an empty list removes
   // all particles (the solver is then exactly the plain BGK solver again, bit for bit).
   // Coverage: eps per cell and particle by FluidSetup::solid_fraction_method over the cells of
   // the sphere's bounding box (R + 1 cells margin, periodic images on periodic axes, wall-solid
@@ -148,7 +148,8 @@ class FluidSolver {
   // u_s,p = v_p + omega_p x r at the cell centre, r = x_cell - x_p taken from the periodic image
   // of the particle that covers the cell (the minimum image). Covered cells cost 10-15x a
   // plain cell (a pass of their own before the sweep, their results written inside it);
-  // uncovered cells cost as before.
+  // uncovered cells cost as before. The call itself only checks and stores the particles: the
+  // coverage is built by the next step (or by fields() if that comes first).
   //
   // Accuracy (tests/verify/test_imb_verify.cpp): with BGK the effective surface of the sphere
   // moves with tau, as with bounce-back. At 10 cells per diameter the drag of a periodic sphere
@@ -172,13 +173,15 @@ class FluidSolver {
   // --- One step in two halves, loads first (the coupling overlaps the DEM with the sweep) ---
   //
   // begin_step() collides the covered cells of the coming step into a side buffer and makes
-  // hydro_loads() that step's loads (as advance(1) would leave them); the lattice is not touched,
-  // so fields(), health(), populations() still describe the state before the step. end_step()
-  // streams and collides every cell, writes the covered cells' results and completes the step.
-  // begin_step(); end_step() gives the same bits as advance(1), with or without particles.
-  // Between the two calls (step_pending()) every call that changes the state (advance,
-  // begin_step, set_particles, set_equilibrium, set_populations, restore, advance_reference)
-  // throws std::logic_error, and end_step() outside them does too.
+  // hydro_loads() that step's loads (as advance(1) would leave them); with two threads it may
+  // already have streamed and collided rows that no particle reaches (the coverage is built
+  // meanwhile). end_step() streams and collides the other cells, writes the covered cells'
+  // results and completes the step. begin_step(); end_step() gives the same bits as advance(1),
+  // with or without particles. Between the two calls (step_pending()) the lattice is between
+  // two steps: every call that changes the state (advance, begin_step, set_particles,
+  // set_equilibrium, set_populations, restore, advance_reference) and every reader of it
+  // (fields, health, total_mass, populations) throws std::logic_error, and end_step() outside
+  // them does too; hydro_loads(), step_count() and the others answer.
   virtual void begin_step() = 0;
   virtual void end_step() = 0;
   virtual bool step_pending() const = 0;
