@@ -274,9 +274,9 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
       }
     }
   }
-  // In runs of consecutive rows, the longest first: first_half takes them from the front, and
-  // each break between the rows it takes and those it leaves costs the sweep's 19 streams a
-  // restart (about 2 us each here; the duct of case 9 has some 250 runs of free rows).
+  // In runs of consecutive rows, the longest first: first_half takes them from the front, so the
+  // early rows come in few long stretches and the rows left to the sweep are cut in few places
+  // (the duct of case 9 has some 250 runs of free rows, most of them short).
   std::vector<std::array<std::int32_t, 2>>& runs = free_runs_;  // [first, end)
   runs.clear();
   for (std::int64_t r = 0; r < geometry_.rows();) {
@@ -294,7 +294,7 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
   for (const auto& run : runs)
     for (std::int32_t r = run[0]; r < run[1]; ++r) free_rows_.push_back(r);
   // Worth it when the free rows can keep the second thread busy while the first builds the
-  // coverage (about a tenth of the sweep for the duct of case 9 on this machine).
+  // coverage (7-8 % of the sweep for the duct of case 9 on this machine).
   overlap_particle_work_ = static_cast<std::int64_t>(free_rows_.size()) * 16 >= geometry_.rows();
 }
 

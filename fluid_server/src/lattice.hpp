@@ -103,7 +103,7 @@ class LatticeSolver final : public FluidSolver {
   std::vector<std::int32_t> free_rows_;   // rows no particle reaches (set_particles(); two threads only)
   std::vector<std::uint8_t> row_reached_;  // set_particles' scratch: per row, reached by a particle
   std::vector<std::array<std::int32_t, 2>> free_runs_;  // and the runs of free rows
-  bool overlap_particle_work_ = false;    // first_half sweeps free rows while the particle work runs
+  bool overlap_particle_work_ = false;    // first_half sweeps free rows while the coverage is built
   std::vector<std::uint8_t> row_done_;    // per row: swept by first_half in the pending step
   std::int64_t rows_swept_early_ = 0;     // how many, in the pending or latest step (until its sweep)
 
