@@ -202,7 +202,8 @@ inline void aa_neighbour_row(const Geometry& g, std::int64_t r, Real* a, std::in
   }
 }
 
-// Row r alone, in either layout (a step done row by row: sweep_rows below).
+// Row r alone, in either layout, its dirty cells flushed (the early rows of
+// LatticeSolver::first_half, lattice.cpp).
 template <class Real>
 inline void aa_row(const Geometry& g, const FluidSegments& segments, AaLayout layout, std::int64_t r, Real* a,
                    std::int64_t stride, const BgkGuoCollision<Real>& collide) {
