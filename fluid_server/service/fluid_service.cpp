@@ -99,7 +99,8 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request, lbmdem::Serve
   if (adv.steps() < 1) throw std::invalid_argument("advance needs steps >= 1");
   const auto& ps = adv.particles();
   const int n = ps.id_size();
-  // Compute time: the coverage of the particles (set_particles) and the steps; not the codec.
+  // Compute time: set_particles (its checks; the coverage itself is built by the step) and the
+  // steps; not the codec.
   double coverage_seconds = 0;
   if (n > 0 || had_particles_) {
     // Codec: packed arrays (lattice units) -> the library's particle states.

@@ -51,16 +51,12 @@ double cell_solid_fraction(SolidFractionMethod method, const std::array<double, 
 }
 
 double coverage_reach(SolidFractionMethod method, double radius) {
-  constexpr double kRoundOff = 1e-9;
-  switch (method) {
-    case SolidFractionMethod::kLinear:  // eps = f_r(R) - (d - R) > 0  <=>  d < R + f_r(R)
-      return radius + jones_williams_offset(radius) + kRoundOff;
-    case SolidFractionMethod::kPlain:  // eps = 1/2 - (d - R) > 0
-      return radius + 0.5 + kRoundOff;
-    case SolidFractionMethod::kSampling:  // a cell lies within sqrt(3)/2 of its centre
-      return radius + 0.8660254037844386 + kRoundOff;
-  }
-  return radius + 0.8660254037844386 + kRoundOff;
+  double reach = radius + 0.8660254037844386;  // kSampling: a cell lies within sqrt(3)/2 of its centre
+  if (method == SolidFractionMethod::kLinear)
+    reach = radius + jones_williams_offset(radius);  // eps = f_r(R) - (d - R) > 0  <=>  d < R + f_r(R)
+  else if (method == SolidFractionMethod::kPlain)
+    reach = radius + 0.5;  // eps = 1/2 - (d - R) > 0
+  return reach * (1.0 + 1e-9);  // round-off of d and of the caller's distances
 }
 
 void validate_particles(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method) {

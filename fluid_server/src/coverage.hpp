@@ -40,8 +40,8 @@ double cell_solid_fraction(SolidFractionMethod method, const std::array<double, 
                            int points);
 
 // Distance from a sphere's centre beyond which a cell centre gets eps = 0 by `method` (linear:
-// R + f_r(R); plain: R + 1/2; sampling: R + sqrt(3)/2), plus 1e-9 for round-off: no cell whose
-// centre lies at or beyond it is covered.
+// R + f_r(R); plain: R + 1/2; sampling: R + sqrt(3)/2), widened by 1e-9 of itself for round-off:
+// no cell whose centre lies at or beyond it is covered.
 double coverage_reach(SolidFractionMethod method, double radius);
 
 // One particle's share of a covered cell.

@@ -202,7 +202,9 @@ void add_exchange_loads(const Coverage& coverage, const std::vector<ParticleStat
 //      results over its slots (fout_opp(p) into input slot p, as the sweep does), reading the
 //      block's keys and results sequentially. A cell's slots belong to it alone, so the scatter
 //      touches no other cell and the covered cells are independent.
-// Uncovered cells are untouched, so without particles a step is exactly the plain one.
+// Uncovered cells are untouched, so without particles a step is exactly the plain one. With two
+// threads, rows that no particle reaches may be swept before step 1, beside the coverage's build
+// (LatticeSolver::first_half): they hold no covered cell and none of the covered cells' slots.
 // The slots are scattered over the 110 MB-sized array and mostly not in cache before the sweep:
 // the gather is bound by the latency of those misses, so it keeps the per-cell work lean (CoveredSlots: a cell
 // away from the faces with no link, nearly all of them, takes its 19 slots as constant offsets from

@@ -13,6 +13,7 @@
 #include <new>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <utility>
 
 
@@ -133,8 +134,8 @@ void LatticeSolver<Real>::first_half() {
   rows_swept_early_ = 0;
   if (overlap_particle_work_ && coverage_stale_) {
     if (row_done_.empty()) row_done_.assign(static_cast<std::size_t>(geometry_.rows()), 0);
-    std::atomic<bool> coverage_built{false};
-    std::int64_t swept = 0;
+    std::atomic<bool> coverage_built{false}, rows_exhausted{false};
+    std::atomic<std::int64_t> swept{0};
     std::exception_ptr failure;
     Real* a = storage_.get();
 #pragma omp parallel num_threads(2)
@@ -145,20 +146,37 @@ void LatticeSolver<Real>::first_half() {
         } catch (...) {
           failure = std::current_exception();
         }
+        // The tests' hold (hold_coverage_for_early_rows): wait for the other thread's rows.
+        if (omp_get_num_threads() == 2)
+          while (swept.load(std::memory_order_acquire) < early_rows_hold_ &&
+                 !rows_exhausted.load(std::memory_order_acquire))
+            std::this_thread::yield();
         coverage_built.store(true, std::memory_order_release);
       } else {
         for (const std::int32_t r : free_rows_) {
           if (coverage_built.load(std::memory_order_acquire)) break;
           aa_row<Real>(geometry_, segments_, layout_, r, a, stride_, collision_);
           row_done_[static_cast<std::size_t>(r)] = 1;
-          ++swept;
+          swept.fetch_add(1, std::memory_order_release);
         }
+        rows_exhausted.store(true, std::memory_order_release);
       }
     }
-    rows_swept_early_ = swept;
-    // Out of memory in the coverage: the early rows are swept, so the step cannot be undone;
-    // the caller reports the failure (the fluid server ends the run).
-    if (failure) std::rethrow_exception(failure);
+    rows_swept_early_ = swept.load();
+    if (failure) {
+      // Out of memory in the coverage, with rows already swept: the step cannot be finished or
+      // undone. Later steps and readers refuse until the populations are set again.
+      for (const std::int32_t r : free_rows_) row_done_[static_cast<std::size_t>(r)] = 0;
+      rows_swept_early_ = 0;
+      try {
+        std::rethrow_exception(failure);
+      } catch (const std::exception& e) {
+        broken_ = e.what();
+      } catch (...) {
+        broken_ = "unknown error";
+      }
+      std::rethrow_exception(failure);
+    }
   }
   collide_covered(threads_);
 }
@@ -183,10 +201,13 @@ void LatticeSolver<Real>::sweep_and_scatter() {
 }
 
 template <class Real>
-void LatticeSolver<Real>::require_no_pending(const char* what) const {
+void LatticeSolver<Real>::require_no_pending(const char* what, bool sets_whole_state) const {
   if (pending_)
     throw std::logic_error(std::string("LatticeSolver::") + what + " between begin_step() and end_step() of step " +
                            std::to_string(steps_ + 1));
+  if (!broken_.empty() && !sets_whole_state)
+    throw std::logic_error(std::string("LatticeSolver::") + what + " after step " + std::to_string(steps_ + 1) +
+                           " failed half done (" + broken_ + "): set_populations, set_equilibrium or restore first");
 }
 
 template <class Real>
@@ -253,21 +274,27 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
   // every particle's centre (its periodic images included), in the y-z plane already.
   free_rows_.clear();
   overlap_particle_work_ = false;
-  if (threads_ != 2 || particles_.empty()) return;
+  if (threads_ != 2 || particles_.empty() || geometry_.rows() > std::numeric_limits<std::int32_t>::max()) return;
   const int ny = geometry_.ny, nz = geometry_.nz;
   std::vector<std::uint8_t>& reached = row_reached_;
   reached.assign(static_cast<std::size_t>(geometry_.rows()), 0);
   for (const ParticleState& p : particles_) {
     const double reach = coverage_reach(setup_.solid_fraction_method, p.radius);
-    const int j0 = static_cast<int>(std::floor(p.position[1] - 0.5 - reach));
-    const int j1 = static_cast<int>(std::ceil(p.position[1] - 0.5 + reach));
-    const int k0 = static_cast<int>(std::floor(p.position[2] - 0.5 - reach));
-    const int k1 = static_cast<int>(std::ceil(p.position[2] - 0.5 + reach));
+    int j0 = static_cast<int>(std::floor(p.position[1] - 0.5 - reach));
+    int j1 = static_cast<int>(std::ceil(p.position[1] - 0.5 + reach));
+    int k0 = static_cast<int>(std::floor(p.position[2] - 0.5 - reach));
+    int k1 = static_cast<int>(std::ceil(p.position[2] - 0.5 + reach));
+    if (!geometry_.periodic[1]) {
+      j0 = std::max(j0, 0);
+      j1 = std::min(j1, ny - 1);
+    }
+    if (!geometry_.periodic[2]) {
+      k0 = std::max(k0, 0);
+      k1 = std::min(k1, nz - 1);
+    }
     for (int k = k0; k <= k1; ++k) {
-      if (!geometry_.periodic[2] && (k < 0 || k >= nz)) continue;
       const double dz = k + 0.5 - p.position[2];
       for (int j = j0; j <= j1; ++j) {
-        if (!geometry_.periodic[1] && (j < 0 || j >= ny)) continue;
         const double dy = j + 0.5 - p.position[1];
         if (dy * dy + dz * dz < reach * reach)
           reached[static_cast<std::size_t>(wrap_index(j, ny) + static_cast<std::int64_t>(ny) * wrap_index(k, nz))] = 1;
@@ -279,6 +306,10 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
   // (the duct of case 9 has some 250 runs of free rows, most of them short).
   std::vector<std::array<std::int32_t, 2>>& runs = free_runs_;  // [first, end)
   runs.clear();
+  // All-solid rows count as reached: there is nothing to sweep in them.
+  for (std::int64_t r = 0; r < geometry_.rows(); ++r)
+    if (segments_.begin[static_cast<std::size_t>(r)] == segments_.begin[static_cast<std::size_t>(r + 1)])
+      reached[static_cast<std::size_t>(r)] = 1;
   for (std::int64_t r = 0; r < geometry_.rows();) {
     if (reached[static_cast<std::size_t>(r)]) {
       ++r;
@@ -539,7 +570,7 @@ std::size_t LatticeSolver<Real>::bytes_allocated() const {
 
 template <class Real>
 void LatticeSolver<Real>::set_equilibrium(const Fields& fields) {
-  require_no_pending("set_equilibrium");
+  require_no_pending("set_equilibrium", true);
   const std::int64_t cells = geometry_.cells;
   if (static_cast<std::int64_t>(fields.density.size()) != cells)
     throw std::invalid_argument("Fields.density must hold nx*ny*nz = " + std::to_string(cells) + " values, got " +
@@ -559,6 +590,7 @@ void LatticeSolver<Real>::set_equilibrium(const Fields& fields) {
     }
     return equilibrium_textbook<double>(q, rho, u);
   });
+  broken_.clear();
 }
 
 template <class Real>
@@ -572,17 +604,18 @@ std::vector<double> LatticeSolver<Real>::populations() const {
 
 template <class Real>
 void LatticeSolver<Real>::set_populations(const std::vector<double>& f) {
-  require_no_pending("set_populations");
+  require_no_pending("set_populations", true);
   const std::int64_t cells = geometry_.cells;
   if (static_cast<std::int64_t>(f.size()) != D3Q19::kQ * cells)
     throw std::invalid_argument("populations must hold 19*nx*ny*nz = " + std::to_string(D3Q19::kQ * cells) +
                                 " values, got " + std::to_string(f.size()));
   write_canonical([&](int q, std::int64_t c) { return f[q * cells + c]; });
+  broken_.clear();
 }
 
 template <class Real>
 void LatticeSolver<Real>::restore(std::int64_t step, const std::vector<double>& f) {
-  require_no_pending("restore");
+  require_no_pending("restore", true);
   if (step < 0) throw std::invalid_argument("restore: step must be >= 0, got " + std::to_string(step));
   if (static_cast<std::int64_t>(f.size()) != D3Q19::kQ * geometry_.cells)
     throw std::invalid_argument("restore: populations must hold 19*nx*ny*nz = " +

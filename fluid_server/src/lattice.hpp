@@ -14,6 +14,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "bgk_guo.hpp"
@@ -66,8 +67,9 @@ class LatticeSolver final : public FluidSolver {
   void write_canonical(Get&& get);
   // Turns the load sums of `steps` steps into hydro_loads() (mean, plus V_p F).
   void finish_loads(std::int64_t steps);
-  // Throws std::logic_error naming `what` while a begun step is not ended.
-  void require_no_pending(const char* what) const;
+  // Throws std::logic_error naming `what` while a begun step is not ended, and after a step that
+  // failed half done unless `what` sets the whole state anew (set_populations, ...).
+  void require_no_pending(const char* what, bool sets_whole_state = false) const;
   // The halves of one step: the covered cells' collision and loads (first_half; with two threads
   // the rows no particle reaches are swept meanwhile, lattice.cpp), then the sweep of the other
   // rows and the covered cells' results (flips the layout, counts the step).
@@ -106,6 +108,8 @@ class LatticeSolver final : public FluidSolver {
   bool overlap_particle_work_ = false;    // first_half sweeps free rows while the coverage is built
   std::vector<std::uint8_t> row_done_;    // per row: swept by first_half in the pending step
   std::int64_t rows_swept_early_ = 0;     // how many, in the pending or latest step (until its sweep)
+  std::int64_t early_rows_hold_ = 0;      // hold_coverage_for_early_rows()
+  std::string broken_;                    // why a step failed half done (empty: it did not)
 
  public:
   // For the tests: the rows no particle of the latest set_particles() reaches (empty unless the
@@ -113,6 +117,9 @@ class LatticeSolver final : public FluidSolver {
   // end_step() not yet) swept while the coverage was built.
   const std::vector<std::int32_t>& free_rows() const { return free_rows_; }
   std::int64_t rows_swept_early() const { return rows_swept_early_; }
+  // For the tests: the thread that builds the coverage waits until the other has swept this
+  // many free rows (or all of them), so that the early rows are taken whatever the timing.
+  void hold_coverage_for_early_rows(std::int64_t rows) { early_rows_hold_ = rows; }
 };
 
 }  // namespace fluid

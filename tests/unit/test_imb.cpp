@@ -966,8 +966,8 @@ TEST(EarlyRows, NoCoveredCellLiesInAFreeRow) {
 // Particles moving between steps on a duct of 2 threads (rows swept while the coverage is
 // built, then the loads-first step; lattice above the 16384-cell threshold) against one thread
 // (no early rows): populations and loads bit for bit, odd and even steps. How many rows go early
-// depends on the timing of the two threads, so the run counts them and asserts only that some
-// rows are free; EarlyRows.SweptAloneThenLeftOutGiveTheBitsOfOneSweep takes every split.
+// depends on the timing of the two threads: the coverage's thread is held until 40 have gone
+// (hold_coverage_for_early_rows), so every step takes the early path.
 template <class Real>
 void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
   FluidSetup s = lattice_setup(40, 30, 24, {true, false, false}, 0.7, {1e-4, 0, 2e-5});
@@ -979,6 +979,8 @@ void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
   auto one = make_fluid_solver(s, precision);
   s.threads = 2;
   LatticeSolver<Real> two(s);
+  constexpr std::int64_t kHold = 40;
+  two.hold_coverage_for_early_rows(kHold);
   one->set_populations(f0);
   two.set_populations(f0);
   std::int64_t early = 0;
@@ -992,6 +994,7 @@ void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
     ASSERT_GT(two.free_rows().size() * 16, static_cast<std::size_t>(s.ny * s.nz)) << "enough free rows to sweep early";
     one->advance(1);
     two.begin_step();
+    EXPECT_GE(two.rows_swept_early(), kHold) << "step " << step;
     early += two.rows_swept_early();
     two.end_step();
     ASSERT_EQ(one->populations(), two.populations()) << "step " << step;
@@ -1001,6 +1004,14 @@ void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
     }
   }
   std::printf("[ info ] rows swept while the coverage was built: %lld in 6 steps\n", static_cast<long long>(early));
+  // And without the hold, as the fluid server runs it (as many rows as the timing gives).
+  two.hold_coverage_for_early_rows(0);
+  for (auto& p : ps) p.position[1] += 0.2;
+  one->set_particles(ps);
+  two.set_particles(ps);
+  one->advance(1);
+  two.advance(1);
+  EXPECT_EQ(one->populations(), two.populations());
 }
 
 TEST_P(ImbBothPrecisions, TwoThreadsWithEarlyRowsGiveTheBitsOfOneThread) {

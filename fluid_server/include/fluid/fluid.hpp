@@ -149,7 +149,8 @@ class FluidSolver {
   // of the particle that covers the cell (the minimum image). Covered cells cost 10-15x a
   // plain cell (a pass of their own before the sweep, their results written inside it);
   // uncovered cells cost as before. The call itself only checks and stores the particles: the
-  // coverage is built by the next step (or by fields() if that comes first).
+  // next step builds the coverage (fields() before that builds a copy of its own for the solid
+  // fraction, at the cost of a coverage build).
   //
   // Accuracy (tests/verify/test_imb_verify.cpp): with BGK the effective surface of the sphere
   // moves with tau, as with bounce-back. At 10 cells per diameter the drag of a periodic sphere
@@ -181,7 +182,9 @@ class FluidSolver {
   // two steps: every call that changes the state (advance, begin_step, set_particles,
   // set_equilibrium, set_populations, restore, advance_reference) and every reader of it
   // (fields, health, total_mass, populations) throws std::logic_error, and end_step() outside
-  // them does too; hydro_loads(), step_count() and the others answer.
+  // them does too; hydro_loads(), step_count() and the others answer. Should building the
+  // coverage fail there (out of memory) after rows were swept, the call throws and the solver
+  // refuses every step and reader until set_populations, set_equilibrium or restore.
   virtual void begin_step() = 0;
   virtual void end_step() = 0;
   virtual bool step_pending() const = 0;
