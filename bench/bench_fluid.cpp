@@ -155,10 +155,10 @@ double measure_mlups(const fluid::FluidSetup& setup, fluid::Precision precision,
   return cells / best * 1e-6;
 }
 
-// Section 4 (see the top): per-step seconds of the particle-free step and of the three parts of
+// Section 4 (see the top): per-step seconds of the particle-free step and of the three calls of
 // a step with particles, best of `rounds` alternated rounds of `steps` steps each.
 struct ParticleStep {
-  double free = 1e30, coverage = 0, collide = 0, sweep = 0;
+  double free = 1e30, set = 0, begin = 0, end = 0;  // set_particles, begin_step, end_step
 };
 ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precision precision, int count,
                                    int steps, int rounds) {
@@ -189,13 +189,13 @@ ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precis
   }
   solver->advance(4);
   ParticleStep best;
-  best.coverage = best.collide = best.sweep = 1e30;
+  best.set = best.begin = best.end = 1e30;
   for (int round = 0; round < rounds; ++round) {
     solver->set_particles({});
     auto t0 = Clock::now();
     solver->advance(steps);
     best.free = std::min(best.free, seconds_since(t0) / steps);
-    double cov = 0, col = 0, swp = 0;
+    double set = 0, begin = 0, end = 0;
     for (int n = 0; n < steps; ++n) {
       for (auto& p : ps) p.position[0] += p.velocity[0];
       t0 = Clock::now();
@@ -205,12 +205,12 @@ ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precis
       const auto t2 = Clock::now();
       solver->end_step();
       const auto t3 = Clock::now();
-      cov += std::chrono::duration<double>(t1 - t0).count();
-      col += std::chrono::duration<double>(t2 - t1).count();
-      swp += std::chrono::duration<double>(t3 - t2).count();
+      set += std::chrono::duration<double>(t1 - t0).count();
+      begin += std::chrono::duration<double>(t2 - t1).count();
+      end += std::chrono::duration<double>(t3 - t2).count();
     }
-    if (cov + col + swp < (best.coverage + best.collide + best.sweep) * steps)
-      best = {best.free, cov / steps, col / steps, swp / steps};
+    if (set + begin + end < (best.set + best.begin + best.end) * steps)
+      best = {best.free, set / steps, begin / steps, end / steps};
   }
   return best;
 }
@@ -225,9 +225,9 @@ void print_particle_step(const Case& duct, bool quick) {
     fluid::FluidSetup s = duct.setup;
     s.threads = 2;
     const ParticleStep m = measure_particle_step(s, p, spheres, quick ? 10 : 100, 3);
-    const double total = m.coverage + m.collide + m.sweep;
+    const double total = m.set + m.begin + m.end;
     std::printf("%-6s %12.3f %13.3f %10.3f %10.3f %10.3f %17.1f%%\n", p == fluid::Precision::kDouble ? "double" : "float",
-                m.free * 1e3, m.coverage * 1e3, m.collide * 1e3, m.sweep * 1e3, total * 1e3, 100.0 * m.free / total);
+                m.free * 1e3, m.set * 1e3, m.begin * 1e3, m.end * 1e3, total * 1e3, 100.0 * m.free / total);
   }
   std::printf("set_particles: checks, rows no particle reaches; begin_step: coverage (free rows swept meanwhile),"
               " covered cells, loads; end_step: the other rows, the covered cells' results\n");

@@ -59,6 +59,56 @@ double coverage_reach(SolidFractionMethod method, double radius) {
   return reach * (1.0 + 1e-9);  // round-off of d and of the caller's distances
 }
 
+void FreeRows::build(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method) {
+  const int ny = g.ny, nz = g.nz;
+  const std::int64_t n_rows = g.rows();
+  reached.assign(static_cast<std::size_t>(n_rows), 0);
+  for (const ParticleState& p : particles) {
+    const double reach = coverage_reach(method, p.radius);
+    int j0 = static_cast<int>(std::floor(p.position[1] - 0.5 - reach));
+    int j1 = static_cast<int>(std::ceil(p.position[1] - 0.5 + reach));
+    int k0 = static_cast<int>(std::floor(p.position[2] - 0.5 - reach));
+    int k1 = static_cast<int>(std::ceil(p.position[2] - 0.5 + reach));
+    if (!g.periodic[1]) {
+      j0 = std::max(j0, 0);
+      j1 = std::min(j1, ny - 1);
+    }
+    if (!g.periodic[2]) {
+      k0 = std::max(k0, 0);
+      k1 = std::min(k1, nz - 1);
+    }
+    for (int k = k0; k <= k1; ++k) {
+      const double dz = k + 0.5 - p.position[2];
+      for (int j = j0; j <= j1; ++j) {
+        const double dy = j + 0.5 - p.position[1];
+        if (dy * dy + dz * dz < reach * reach)
+          reached[static_cast<std::size_t>(wrap_index(j, ny) + static_cast<std::int64_t>(ny) * wrap_index(k, nz))] = 1;
+      }
+    }
+  }
+  for (std::int64_t r = 0; r < n_rows; ++r)  // all solid: no run and no dirty cell
+    if (g.run_begin[r] == g.run_begin[r + 1] && g.dirty_begin[r] == g.dirty_begin[r + 1])
+      reached[static_cast<std::size_t>(r)] = 1;
+  // Longest runs first: the caller takes rows from the front, so they come in few long stretches
+  // and the rows it leaves are cut in few places (the duct of case 9 has some 250 runs of free
+  // rows, most of them short).
+  runs.clear();
+  for (std::int64_t r = 0; r < n_rows;) {
+    if (reached[static_cast<std::size_t>(r)]) {
+      ++r;
+      continue;
+    }
+    std::int64_t e = r;
+    while (e < n_rows && !reached[static_cast<std::size_t>(e)]) ++e;
+    runs.push_back({static_cast<std::int32_t>(r), static_cast<std::int32_t>(e)});
+    r = e;
+  }
+  std::stable_sort(runs.begin(), runs.end(), [](const auto& a, const auto& b) { return a[1] - a[0] > b[1] - b[0]; });
+  rows.clear();
+  for (const auto& run : runs)
+    for (std::int32_t r = run[0]; r < run[1]; ++r) rows.push_back(r);
+}
+
 void validate_particles(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method) {
   const int n[3] = {g.nx, g.ny, g.nz};
   for (const ParticleState& p : particles) {

@@ -44,6 +44,22 @@ double cell_solid_fraction(SolidFractionMethod method, const std::array<double, 
 // no cell whose centre lies at or beyond it is covered.
 double coverage_reach(SolidFractionMethod method, double radius);
 
+// The rows (y, z) of the lattice that no particle reaches: every cell centre of the row lies at
+// least coverage_reach() from every particle's centre (its periodic images included), already in
+// the y-z plane. All-solid rows are left out (nothing to sweep). The rows come in runs of
+// consecutive rows, the longest runs first. No covered cell lies in a free row.
+struct FreeRows {
+  std::vector<std::int32_t> rows;
+  std::vector<std::uint8_t> reached;              // build()'s per-row scratch, kept between builds
+  std::vector<std::array<std::int32_t, 2>> runs;  // and its runs [first, end)
+
+  void build(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method);
+  void clear() { rows.clear(); }
+  std::size_t bytes() const {
+    return rows.capacity() * sizeof(std::int32_t) + reached.capacity() + runs.capacity() * sizeof(runs[0]);
+  }
+};
+
 // One particle's share of a covered cell.
 struct CoverEntry {
   std::int32_t particle = -1;            // index into the particle list of set_particles()

@@ -4,7 +4,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <array>
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
@@ -109,10 +108,15 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
 // cell's slots are its own for the step (stream_collide.hpp), and no cell of a free row is
 // covered. Which rows go early changes no result.
 template <class Real>
+void LatticeSolver<Real>::coverage_of_particles(Coverage& coverage, int threads) const {
+  build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage,
+                 threads);
+}
+
+template <class Real>
 void LatticeSolver<Real>::refresh_coverage(int threads) {
   if (!coverage_stale_) return;
-  build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage_,
-                 threads);
+  coverage_of_particles(coverage_, threads);
   // Both written in full by each step's collision before they are read: no clearing per step.
   covered_by_block_.build(geometry_, coverage_);
   exchange_.resize(coverage_.cells.size());
@@ -132,19 +136,24 @@ void LatticeSolver<Real>::collide_covered(int threads) {
 template <class Real>
 void LatticeSolver<Real>::first_half() {
   rows_swept_early_ = 0;
-  if (overlap_particle_work_ && coverage_stale_) {
+  if (!free_rows_.rows.empty() && coverage_stale_) {
     if (row_done_.empty()) row_done_.assign(static_cast<std::size_t>(geometry_.rows()), 0);
     std::atomic<bool> coverage_built{false}, rows_exhausted{false};
     std::atomic<std::int64_t> swept{0};
     std::exception_ptr failure;
+    std::string failure_what;
     Real* a = storage_.get();
 #pragma omp parallel num_threads(2)
     {
       if (omp_get_thread_num() == 0) {
         try {
           refresh_coverage(1);
+        } catch (const std::exception& e) {
+          failure = std::current_exception();
+          failure_what = e.what();
         } catch (...) {
           failure = std::current_exception();
+          failure_what = "unknown error";
         }
         // The tests' hold (hold_coverage_for_early_rows): wait for the other thread's rows.
         if (omp_get_num_threads() == 2)
@@ -153,7 +162,7 @@ void LatticeSolver<Real>::first_half() {
             std::this_thread::yield();
         coverage_built.store(true, std::memory_order_release);
       } else {
-        for (const std::int32_t r : free_rows_) {
+        for (const std::int32_t r : free_rows_.rows) {
           if (coverage_built.load(std::memory_order_acquire)) break;
           aa_row<Real>(geometry_, segments_, layout_, r, a, stride_, collision_);
           row_done_[static_cast<std::size_t>(r)] = 1;
@@ -166,19 +175,18 @@ void LatticeSolver<Real>::first_half() {
     if (failure) {
       // Out of memory in the coverage, with rows already swept: the step cannot be finished or
       // undone. Later steps and readers refuse until the populations are set again.
-      for (const std::int32_t r : free_rows_) row_done_[static_cast<std::size_t>(r)] = 0;
-      rows_swept_early_ = 0;
-      try {
-        std::rethrow_exception(failure);
-      } catch (const std::exception& e) {
-        broken_ = e.what();
-      } catch (...) {
-        broken_ = "unknown error";
-      }
+      forget_early_rows();
+      broken_ = failure_what;
       std::rethrow_exception(failure);
     }
   }
   collide_covered(threads_);
+}
+
+template <class Real>
+void LatticeSolver<Real>::forget_early_rows() {
+  for (const std::int32_t r : free_rows_.rows) row_done_[static_cast<std::size_t>(r)] = 0;
+  rows_swept_early_ = 0;
 }
 
 template <class Real>
@@ -192,10 +200,7 @@ void LatticeSolver<Real>::sweep_and_scatter() {
                                         a};
     stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_, scatter, done);
   }
-  if (done) {
-    for (const std::int32_t r : free_rows_) row_done_[static_cast<std::size_t>(r)] = 0;
-    rows_swept_early_ = 0;
-  }
+  if (done) forget_early_rows();
   layout_ = layout_ == AaLayout::kCollided ? AaLayout::kStreamed : AaLayout::kCollided;
   ++steps_;
 }
@@ -270,63 +275,13 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
   coverage_stale_ = true;
   load_sum_.assign(particles_.size(), HydroLoad{});
   loads_.assign(particles_.size(), HydroLoad{});
-  // The rows no particle reaches: the centres of their cells lie at least coverage_reach() from
-  // every particle's centre (its periodic images included), in the y-z plane already.
+  // With two threads the next step sweeps the rows no particle reaches while it builds the
+  // coverage (first_half). Worth it when they can keep the second thread busy meanwhile (7-8 % of
+  // the sweep for the duct of case 9 on this machine).
   free_rows_.clear();
-  overlap_particle_work_ = false;
   if (threads_ != 2 || particles_.empty() || geometry_.rows() > std::numeric_limits<std::int32_t>::max()) return;
-  const int ny = geometry_.ny, nz = geometry_.nz;
-  std::vector<std::uint8_t>& reached = row_reached_;
-  reached.assign(static_cast<std::size_t>(geometry_.rows()), 0);
-  for (const ParticleState& p : particles_) {
-    const double reach = coverage_reach(setup_.solid_fraction_method, p.radius);
-    int j0 = static_cast<int>(std::floor(p.position[1] - 0.5 - reach));
-    int j1 = static_cast<int>(std::ceil(p.position[1] - 0.5 + reach));
-    int k0 = static_cast<int>(std::floor(p.position[2] - 0.5 - reach));
-    int k1 = static_cast<int>(std::ceil(p.position[2] - 0.5 + reach));
-    if (!geometry_.periodic[1]) {
-      j0 = std::max(j0, 0);
-      j1 = std::min(j1, ny - 1);
-    }
-    if (!geometry_.periodic[2]) {
-      k0 = std::max(k0, 0);
-      k1 = std::min(k1, nz - 1);
-    }
-    for (int k = k0; k <= k1; ++k) {
-      const double dz = k + 0.5 - p.position[2];
-      for (int j = j0; j <= j1; ++j) {
-        const double dy = j + 0.5 - p.position[1];
-        if (dy * dy + dz * dz < reach * reach)
-          reached[static_cast<std::size_t>(wrap_index(j, ny) + static_cast<std::int64_t>(ny) * wrap_index(k, nz))] = 1;
-      }
-    }
-  }
-  // In runs of consecutive rows, the longest first: first_half takes them from the front, so the
-  // early rows come in few long stretches and the rows left to the sweep are cut in few places
-  // (the duct of case 9 has some 250 runs of free rows, most of them short).
-  std::vector<std::array<std::int32_t, 2>>& runs = free_runs_;  // [first, end)
-  runs.clear();
-  // All-solid rows count as reached: there is nothing to sweep in them.
-  for (std::int64_t r = 0; r < geometry_.rows(); ++r)
-    if (segments_.begin[static_cast<std::size_t>(r)] == segments_.begin[static_cast<std::size_t>(r + 1)])
-      reached[static_cast<std::size_t>(r)] = 1;
-  for (std::int64_t r = 0; r < geometry_.rows();) {
-    if (reached[static_cast<std::size_t>(r)]) {
-      ++r;
-      continue;
-    }
-    std::int64_t e = r;
-    while (e < geometry_.rows() && !reached[static_cast<std::size_t>(e)]) ++e;
-    runs.push_back({static_cast<std::int32_t>(r), static_cast<std::int32_t>(e)});
-    r = e;
-  }
-  std::stable_sort(runs.begin(), runs.end(),
-                   [](const auto& a, const auto& b) { return a[1] - a[0] > b[1] - b[0]; });
-  for (const auto& run : runs)
-    for (std::int32_t r = run[0]; r < run[1]; ++r) free_rows_.push_back(r);
-  // Worth it when the free rows can keep the second thread busy while the first builds the
-  // coverage (7-8 % of the sweep for the duct of case 9 on this machine).
-  overlap_particle_work_ = static_cast<std::int64_t>(free_rows_.size()) * 16 >= geometry_.rows();
+  free_rows_.build(geometry_, particles_, setup_.solid_fraction_method);
+  if (static_cast<std::int64_t>(free_rows_.rows.size()) * 16 < geometry_.rows()) free_rows_.clear();
 }
 
 template <class Real>
@@ -433,9 +388,7 @@ Fields LatticeSolver<Real>::fields() const {
     });
   }
   Coverage scratch;  // set_particles leaves the coverage to the next step: build it here if not built yet
-  if (coverage_stale_)
-    build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, scratch,
-                   threads_);
+  if (coverage_stale_) coverage_of_particles(scratch, threads_);
   for (const CoveredCell& c : (coverage_stale_ ? scratch : coverage_).cells)
     out.solid_fraction[c.cell] = std::min(c.eps_total, 1.0);
   return out;
@@ -564,8 +517,7 @@ std::size_t LatticeSolver<Real>::bytes_allocated() const {
   return static_cast<std::size_t>(D3Q19::kQ * stride_) * sizeof(Real) + geometry_.table_bytes() + segments_.bytes() +
          setup_.solid.capacity() * sizeof(std::uint8_t) + coverage_.bytes() +
          exchange_.capacity() * sizeof(Exchange) + imb_out_.capacity() * sizeof(Real) + covered_by_block_.bytes() +
-         free_rows_.capacity() * sizeof(std::int32_t) + (row_reached_.capacity() + row_done_.capacity()) +
-         free_runs_.capacity() * sizeof(std::array<std::int32_t, 2>);
+         free_rows_.bytes() + row_done_.capacity();
 }
 
 template <class Real>

@@ -11,7 +11,6 @@
 // the covered cells).
 #pragma once
 
-#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -75,6 +74,10 @@ class LatticeSolver final : public FluidSolver {
   // rows and the covered cells' results (flips the layout, counts the step).
   void first_half();
   void sweep_and_scatter();
+  // Unmarks the rows first_half swept early.
+  void forget_early_rows();
+  // Builds the coverage of particles_ into `coverage` (build_coverage with this solver's set-up).
+  void coverage_of_particles(Coverage& coverage, int threads) const;
   // The coverage of particles_ if set_particles() changed them since it was built.
   void refresh_coverage(int threads);
   // refresh_coverage, the covered cells' collision and the loads' sums of this step, on `threads`.
@@ -102,10 +105,9 @@ class LatticeSolver final : public FluidSolver {
   std::vector<HydroLoad> load_sum_;  // Eq. 12-13 sums over the steps of the current advance
   std::vector<HydroLoad> loads_;
   bool coverage_stale_ = false;           // particles_ set, coverage_ not rebuilt yet
-  std::vector<std::int32_t> free_rows_;   // rows no particle reaches (set_particles(); two threads only)
-  std::vector<std::uint8_t> row_reached_;  // set_particles' scratch: per row, reached by a particle
-  std::vector<std::array<std::int32_t, 2>> free_runs_;  // and the runs of free rows
-  bool overlap_particle_work_ = false;    // first_half sweeps free rows while the coverage is built
+  // Rows no particle reaches, swept by first_half while it builds the coverage (set_particles();
+  // empty unless two threads and enough of them).
+  FreeRows free_rows_;
   std::vector<std::uint8_t> row_done_;    // per row: swept by first_half in the pending step
   std::int64_t rows_swept_early_ = 0;     // how many, in the pending or latest step (until its sweep)
   std::int64_t early_rows_hold_ = 0;      // hold_coverage_for_early_rows()
@@ -113,9 +115,9 @@ class LatticeSolver final : public FluidSolver {
 
  public:
   // For the tests: the rows no particle of the latest set_particles() reaches (empty unless the
-  // solver runs on two threads), and how many of them the pending step (begin_step() done,
+  // solver runs on two threads and they are at least 1/16 of the rows), and how many of them the pending step (begin_step() done,
   // end_step() not yet) swept while the coverage was built.
-  const std::vector<std::int32_t>& free_rows() const { return free_rows_; }
+  const std::vector<std::int32_t>& free_rows() const { return free_rows_.rows; }
   std::int64_t rows_swept_early() const { return rows_swept_early_; }
   // For the tests: the thread that builds the coverage waits until the other has swept this
   // many free rows (or all of them), so that the early rows are taken whatever the timing.
