@@ -116,7 +116,18 @@ void LatticeSolver<Real>::coverage_of_particles(Coverage& coverage, int threads)
 template <class Real>
 void LatticeSolver<Real>::refresh_coverage(int threads) {
   if (!coverage_stale_) return;
-  coverage_of_particles(coverage_, threads);
+  if (fail_next_coverage_) {
+    fail_next_coverage_ = false;
+    throw std::bad_alloc();  // fail_next_coverage_build(), for the tests
+  }
+  try {
+    coverage_of_particles(coverage_, threads);
+  } catch (...) {
+    // A build that fails half way may leave the slot map and the keys out of step (the next
+    // build clears the slots from the keys): start the next one from nothing.
+    coverage_ = Coverage{};
+    throw;
+  }
   // Both written in full by each step's collision before they are read: no clearing per step.
   covered_by_block_.build(geometry_, coverage_);
   exchange_.resize(coverage_.cells.size());

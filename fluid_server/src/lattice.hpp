@@ -112,6 +112,7 @@ class LatticeSolver final : public FluidSolver {
   std::int64_t rows_swept_early_ = 0;     // how many, in the pending or latest step (until its sweep)
   std::int64_t early_rows_hold_ = 0;      // hold_coverage_for_early_rows()
   std::string broken_;                    // why a step failed half done (empty: it did not)
+  bool fail_next_coverage_ = false;       // fail_next_coverage_build()
 
  public:
   // For the tests: the rows no particle of the latest set_particles() reaches (empty unless the
@@ -122,6 +123,8 @@ class LatticeSolver final : public FluidSolver {
   // For the tests: the thread that builds the coverage waits until the other has swept this
   // many free rows (or all of them), so that the early rows are taken whatever the timing.
   void hold_coverage_for_early_rows(std::int64_t rows) { early_rows_hold_ = rows; }
+  // For the tests: the next coverage build throws std::bad_alloc, as when memory runs out.
+  void fail_next_coverage_build() { fail_next_coverage_ = true; }
 };
 
 }  // namespace fluid

@@ -1014,6 +1014,65 @@ void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
   EXPECT_EQ(one->populations(), two.populations());
 }
 
+// Out of memory in the coverage's build after rows went early (the coverage's thread held until
+// 40 rows are swept, then its build fails): the step cannot be finished or undone, so the solver
+// refuses steps, readers and new particles, naming the failure, until the populations are set
+// again; then it steps as a solver that never failed (no row left marked as swept).
+TEST(EarlyRows, ACoverageFailureAfterEarlyRowsRefusesAllButNewPopulations) {
+  FluidSetup s = lattice_setup(40, 30, 24, {true, false, false}, 0.7, {1e-4, 0, 2e-5});
+  std::vector<ParticleState> ps;
+  for (int i = 0; i < 6; ++i)
+    ps.push_back(sphere(2.2 + 0.1 * i, {3.0 + 6.1 * i, 5.0 + 3.4 * i, 4.0 + 2.9 * i}, {0.01, 0, 0.005}, {0, 0.01, 0}));
+  const auto f0 = random_populations(s.nx * s.ny * s.nz, 41);
+  s.threads = 2;
+  LatticeSolver<double> two(s);
+  two.hold_coverage_for_early_rows(40);
+  two.set_populations(f0);
+  two.set_particles(ps);
+  ASSERT_FALSE(two.free_rows().empty());
+  two.fail_next_coverage_build();
+  EXPECT_THROW(two.begin_step(), std::bad_alloc);
+  EXPECT_FALSE(two.step_pending());
+  EXPECT_EQ(two.step_count(), 0);
+  auto expect_refused = [](const char* what, const auto& call) {
+    try {
+      call();
+      ADD_FAILURE() << what << " did not refuse after the failed step";
+    } catch (const std::logic_error& e) {
+      EXPECT_NE(std::string(e.what()).find("failed half done (std::bad_alloc)"), std::string::npos)
+          << what << ": " << e.what();
+    }
+  };
+  expect_refused("advance", [&] { two.advance(1); });
+  expect_refused("begin_step", [&] { two.begin_step(); });
+  expect_refused("populations", [&] { (void)two.populations(); });
+  expect_refused("fields", [&] { (void)two.fields(); });
+  expect_refused("health", [&] { (void)two.health(); });
+  expect_refused("total_mass", [&] { (void)two.total_mass(); });
+  expect_refused("set_particles", [&] { two.set_particles(ps); });
+  two.set_populations(f0);
+  // Particles mirrored in y and z: other free rows, so a row left marked from the failed step
+  // would be skipped by the next sweep.
+  for (auto& p : ps) {
+    p.position[1] = s.ny - p.position[1];
+    p.position[2] = s.nz - p.position[2];
+  }
+  two.set_particles(ps);
+  s.threads = 1;
+  auto one = make_fluid_solver(s, Precision::kDouble);
+  one->set_populations(f0);
+  one->set_particles(ps);
+  for (int step = 1; step <= 2; ++step) {
+    one->advance(1);
+    two.advance(1);
+    ASSERT_EQ(one->populations(), two.populations()) << "step " << step;
+    for (std::size_t p = 0; p < ps.size(); ++p) EXPECT_EQ(one->hydro_loads()[p].force, two.hydro_loads()[p].force);
+    for (auto& p : ps) p.position[0] += 0.45;
+    one->set_particles(ps);
+    two.set_particles(ps);
+  }
+}
+
 TEST_P(ImbBothPrecisions, TwoThreadsWithEarlyRowsGiveTheBitsOfOneThread) {
   if (GetParam() == Precision::kDouble)
     expect_two_threads_with_early_rows_give_one_thread<double>(GetParam());
