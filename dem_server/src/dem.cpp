@@ -739,8 +739,13 @@ void DemSystem::Impl::wall_forces(const Model& model, Particles& p, double histo
       // break_separation (adhesive walls: delta >= -delta_C).
       const double hold = wall_in_contact[slot] ? model.break_separation(r, gamma) : 0.0;
       if (!(overlap > 0) && !(hold > 0 && -overlap <= hold)) {
-        wall_in_contact[slot] = 0;
-        wall_history[slot] = ContactHistory{};  // history dropped when the contact ends
+        // History dropped when the contact ends; a slot out of contact already holds the default
+        // history (nothing else writes it), so the store of its 9 doubles is skipped for the many slots
+        // that stay out of contact.
+        if (wall_in_contact[slot]) {
+          wall_in_contact[slot] = 0;
+          wall_history[slot] = ContactHistory{};
+        }
         continue;
       }
       ContactKinematics c;
