@@ -125,6 +125,13 @@ struct DemSystem::Impl {
   std::vector<std::int64_t> history_ids;  // particle ids, by index, that `contacts` refers to
   std::vector<ContactHistory> wall_history;  // per (particle, wall): [i * walls + w]
   std::vector<std::uint8_t> wall_in_contact;
+  // The wall counterpart of the Verlet list, rebuilt with it: the slots i * walls + w of free
+  // particles whose gap to wall w was at most wall_hold_margin + skin / 2 at the build, or that
+  // were in contact (ascending). At every force evaluation a particle is within skin / 2 of where
+  // it was at the build (the walls do not move), so no other slot can have come within
+  // wall_hold_margin of touching.
+  std::vector<std::size_t> wall_slots;
+  double wall_hold_margin = 0;  // largest break_separation of the model against a wall [m]
 
   // Predicted full-step velocities v(n) + dt a(n) for the normal dashpot (DemSystem::advance).
   std::vector<Vec3> predicted_velocity;
@@ -352,6 +359,11 @@ void DemSystem::refresh_derived() {
   m.hold_margin = std::visit(
       [&](const auto& model) { return model.break_separation(m.max_radius, m.pair_surface_energy); },
       m.model);
+  m.wall_hold_margin = 0;
+  for (const double gamma : m.wall_surface_energy)
+    m.wall_hold_margin = std::max(m.wall_hold_margin, std::visit([&](const auto& model) {
+                                    return model.break_separation(m.max_radius, gamma);
+                                  }, m.model));
   // Skin of the Verlet list: a fifth of the largest radius (tuned with bench/bench_dem: a thicker
   // skin rebuilds less often but carries more candidates that are not in contact).
   m.skin = 0.2 * m.max_radius;
@@ -653,6 +665,16 @@ void DemSystem::Impl::build_pair_list(const Particles& p) {
     contacts.in_contact[k] = touching ? 1 : 0;
     contacts.history[k] = touching ? previous.history[static_cast<std::size_t>(q)] : ContactHistory{};
   }
+  wall_slots.clear();
+  const std::size_t nw = walls.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    if (inv_mass[i] == 0) continue;  // a fixed particle against a wall has no effect
+    for (std::size_t w = 0; w < nw; ++w) {
+      const std::size_t slot = i * nw + w;
+      const double gap = (p.position[i] - walls[w].point).dot(walls[w].normal) - p.radius[i];
+      if (gap <= wall_hold_margin + 0.5 * skin || wall_in_contact[slot]) wall_slots.push_back(slot);
+    }
+  }
   build_position = p.position;
   list_valid = true;
   ++list_builds;
@@ -726,49 +748,45 @@ void DemSystem::Impl::pair_forces(const Model& model, Particles& p, double histo
 
 template <class Model>
 void DemSystem::Impl::wall_forces(const Model& model, Particles& p, double history_dt) {
-  const std::size_t n = p.size(), nw = walls.size();
-  for (std::size_t i = 0; i < n; ++i) {
-    if (inv_mass[i] == 0) continue;  // a fixed particle against a wall has no effect
+  const std::size_t nw = walls.size();
+  for (const std::size_t slot : wall_slots) {  // (particle, wall) in the order i, w
+    const std::size_t i = slot / nw, w = slot % nw;
     const double r = p.radius[i];
-    for (std::size_t w = 0; w < nw; ++w) {
-      const std::size_t slot = i * nw + w;
-      const Vec3& normal = walls[w].normal;  // from the wall towards the particle
-      const double overlap = r - (p.position[i] - walls[w].point).dot(normal);
-      const double gamma = wall_surface_energy[w];
-      // In contact when overlapping, or, once formed, while the gap is within the model's
-      // break_separation (adhesive walls: delta >= -delta_C).
-      const double hold = wall_in_contact[slot] ? model.break_separation(r, gamma) : 0.0;
-      if (!(overlap > 0) && !(hold > 0 && -overlap <= hold)) {
-        // History dropped when the contact ends; a slot out of contact already holds the default
-        // history (nothing else writes it), so the store of its 9 doubles is skipped for the many slots
-        // that stay out of contact.
-        if (wall_in_contact[slot]) {
-          wall_in_contact[slot] = 0;
-          wall_history[slot] = ContactHistory{};
-        }
-        continue;
+    const Vec3& normal = walls[w].normal;  // from the wall towards the particle
+    const double overlap = r - (p.position[i] - walls[w].point).dot(normal);
+    const double gamma = wall_surface_energy[w];
+    // In contact when overlapping, or, once formed, while the gap is within the model's
+    // break_separation (adhesive walls: delta >= -delta_C).
+    const double hold = wall_in_contact[slot] ? model.break_separation(r, gamma) : 0.0;
+    if (!(overlap > 0) && !(hold > 0 && -overlap <= hold)) {
+      // History dropped when the contact ends (a slot out of contact holds the default history:
+      // nothing else writes it).
+      if (wall_in_contact[slot]) {
+        wall_in_contact[slot] = 0;
+        wall_history[slot] = ContactHistory{};
       }
-      ContactKinematics c;
-      c.normal = normal;
-      c.overlap = overlap;
-      c.relative_velocity = p.velocity[i] - r * p.angular_velocity[i].cross(normal);
-      c.normal_velocity = predicted_velocity[i].dot(normal);
-      c.reduced_mass = p.mass[i];
-      c.twist_rate = 0.5 * p.angular_velocity[i].dot(normal);
-      c.effective_radius = r;
-      c.relative_angular_velocity = p.angular_velocity[i];
-      c.surface_energy = gamma;
-      const ContactLoad load = model(c, history_dt, wall_history[slot]);
-      p.contact_force[i] += load.normal_force + load.tangential_force;
-      p.contact_torque[i] -= r * normal.cross(load.tangential_force);
-      if constexpr (Model::kResistsRollingAndTwisting) {
-        p.contact_torque[i] += load.resistance_torque;
-      }
-      wall_in_contact[slot] = 1;
-      ++wall_contacts;
-      elastic_energy += load.elastic_energy;
-      max_overlap_ratio = std::max(max_overlap_ratio, overlap / r);
+      continue;
     }
+    ContactKinematics c;
+    c.normal = normal;
+    c.overlap = overlap;
+    c.relative_velocity = p.velocity[i] - r * p.angular_velocity[i].cross(normal);
+    c.normal_velocity = predicted_velocity[i].dot(normal);
+    c.reduced_mass = p.mass[i];
+    c.twist_rate = 0.5 * p.angular_velocity[i].dot(normal);
+    c.effective_radius = r;
+    c.relative_angular_velocity = p.angular_velocity[i];
+    c.surface_energy = gamma;
+    const ContactLoad load = model(c, history_dt, wall_history[slot]);
+    p.contact_force[i] += load.normal_force + load.tangential_force;
+    p.contact_torque[i] -= r * normal.cross(load.tangential_force);
+    if constexpr (Model::kResistsRollingAndTwisting) {
+      p.contact_torque[i] += load.resistance_torque;
+    }
+    wall_in_contact[slot] = 1;
+    ++wall_contacts;
+    elastic_energy += load.elastic_energy;
+    max_overlap_ratio = std::max(max_overlap_ratio, overlap / r);
   }
 }
 

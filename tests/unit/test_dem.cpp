@@ -142,6 +142,30 @@ TEST(DemNormalContact, WallReboundHasRequestedRestitution) {
   EXPECT_NEAR(wall_rebound_restitution(1.0), 1.0, 1e-3);  // undamped: elastic up to O(dt^2)
 }
 
+// Wall contacts come from a list of (particle, wall) slots rebuilt with the Verlet list (near
+// the wall at the build, within the skin's reach). A sphere flying at a wall from 60 starting
+// gaps between 0 and 3 skins (the skin is R / 5; 7 % of a skin per sub-step, so the list is
+// rebuilt every 8 sub-steps at different gaps): in the first sub-step that ends overlapping, the
+// wall already pushes it back. Exact: the force is k delta + eta v > 0 from the first overlap.
+TEST(DemNormalContact, WallIsFeltFromTheFirstOverlapWhateverTheListAge) {
+  const double r = 1e-3, rho = 2500, k = 1e3, v0 = 0.1, skin = 0.2 * r;
+  DemSetup s = base_setup(k, 0.5, 0.5, 0.07 * skin / v0);
+  s.walls.push_back(wall(Vec3(0, 0, 0), Vec3(0, 0, 1)));
+  for (int start = 0; start < 60; ++start) {
+    const double gap0 = 3 * skin * (start + 0.5) / 60;
+    DemSystem sys(s);
+    sys.add_particle(make_particle(1, r, rho, Vec3(0.5, 0.5, r + gap0), Vec3(0, 0, -v0)));
+    int substeps = 0;
+    while (sys.particles().position[0].z() >= r && substeps < 1000) {
+      sys.advance(1);
+      ++substeps;
+    }
+    ASSERT_LT(sys.particles().position[0].z(), r) << "gap " << gap0 << ": never reached the wall";
+    EXPECT_GT(sys.particles().contact_force[0].z(), 0.0)
+        << "gap " << gap0 / skin << " skins: overlapping after " << substeps << " sub-steps, no wall force";
+  }
+}
+
 TEST(DemNormalContact, ReboundErrorForArbitraryOnsetIsFirstOrder) {
   // At another onset phase the trapezoidal impulse of the dashpot jump is off by up to
   // eta v0 dt / 2, i.e. |de / e| <= zeta omega_0 dt (4.6 % for e = 0.2 at 1/50, where zeta = 0.73):
