@@ -104,7 +104,7 @@ add_library(lbmdem_analysis STATIC coordinator/duct.cpp coordinator/agglomerates
 target_include_directories(lbmdem_analysis PUBLIC coordinator)
 add_library(coordinator_lib STATIC
   coordinator/scene.cpp coordinator/output.cpp coordinator/run.cpp coordinator/launch.cpp
-  coordinator/stability.cpp ${CMAKE_BINARY_DIR}/default_scene.cpp ${CMAKE_BINARY_DIR}/stability_map_csv.cpp)
+  coordinator/stability.cpp coordinator/cpu_time.cpp ${CMAKE_BINARY_DIR}/default_scene.cpp ${CMAKE_BINARY_DIR}/stability_map_csv.cpp)
 target_include_directories(coordinator_lib PUBLIC coordinator ${HDF5_INCLUDE_DIRS})
 target_link_libraries(coordinator_lib PUBLIC lbmdem_transport fluid_service dem_service lbmdem_analysis
                       ${HDF5_C_LIBRARIES})

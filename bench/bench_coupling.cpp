@@ -4,13 +4,17 @@
 //   - the paper's duct case 9 (Table 5: 200 x 60 x 60 cells of 1 um, 5 um particles at 1 % solid
 //     fraction, JKR 3 mJ/m^2) against the same duct without particles: coupled cell-update rate
 //     as a fraction of the particle-free one, and the coupling overhead (wall time outside both
-//     servers' compute: messaging, codecs, coordinator) over inproc, ipc and tcp;
+//     servers' compute: messaging, codecs, coordinator) over inproc, ipc and tcp, beside the
+//     CPU time of the coupling's threads (the coordinator's loop and the ZeroMQ I/O threads of
+//     all three processes) as a share of the machine's CPUs over the run (cores x wall time):
+//     on this 2-core machine that time is taken from the fluid's sweep;
 //   - parallel efficiency 1 -> 2 fluid threads of the particle-free and the coupled step;
 //   - "skip what a scene does not need" (DESIGN.md section 8): each item with and without;
 //   - the instability checks at the default interval against checking every step.
 // Usage: bench_coupling [--quick] [--json FILE]
 //        bench_coupling --print-scene case9|free STEPS   (the duct scene, 2 fluid threads, to stdout)
 #include <google/protobuf/util/json_util.h>
+#include <sched.h>
 
 #include <chrono>
 #include <cstdlib>
@@ -112,14 +116,23 @@ struct Row {
   std::string name, precision = "double";
   int threads = 2;
   double mlups = 0, roofline_fraction = -1, bytes_per_cell = -1, overhead_fraction = -1, seconds_per_step = 0;
+  double coupling_cpu_fraction = 0;  // coordinator + messaging CPU / (cores x wall)
   std::string note;
 };
+
+// CPUs this process may run on (the servers it starts inherit the mask).
+int cores() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof(set), &set) != 0) return 1;
+  return std::max(1, CPU_COUNT(&set));
+}
 
 std::vector<Row> rows;
 
 void print(const Row& r) {
-  std::printf("%-46s %7d %9.2f %11.3f %10.1f%%  %s\n", r.name.c_str(), r.threads, r.mlups, r.seconds_per_step * 1e3,
-              100 * r.overhead_fraction, r.note.c_str());
+  std::printf("%-46s %7d %9.2f %11.3f %10.1f%% %10.1f%%  %s\n", r.name.c_str(), r.threads, r.mlups,
+              r.seconds_per_step * 1e3, 100 * r.overhead_fraction, 100 * r.coupling_cpu_fraction, r.note.c_str());
   std::fflush(stdout);
 }
 
@@ -135,6 +148,8 @@ void add(const std::string& name, const Result& r, int threads, std::int64_t cel
   row.seconds_per_step = r.wall / double(steps);
   const auto& s = r.summary;
   row.overhead_fraction = r.wall > 0 ? s.coupling_seconds() / r.wall : 0;
+  row.coupling_cpu_fraction =
+      r.wall > 0 ? (s.coordinator_cpu_seconds() + s.messaging_cpu_seconds()) / (cores() * r.wall) : 0;
   rows.push_back(row);
   print(rows.back());
 }
@@ -168,7 +183,8 @@ int main(int argc, char** argv) {
   const int steps = quick ? 30 : 200;
   const std::int64_t cells = 200LL * 60 * 60;
   std::printf("Coupled runs (coordinator + both servers; wall time of the run loop from summary.json)\n");
-  std::printf("%-46s %7s %9s %11s %11s  %s\n", "case", "threads", "MLUPS", "ms/step", "overhead", "");
+  std::printf("%-46s %7s %9s %11s %11s %11s  %s\n", "case", "threads", "MLUPS", "ms/step", "overhead",
+              "coupl. CPU", "");
 
   // 3-5. Duct case 9 against the particle-free duct, by transport and thread count.
   const Result free1 = run(duct_scene(0, steps, 1), coord::Transport::kIpc, "free1");
@@ -287,7 +303,8 @@ int main(int argc, char** argv) {
       const Row& r = rows[i];
       out << "  {\"name\": \"" << r.name << "\", \"precision\": \"" << r.precision << "\", \"threads\": " << r.threads
           << ", \"mlups\": " << r.mlups << ", \"roofline_fraction\": null, \"bytes_per_cell\": null"
-          << ", \"overhead_fraction\": " << r.overhead_fraction << ", \"seconds_per_step\": " << r.seconds_per_step
+          << ", \"overhead_fraction\": " << r.overhead_fraction
+          << ", \"coupling_cpu_fraction\": " << r.coupling_cpu_fraction << ", \"seconds_per_step\": " << r.seconds_per_step
           << ", \"note\": \"" << r.note << "\"}" << (i + 1 < rows.size() ? "," : "") << "\n";
     }
     out << "]\n";

@@ -13,9 +13,12 @@
 #include <iomanip>
 #include <iostream>
 #include <sstream>
+#include <tuple>
+#include <utility>
 
 #include "agglomerates.hpp"
 #include "checkpoint.pb.h"
+#include "cpu_time.hpp"
 #include "dem_service.hpp"
 #include "duct.hpp"
 #include "fluid_service.hpp"
@@ -258,6 +261,13 @@ class CouplingRun {
 
   Clock::time_point t_start_;
   double wall_offset_ = 0;  // wall time of the run before it was resumed
+  // CPU time of the coupling's threads (summary.json): before this loop (a resumed run's), and
+  // the readings at the loop's start.
+  double coordinator_cpu_ = 0, messaging_cpu_ = 0;
+  double loop_cpu_start_ = -1, loop_messaging_start_ = 0;
+  std::vector<pid_t> server_pids() const;
+  // coordinator_cpu_ and messaging_cpu_ plus the running loop's share so far.
+  std::pair<double, double> coupling_cpu_now() const;
   Clock::time_point t_loop_end_;
   bool loop_ended_ = false;
   double fluid_wait_ = 0, dem_wait_ = 0;  // wall time inside the advance requests
@@ -675,8 +685,23 @@ void CouplingRun::report(std::int64_t step) {
     std::cerr << line.str() << "\n";
 }
 
+std::vector<pid_t> CouplingRun::server_pids() const {
+  std::vector<pid_t> pids;
+  for (const Server* server : {&fluid_, &dem_})
+    if (server->child) pids.push_back(server->child->pid());
+  return pids;
+}
+
+std::pair<double, double> CouplingRun::coupling_cpu_now() const {
+  if (loop_cpu_start_ < 0) return {coordinator_cpu_, messaging_cpu_};
+  return {coordinator_cpu_ + calling_thread_cpu_seconds() - loop_cpu_start_,
+          messaging_cpu_ + messaging_cpu_seconds(server_pids()) - loop_messaging_start_};
+}
+
 void CouplingRun::loop() {
   t_start_ = Clock::now();
+  loop_cpu_start_ = calling_thread_cpu_seconds();
+  loop_messaging_start_ = messaging_cpu_seconds(server_pids());
   if (s_.write_initial && !opt_.resume) {
     if (s_.has_fluid) write_fields(0);
     if (s_.has_particles) write_particles(0);
@@ -779,6 +804,8 @@ void CouplingRun::write_summary(const std::string& status, const std::string& me
   sum.set_output_seconds(output_seconds_);
   sum.set_coupling_seconds(std::max(0.0, wall - fluid_seconds_ - (dem_seconds_ - dem_overlapped_) - output_seconds_));
   sum.set_dem_overlapped_seconds(dem_overlapped_);
+  sum.set_coordinator_cpu_seconds(coordinator_cpu_);
+  sum.set_messaging_cpu_seconds(messaging_cpu_);
   sum.set_fluid_wait_overhead_seconds(std::max(0.0, fluid_wait_ - fluid_request_compute_));
   sum.set_dem_wait_overhead_seconds(std::max(0.0, dem_wait_ - dem_seconds_));
   sum.set_max_mach(max_mach_);
@@ -848,6 +875,11 @@ void CouplingRun::write_checkpoint() {
   co->set_fluid_seconds(fluid_seconds_);
   co->set_dem_seconds(dem_seconds_);
   co->set_dem_overlapped_seconds(dem_overlapped_);
+  {
+    const auto [coordinator_cpu, messaging_cpu] = coupling_cpu_now();
+    co->set_coordinator_cpu_seconds(coordinator_cpu);
+    co->set_messaging_cpu_seconds(messaging_cpu);
+  }
   co->set_output_seconds(output_seconds_);
   co->set_wall_seconds(wall_seconds());
   if (s_.has_fluid) co->set_precision(s_.fluid.precision);
@@ -894,6 +926,8 @@ void CouplingRun::restore_servers(const ck::Checkpoint& c) {
   fluid_seconds_ = co.fluid_seconds();
   dem_seconds_ = co.dem_seconds();
   dem_overlapped_ = co.dem_overlapped_seconds();
+  coordinator_cpu_ = co.coordinator_cpu_seconds();
+  messaging_cpu_ = co.messaging_cpu_seconds();
   output_seconds_ = co.output_seconds();
   wall_offset_ = co.wall_seconds();
   log_ << "coordinator: resumed at step " << step_ << " of " << s_.steps << "\n";
@@ -983,6 +1017,8 @@ int CouplingRun::execute() {
     loop();
     t_loop_end_ = Clock::now();
     loop_ended_ = true;
+    std::tie(coordinator_cpu_, messaging_cpu_) = coupling_cpu_now();  // while the servers still run
+    loop_cpu_start_ = -1;
     log_memory(step_);
     end_servers();
   } catch (const Interrupted& i) {

@@ -30,6 +30,7 @@ lbmdem_test(test_output unit SOURCES unit/test_output.cpp LIBS coordinator_lib)
 lbmdem_test(test_scene unit SOURCES unit/test_scene.cpp LIBS coordinator_lib)
 lbmdem_test(test_protocol unit SOURCES unit/test_protocol.cpp LIBS coordinator_lib)
 lbmdem_test(test_stability unit SOURCES unit/test_stability.cpp LIBS coordinator_lib)
+lbmdem_test(test_cpu_time unit SOURCES unit/test_cpu_time.cpp LIBS coordinator_lib)
 lbmdem_test(test_bad_scenes unit SOURCES unit/test_bad_scenes.cpp LIBS)
 add_dependencies(test_bad_scenes coordinator)
 
