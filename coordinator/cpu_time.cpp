@@ -58,7 +58,7 @@ double zmq_threads_seconds(pid_t pid) {
 
 }  // namespace
 
-double messaging_cpu_seconds(const std::vector<pid_t>& roots) {
+std::vector<pid_t> process_trees(const std::vector<pid_t>& roots) {
   std::set<pid_t> run{getpid()};
   if (!roots.empty()) {
     std::map<pid_t, std::vector<pid_t>> children;
@@ -77,8 +77,12 @@ double messaging_cpu_seconds(const std::vector<pid_t>& roots) {
       for (pid_t c : children[p]) todo.push_back(c);
     }
   }
+  return {run.begin(), run.end()};
+}
+
+double messaging_cpu_seconds(const std::vector<pid_t>& processes) {
   double seconds = 0;
-  for (pid_t p : run) seconds += zmq_threads_seconds(p);
+  for (pid_t p : processes) seconds += zmq_threads_seconds(p);
   return seconds;
 }
 

@@ -263,8 +263,11 @@ class CouplingRun {
   double wall_offset_ = 0;  // wall time of the run before it was resumed
   // CPU time of the coupling's threads (summary.json): before this loop (a resumed run's), and
   // the readings at the loop's start.
-  double coordinator_cpu_ = 0, messaging_cpu_ = 0;
-  double loop_cpu_start_ = -1, loop_messaging_start_ = 0;
+  // Their time in output (fields, particles, checkpoints: the requests for the servers' data
+  // and the writing) is output, not coupling.
+  double coordinator_cpu_ = 0, messaging_cpu_ = 0, output_cpu_ = 0, output_messaging_ = 0;
+  double loop_cpu_start_ = -1, loop_messaging_start_ = 0, loop_output_start_ = 0, loop_output_messaging_start_ = 0;
+  std::vector<pid_t> run_processes_;  // this process and the servers' process trees (cpu_time.hpp)
   std::vector<pid_t> server_pids() const;
   // coordinator_cpu_ and messaging_cpu_ plus the running loop's share so far.
   std::pair<double, double> coupling_cpu_now() const;
@@ -570,6 +573,7 @@ void CouplingRun::check_dem_reply(const pb::Envelope& reply, std::int64_t target
 
 void CouplingRun::write_fields(std::int64_t step) {
   const auto t0 = Clock::now();
+  const double cpu0 = calling_thread_cpu_seconds(), messaging0 = messaging_cpu_seconds(run_processes_);
   pb::Envelope env;
   env.set_step(step);
   env.mutable_snapshot_request()->set_fields(true);
@@ -606,10 +610,13 @@ void CouplingRun::write_fields(std::int64_t step) {
   }
   writer_->write_fields(frame);
   output_seconds_ += seconds_since(t0);
+  output_cpu_ += calling_thread_cpu_seconds() - cpu0;
+  output_messaging_ += messaging_cpu_seconds(run_processes_) - messaging0;
 }
 
 void CouplingRun::write_particles(std::int64_t step) {
   const auto t0 = Clock::now();
+  const double cpu0 = calling_thread_cpu_seconds(), messaging0 = messaging_cpu_seconds(run_processes_);
   ParticleFrame frame;
   frame.step = step;
   frame.time = step * s_.dt;
@@ -629,6 +636,8 @@ void CouplingRun::write_particles(std::int64_t step) {
   frame.hydro_torque.resize(3 * std::size_t(n), 0.0);
   writer_->write_particles(frame);
   output_seconds_ += seconds_since(t0);
+  output_cpu_ += calling_thread_cpu_seconds() - cpu0;
+  output_messaging_ += messaging_cpu_seconds(run_processes_) - messaging0;
 }
 
 std::vector<Agglomerate> CouplingRun::agglomerates() const {
@@ -694,14 +703,18 @@ std::vector<pid_t> CouplingRun::server_pids() const {
 
 std::pair<double, double> CouplingRun::coupling_cpu_now() const {
   if (loop_cpu_start_ < 0) return {coordinator_cpu_, messaging_cpu_};
-  return {coordinator_cpu_ + calling_thread_cpu_seconds() - loop_cpu_start_,
-          messaging_cpu_ + messaging_cpu_seconds(server_pids()) - loop_messaging_start_};
+  return {coordinator_cpu_ + calling_thread_cpu_seconds() - loop_cpu_start_ - (output_cpu_ - loop_output_start_),
+          messaging_cpu_ + messaging_cpu_seconds(run_processes_) - loop_messaging_start_ -
+              (output_messaging_ - loop_output_messaging_start_)};
 }
 
 void CouplingRun::loop() {
   t_start_ = Clock::now();
+  run_processes_ = process_trees(server_pids());
   loop_cpu_start_ = calling_thread_cpu_seconds();
-  loop_messaging_start_ = messaging_cpu_seconds(server_pids());
+  loop_messaging_start_ = messaging_cpu_seconds(run_processes_);
+  loop_output_start_ = output_cpu_;
+  loop_output_messaging_start_ = output_messaging_;
   if (s_.write_initial && !opt_.resume) {
     if (s_.has_fluid) write_fields(0);
     if (s_.has_particles) write_particles(0);
@@ -859,6 +872,7 @@ void CouplingRun::log_memory(std::int64_t step) {
 // The complete state at the end of step_: each server's own bytes and the coordinator's part.
 void CouplingRun::write_checkpoint() {
   const auto t0 = Clock::now();
+  const double cpu0 = calling_thread_cpu_seconds(), messaging0 = messaging_cpu_seconds(run_processes_);
   ck::Checkpoint c;
   c.set_format_version(1);
   auto* co = c.mutable_coordinator();
@@ -899,6 +913,8 @@ void CouplingRun::write_checkpoint() {
   if (!c.SerializeToString(&bytes)) throw OutputError("checkpoint at step " + std::to_string(step_) + " exceeds 2 GiB");
   write_atomically(checkpoint_path(opt_.out_dir), bytes);
   output_seconds_ += seconds_since(t0);
+  output_cpu_ += calling_thread_cpu_seconds() - cpu0;
+  output_messaging_ += messaging_cpu_seconds(run_processes_) - messaging0;
   if (!tty_ || !opt_.progress)
     log_ << "coordinator: checkpoint at step " << step_ << " (" << bytes.size() / 1048576.0 << " MiB)\n";
 }

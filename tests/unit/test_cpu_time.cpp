@@ -39,7 +39,7 @@ TEST(CpuTime, CallingThreadCountsItsOwnWork) {
 }
 
 // A grandchild process (a server started through a shell) moves messages on its own I/O thread:
-// messaging_cpu_seconds counts it when its grandparent is given as a root, and this process's
+// process_trees finds it from its grandparent and messaging_cpu_seconds counts it, and this process's
 // own I/O thread in any case.
 TEST(CpuTime, MessagingCountsTheZmqThreadsOfAProcessTree) {
   const std::string dir = ::testing::TempDir();
@@ -63,13 +63,13 @@ TEST(CpuTime, MessagingCountsTheZmqThreadsOfAProcessTree) {
   setpgid(child, child);
   char byte = 0;
   ASSERT_EQ(read(ready[0], &byte, 1), 1);
-  const double alone = coord::messaging_cpu_seconds({});
-  const double with_tree = coord::messaging_cpu_seconds({child});
+  const double alone = coord::messaging_cpu_seconds(coord::process_trees({}));
+  const double with_tree = coord::messaging_cpu_seconds(coord::process_trees({child}));
   EXPECT_GT(with_tree - alone, 0.0) << "the grandchild's I/O thread";
 
   zmq::context_t ctx(1);
   ping_pong(ctx, "ipc://" + dir + "cpu_time_self_" + std::to_string(getpid()), 3000);
-  EXPECT_GT(coord::messaging_cpu_seconds({}), alone) << "this process's own I/O thread";
+  EXPECT_GT(coord::messaging_cpu_seconds(coord::process_trees({})), alone) << "this process's own I/O thread";
   kill(-child, SIGKILL);
   int status = 0;
   waitpid(child, &status, 0);
