@@ -28,6 +28,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -274,6 +275,25 @@ struct CoveredByBlock {
 
 inline constexpr std::int64_t kPrefetchAhead = 6;  // covered cells
 
+// Where imb_collide_covered splits the covered cells between two threads: thread 0 takes the
+// first `share` of the positions, thread 1 the rest (contiguous, so that each thread's results
+// lie in the sweep's blocks it does itself, mostly). Started at 1/2 and moved after each pass
+// towards the split at which both would have finished together (their finish times counted
+// from the pass's start, so a thread that starts late gets less): in the coupled runs the
+// second thread was 0.1 ms slower per step (bench/RESULTS.md). Which thread collides a cell
+// does not change its results.
+struct CollisionSplit {
+  double share = 0.5;
+  // finish[t]: seconds from the pass's start to thread t's end; cells[t]: its cells.
+  void update(const double (&finish)[2], const std::int64_t (&cells)[2]) {
+    if (!(finish[0] > 0 && finish[1] > 0) || cells[0] <= 0 || cells[1] <= 0) return;
+    // Cells per second of each thread; the share at which both take the same time.
+    const double r0 = double(cells[0]) / finish[0], r1 = double(cells[1]) / finish[1];
+    const double balanced = r0 / (r0 + r1);
+    share = std::clamp(0.5 * (share + balanced), 0.25, 0.75);  // half way: one slow step moves it little
+  }
+};
+
 // \pre by_block built for coverage, exchange.size() == coverage.cells.size(),
 // out.size() >= 19 coverage.cells.size();
 // \post exchange[k] holds X of cell k's entries, out[19 i ..] the results of the cell at
@@ -281,9 +301,13 @@ inline constexpr std::int64_t kPrefetchAhead = 6;  // covered cells
 template <class Real>
 void imb_collide_covered(const Geometry& g, const Coverage& coverage, const CoveredByBlock& by_block, AaLayout layout,
                          const Real* a, std::int64_t stride, const ImbCollision& imb, std::vector<Exchange>& exchange,
-                         std::vector<Real>& out, int threads) {
+                         std::vector<Real>& out, int threads, CollisionSplit* split = nullptr) {
   constexpr int kQ = D3Q19::kQ;
   const std::int64_t n = static_cast<std::int64_t>(coverage.cells.size());
+  const double start = omp_get_wtime();
+  double finish[2] = {0, 0};
+  std::int64_t share_cells[2] = {0, 0};
+  bool two = false;
   const CoveredSlots slots_of(g, layout, stride);
   const CoveredCell* cells = coverage.cells.data();
   const std::int32_t* order = by_block.index.data();
@@ -292,7 +316,12 @@ void imb_collide_covered(const Geometry& g, const Coverage& coverage, const Cove
 #pragma omp parallel num_threads(threads) if (n >= kMinCellsForThreads)
   {
     const int nt = omp_get_num_threads(), t = omp_get_thread_num();
-    const std::int64_t k0 = n * t / nt, k1 = n * (t + 1) / nt;
+    std::int64_t k0 = n * t / nt, k1 = n * (t + 1) / nt;
+    if (nt == 2 && split) {
+      const std::int64_t middle = std::clamp<std::int64_t>(std::llround(split->share * double(n)), 0, n);
+      k0 = t == 0 ? 0 : middle;
+      k1 = t == 0 ? middle : n;
+    }
     constexpr int kLanes = ImbBatch::kLanes;
     std::int64_t slot[kQ];
     // k: positions in by_block order (the cell is order[k]).
@@ -325,7 +354,13 @@ void imb_collide_covered(const Geometry& g, const Coverage& coverage, const Cove
           x[static_cast<std::size_t>(e)] = {b.exchange[e][0][i], b.exchange[e][1][i], b.exchange[e][2][i]};
       }
     }
+    if (nt == 2) {
+      finish[t] = omp_get_wtime() - start;
+      share_cells[t] = k1 - k0;
+      two = true;
+    }
   }
+  if (two && split) split->update(finish, share_cells);
 }
 
 // Step 3 inside the sweep: stream_collide_aa calls this after each block of rows, so the covered

@@ -140,7 +140,7 @@ void LatticeSolver<Real>::collide_covered(int threads) {
   refresh_coverage(threads);
   if (coverage_.cells.empty()) return;
   imb_collide_covered<Real>(geometry_, coverage_, covered_by_block_, layout_, storage_.get(), stride_, imb_, exchange_,
-                            imb_out_, threads);
+                            imb_out_, threads, &collision_split_);
   add_exchange_loads(coverage_, particles_, exchange_, load_sum_, threads);  // the loads are known before the sweep
 }
 

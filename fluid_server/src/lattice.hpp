@@ -102,6 +102,7 @@ class LatticeSolver final : public FluidSolver {
   CoveredByBlock covered_by_block_;  // the covered cells by row block of the sweep
   std::vector<Exchange> exchange_;   // per covered cell, this step's X of its entries
   std::vector<Real> imb_out_;        // the covered cells' 19 post-collision populations, in block order
+  CollisionSplit collision_split_;   // the two threads' shares of the covered cells' collision
   std::vector<HydroLoad> load_sum_;  // Eq. 12-13 sums over the steps of the current advance
   std::vector<HydroLoad> loads_;
   bool coverage_stale_ = false;           // particles_ set, coverage_ not rebuilt yet

@@ -264,6 +264,50 @@ TEST(Coverage, ThreadedBuildEqualsSerialBuild) {
   for (std::size_t k = 0; k < one.cells.size(); ++k) expect_same_cell(one.cells[k], three.cells[k], k);
 }
 
+// The covered cells' collision on two threads at any split (CollisionSplit) gives the results of
+// one thread, bit for bit: which thread collides a cell changes nothing. And the split moves
+// towards the slower thread's doing less.
+TEST(Coverage, CollisionGivesTheSameBitsAtEverySplitAndTheSplitFollowsTheSlowerThread) {
+  FluidSetup s = periodic_box(24, 0.7);
+  const Geometry g = build_geometry(s);
+  const std::vector<ParticleState> ps = random_spheres(60, 2.0, 0.05, 0.0, 24.0, 11);
+  Coverage coverage;
+  build_coverage(g, ps, SolidFractionMethod::kLinear, 8, s.tau, coverage, 1);
+  ASSERT_GE(coverage.cells.size(), 4096u) << "enough cells for two threads";
+  CoveredByBlock by_block;
+  by_block.build(g, coverage);
+  const auto f = random_populations(g.cells, 17);
+  const double force[3] = {1e-5, 2e-6, 0};
+  const ImbCollision imb(s.tau, force);
+  auto collide = [&](int threads, CollisionSplit* split, std::vector<Exchange>& x, std::vector<double>& out) {
+    x.assign(coverage.cells.size(), Exchange{});
+    out.assign(coverage.cells.size() * D3Q19::kQ, 0.0);
+    imb_collide_covered<double>(g, coverage, by_block, AaLayout::kCollided, f.data(), g.cells, imb, x, out, threads,
+                                split);
+  };
+  std::vector<Exchange> x1, x2;
+  std::vector<double> out1, out2;
+  collide(1, nullptr, x1, out1);
+  for (const double share : {0.25, 0.5, 0.6, 0.75}) {
+    CollisionSplit split;
+    split.share = share;
+    collide(2, &split, x2, out2);
+    EXPECT_EQ(out1, out2) << "share " << share;
+    std::int64_t differ = 0;
+    for (std::size_t k = 0; k < x1.size(); ++k)
+      for (int e = 0; e < coverage.cells[k].count; ++e) differ += x1[k][e] != x2[k][e] ? 1 : 0;
+    EXPECT_EQ(differ, 0) << "share " << share;
+  }
+  CollisionSplit split;
+  split.update({2e-3, 1e-3}, {1000, 1000});  // thread 0 took twice as long for the same cells
+  EXPECT_LT(split.share, 0.5);
+  const double after = split.share;
+  split.update({1e-3, 1e-3}, {1000, 1000});  // balanced: back towards 1/2
+  EXPECT_GT(split.share, after);
+  split.update({1.0, 1e-9}, {1000, 1000});  // far off: bounded
+  EXPECT_GE(split.share, 0.25);
+}
+
 TEST(Coverage, EveryCellWithASolidFractionIsCoveredAndNoOther) {
   // Against a search of the whole lattice: for each particle and each cell, the minimum-image
   // offset and the rule's eps; the build (which visits only each sphere's chords) must hold
