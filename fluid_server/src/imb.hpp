@@ -354,10 +354,10 @@ void imb_collide_covered(const Geometry& g, const Coverage& coverage, const Cove
           x[static_cast<std::size_t>(e)] = {b.exchange[e][0][i], b.exchange[e][1][i], b.exchange[e][2][i]};
       }
     }
-    if (nt == 2) {
+    if (nt == 2) {  // each thread writes its own element; the region's end orders them before the update
       finish[t] = omp_get_wtime() - start;
       share_cells[t] = k1 - k0;
-      two = true;
+      if (t == 0) two = true;
     }
   }
   if (two && split) split->update(finish, share_cells);
