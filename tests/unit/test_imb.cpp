@@ -1012,12 +1012,20 @@ TEST(EarlyRows, NoCoveredCellLiesInAFreeRow) {
 // (no early rows): populations and loads bit for bit, odd and even steps. How many rows go early
 // depends on the timing of the two threads: the coverage's thread is held until 40 have gone
 // (hold_coverage_for_early_rows), so every step takes the early path.
-template <class Real>
-void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
-  FluidSetup s = lattice_setup(40, 30, 24, {true, false, false}, 0.7, {1e-4, 0, 2e-5});
+// The duct of the early-rows tests (40 x 30 x 24, walls in y and z) and its six moving spheres,
+// which leave enough rows free.
+FluidSetup early_rows_duct() { return lattice_setup(40, 30, 24, {true, false, false}, 0.7, {1e-4, 0, 2e-5}); }
+std::vector<ParticleState> early_rows_spheres() {
   std::vector<ParticleState> ps;
   for (int i = 0; i < 6; ++i)
     ps.push_back(sphere(2.2 + 0.1 * i, {3.0 + 6.1 * i, 5.0 + 3.4 * i, 4.0 + 2.9 * i}, {0.01, 0, 0.005}, {0, 0.01, 0}));
+  return ps;
+}
+
+template <class Real>
+void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
+  FluidSetup s = early_rows_duct();
+  std::vector<ParticleState> ps = early_rows_spheres();
   const auto f0 = random_populations(s.nx * s.ny * s.nz, 37);
   s.threads = 1;
   auto one = make_fluid_solver(s, precision);
@@ -1063,10 +1071,8 @@ void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
 // refuses steps, readers and new particles, naming the failure, until the populations are set
 // again; then it steps as a solver that never failed (no row left marked as swept).
 TEST(EarlyRows, ACoverageFailureAfterEarlyRowsRefusesAllButNewPopulations) {
-  FluidSetup s = lattice_setup(40, 30, 24, {true, false, false}, 0.7, {1e-4, 0, 2e-5});
-  std::vector<ParticleState> ps;
-  for (int i = 0; i < 6; ++i)
-    ps.push_back(sphere(2.2 + 0.1 * i, {3.0 + 6.1 * i, 5.0 + 3.4 * i, 4.0 + 2.9 * i}, {0.01, 0, 0.005}, {0, 0.01, 0}));
+  FluidSetup s = early_rows_duct();
+  std::vector<ParticleState> ps = early_rows_spheres();
   const auto f0 = random_populations(s.nx * s.ny * s.nz, 41);
   s.threads = 2;
   LatticeSolver<double> two(s);
