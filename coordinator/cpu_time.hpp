@@ -13,15 +13,15 @@
 namespace coord {
 
 // CPU seconds the calling thread has used so far.
-double calling_thread_cpu_seconds();
+double calling_thread_cpu_seconds() noexcept;
 
 // This process and every process in the trees rooted at `roots` (the servers the coordinator
 // started, and what they started: a shell's child), from /proc.
-std::vector<pid_t> process_trees(const std::vector<pid_t>& roots);
+std::vector<pid_t> process_trees(const std::vector<pid_t>& roots) noexcept;
 
 // CPU seconds used so far by the ZeroMQ background threads (named "ZMQbg/...") of `processes`,
 // from each thread's scheduler statistics (ns). Threads that have ended are not counted: read it
-// while the servers run.
-double messaging_cpu_seconds(const std::vector<pid_t>& processes);
+// while the servers run. Nothing here throws: what cannot be read is not counted.
+double messaging_cpu_seconds(const std::vector<pid_t>& processes) noexcept;
 
 }  // namespace coord

@@ -270,7 +270,7 @@ class CouplingRun {
   std::vector<pid_t> run_processes_;  // this process and the servers' process trees (cpu_time.hpp)
   std::vector<pid_t> server_pids() const;
   // coordinator_cpu_ and messaging_cpu_ plus the running loop's share so far.
-  std::pair<double, double> coupling_cpu_now() const;
+  std::pair<double, double> coupling_cpu_now() const noexcept;
   Clock::time_point t_loop_end_;
   bool loop_ended_ = false;
   double fluid_wait_ = 0, dem_wait_ = 0;  // wall time inside the advance requests
@@ -701,7 +701,7 @@ std::vector<pid_t> CouplingRun::server_pids() const {
   return pids;
 }
 
-std::pair<double, double> CouplingRun::coupling_cpu_now() const {
+std::pair<double, double> CouplingRun::coupling_cpu_now() const noexcept {
   if (loop_cpu_start_ < 0) return {coordinator_cpu_, messaging_cpu_};
   return {coordinator_cpu_ + calling_thread_cpu_seconds() - loop_cpu_start_ - (output_cpu_ - loop_output_start_),
           messaging_cpu_ + messaging_cpu_seconds(run_processes_) - loop_messaging_start_ -
@@ -1059,6 +1059,10 @@ int CouplingRun::execute() {
     code = kExitBadInput;
   }
   if (code != kExitDone) {
+    if (loop_cpu_start_ >= 0) {  // ended inside the loop: its coupling CPU up to here
+      std::tie(coordinator_cpu_, messaging_cpu_) = coupling_cpu_now();
+      loop_cpu_start_ = -1;
+    }
     if (tty_ && opt_.progress) std::cerr << "\n";
     log_ << "coordinator: " << message << "\n";
     // End every server now; keep what was written. A failed server is ended by signal; the

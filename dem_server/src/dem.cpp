@@ -128,8 +128,9 @@ struct DemSystem::Impl {
   // The wall counterpart of the Verlet list, rebuilt with it: the slots i * walls + w of free
   // particles whose gap to wall w was at most wall_hold_margin + skin / 2 at the build, or that
   // were in contact (ascending). At every force evaluation a particle is within skin / 2 of where
-  // it was at the build (the walls do not move), so no other slot can have come within
-  // wall_hold_margin of touching.
+  // it was at the build (the walls do not move), so no other slot can have touched (a contact
+  // that holds beyond touching, up to wall_hold_margin, was in contact: the margin is slack).
+  // The slots of a wall not perpendicular to every periodic axis are all kept (build_pair_list).
   std::vector<std::size_t> wall_slots;
   double wall_hold_margin = 0;  // largest break_separation of the model against a wall [m]
 
@@ -667,12 +668,18 @@ void DemSystem::Impl::build_pair_list(const Particles& p) {
   }
   wall_slots.clear();
   const std::size_t nw = walls.size();
+  // A wall whose normal has a part along a periodic axis: a wrap of the position changes the
+  // gap by that part of a period without a rebuild, so all its slots stay in the list.
+  std::vector<std::uint8_t> always(nw, 0);
+  for (std::size_t w = 0; w < nw; ++w)
+    for (int a = 0; a < 3; ++a)
+      if (periodic[static_cast<std::size_t>(a)] && walls[w].normal[a] != 0) always[w] = 1;
   for (std::size_t i = 0; i < n; ++i) {
     if (inv_mass[i] == 0) continue;  // a fixed particle against a wall has no effect
     for (std::size_t w = 0; w < nw; ++w) {
       const std::size_t slot = i * nw + w;
       const double gap = (p.position[i] - walls[w].point).dot(walls[w].normal) - p.radius[i];
-      if (gap <= wall_hold_margin + 0.5 * skin || wall_in_contact[slot]) wall_slots.push_back(slot);
+      if (always[w] || gap <= wall_hold_margin + 0.5 * skin || wall_in_contact[slot]) wall_slots.push_back(slot);
     }
   }
   build_position = p.position;

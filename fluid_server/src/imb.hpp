@@ -284,8 +284,10 @@ inline constexpr std::int64_t kPrefetchAhead = 6;  // covered cells
 // does not change its results.
 struct CollisionSplit {
   double share = 0.5;
+  std::int64_t passes = 0;  // two-thread passes that timed their shares (update calls)
   // finish[t]: seconds from the pass's start to thread t's end; cells[t]: its cells.
   void update(const double (&finish)[2], const std::int64_t (&cells)[2]) {
+    ++passes;
     if (!(finish[0] > 0 && finish[1] > 0) || cells[0] <= 0 || cells[1] <= 0) return;
     // Cells per second of each thread; the share at which both take the same time.
     const double r0 = double(cells[0]) / finish[0], r1 = double(cells[1]) / finish[1];

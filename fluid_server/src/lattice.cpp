@@ -116,11 +116,11 @@ void LatticeSolver<Real>::coverage_of_particles(Coverage& coverage, int threads)
 template <class Real>
 void LatticeSolver<Real>::refresh_coverage(int threads) {
   if (!coverage_stale_) return;
-  if (fail_next_coverage_) {
-    fail_next_coverage_ = false;
-    throw std::bad_alloc();  // fail_next_coverage_build(), for the tests
-  }
   try {
+    if (fail_next_coverage_) {
+      fail_next_coverage_ = false;
+      throw std::bad_alloc();  // fail_next_coverage_build(), for the tests
+    }
     coverage_of_particles(coverage_, threads);
   } catch (...) {
     // A build that fails half way may leave the slot map and the keys out of step (the next

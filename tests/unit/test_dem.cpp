@@ -166,6 +166,30 @@ TEST(DemNormalContact, WallIsFeltFromTheFirstOverlapWhateverTheListAge) {
   }
 }
 
+// A wall tilted towards a periodic axis (normal (1, 0, 1) / sqrt 2, x periodic): a sphere that
+// wraps across x = L meets it at once, with no list rebuild in between (it moved less than half
+// a skin since the last one). The first sub-step after the wrap must already feel the wall.
+TEST(DemNormalContact, TiltedWallIsFeltRightAfterAPeriodicWrap) {
+  const double r = 1e-3, rho = 2500, k = 1e3, v0 = 0.1, skin = 0.2 * r;
+  DemSetup s = base_setup(k, 0.5, 0.5, 0.07 * skin / v0);
+  s.periodic = {true, false, false};
+  const Vec3 normal = Vec3(1, 0, 1).normalized();
+  s.walls.push_back(wall(Vec3(0, 0, 0), normal));
+  DemSystem sys(s);
+  const double z = 1.2e-3;  // after the wrap the gap (x + z) / sqrt 2 - r is negative
+  sys.add_particle(make_particle(1, r, rho, Vec3(1.0 - 0.5e-4, 0.5, z), Vec3(v0, 0, 0)));
+  int substeps = 0;
+  while (sys.particles().position[0].x() > 0.5 && substeps < 100) {
+    EXPECT_EQ(sys.particles().contact_force[0].norm(), 0.0) << "before the wrap";
+    sys.advance(1);
+    ++substeps;
+  }
+  const Vec3 x = sys.particles().position[0];
+  ASSERT_LT(x.x(), 0.5) << "wrapped";
+  ASSERT_LT(x.dot(normal) - r, 0.0) << "overlapping the wall after the wrap";
+  EXPECT_GT(sys.particles().contact_force[0].dot(normal), 0.0) << "the wall pushes from the first sub-step";
+}
+
 TEST(DemNormalContact, ReboundErrorForArbitraryOnsetIsFirstOrder) {
   // At another onset phase the trapezoidal impulse of the dashpot jump is off by up to
   // eta v0 dt / 2, i.e. |de / e| <= zeta omega_0 dt (4.6 % for e = 0.2 at 1/50, where zeta = 0.73):

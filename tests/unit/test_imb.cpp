@@ -292,6 +292,7 @@ TEST(Coverage, CollisionGivesTheSameBitsAtEverySplitAndTheSplitFollowsTheSlowerT
     CollisionSplit split;
     split.share = share;
     collide(2, &split, x2, out2);
+    ASSERT_EQ(split.passes, 1) << "the pass ran on two threads";
     EXPECT_EQ(out1, out2) << "share " << share;
     std::int64_t differ = 0;
     for (std::size_t k = 0; k < x1.size(); ++k)
@@ -306,6 +307,8 @@ TEST(Coverage, CollisionGivesTheSameBitsAtEverySplitAndTheSplitFollowsTheSlowerT
   EXPECT_GT(split.share, after);
   split.update({1.0, 1e-9}, {1000, 1000});  // far off: bounded
   EXPECT_GE(split.share, 0.25);
+  for (int i = 0; i < 20; ++i) split.update({1e-9, 1.0}, {1000, 1000});
+  EXPECT_LE(split.share, 0.75);
 }
 
 TEST(Coverage, EveryCellWithASolidFractionIsCoveredAndNoOther) {
@@ -1079,11 +1082,14 @@ TEST(EarlyRows, ACoverageFailureAfterEarlyRowsRefusesAllButNewPopulations) {
   two.hold_coverage_for_early_rows(40);
   two.set_populations(f0);
   two.set_particles(ps);
+  two.advance(1);  // a coverage built: the failed build below drops it
+  for (auto& p : ps) p.position[0] += 0.45;
+  two.set_particles(ps);
   ASSERT_FALSE(two.free_rows().empty());
   two.fail_next_coverage_build();
   EXPECT_THROW(two.begin_step(), std::bad_alloc);
   EXPECT_FALSE(two.step_pending());
-  EXPECT_EQ(two.step_count(), 0);
+  EXPECT_EQ(two.step_count(), 1);
   auto expect_refused = [](const char* what, const auto& call) {
     try {
       call();
