@@ -133,6 +133,9 @@ struct DemSystem::Impl {
   // The slots of a wall not perpendicular to every periodic axis are all kept (build_pair_list).
   std::vector<std::size_t> wall_slots;
   double wall_hold_margin = 0;  // largest break_separation of the model against a wall [m]
+  // Per wall: its normal has a part along a periodic axis, so a wrap of the position changes
+  // the gap without a rebuild and all its slots stay in the list.
+  std::vector<std::uint8_t> wall_keeps_all_slots;
 
   // Predicted full-step velocities v(n) + dt a(n) for the normal dashpot (DemSystem::advance).
   std::vector<Vec3> predicted_velocity;
@@ -360,6 +363,10 @@ void DemSystem::refresh_derived() {
   m.hold_margin = std::visit(
       [&](const auto& model) { return model.break_separation(m.max_radius, m.pair_surface_energy); },
       m.model);
+  m.wall_keeps_all_slots.assign(m.walls.size(), 0);
+  for (std::size_t w = 0; w < m.walls.size(); ++w)
+    for (int a = 0; a < 3; ++a)
+      if (setup_.periodic[static_cast<std::size_t>(a)] && m.walls[w].normal[a] != 0) m.wall_keeps_all_slots[w] = 1;
   m.wall_hold_margin = 0;
   for (const double gamma : m.wall_surface_energy)
     m.wall_hold_margin = std::max(m.wall_hold_margin, std::visit([&](const auto& model) {
@@ -668,18 +675,13 @@ void DemSystem::Impl::build_pair_list(const Particles& p) {
   }
   wall_slots.clear();
   const std::size_t nw = walls.size();
-  // A wall whose normal has a part along a periodic axis: a wrap of the position changes the
-  // gap by that part of a period without a rebuild, so all its slots stay in the list.
-  std::vector<std::uint8_t> always(nw, 0);
-  for (std::size_t w = 0; w < nw; ++w)
-    for (int a = 0; a < 3; ++a)
-      if (periodic[static_cast<std::size_t>(a)] && walls[w].normal[a] != 0) always[w] = 1;
   for (std::size_t i = 0; i < n; ++i) {
     if (inv_mass[i] == 0) continue;  // a fixed particle against a wall has no effect
     for (std::size_t w = 0; w < nw; ++w) {
       const std::size_t slot = i * nw + w;
       const double gap = (p.position[i] - walls[w].point).dot(walls[w].normal) - p.radius[i];
-      if (always[w] || gap <= wall_hold_margin + 0.5 * skin || wall_in_contact[slot]) wall_slots.push_back(slot);
+      if (wall_keeps_all_slots[w] || gap <= wall_hold_margin + 0.5 * skin || wall_in_contact[slot])
+        wall_slots.push_back(slot);
     }
   }
   build_position = p.position;

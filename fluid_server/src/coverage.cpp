@@ -222,9 +222,9 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
     std::vector<CoverCandidate>& list = found[static_cast<std::size_t>(pi)];
     list.clear();
     const double offset = method == SolidFractionMethod::kLinear ? jones_williams_offset(p.radius) : 0.0;
-    // Beyond this distance from the centre every method gives eps = 0 (linear: d >= offset; plain:
-    // d >= 1/2; sampling: d >= sqrt(3)/2), so those cells are skipped before the square root.
-    const double reach = p.radius + std::max(offset, 0.8660254037844386);
+    // Beyond this distance from the centre the method gives eps = 0 (coverage_reach), so those
+    // cells are skipped before the square root.
+    const double reach = coverage_reach(method, p.radius);
     const double reach2 = reach * reach;
     // Cell range per axis (unwrapped indices): centres within R + 1 of the centre. On a periodic
     // axis the index wraps (periodic images); a range wider than the axis is cut to the n cells
