@@ -23,7 +23,13 @@ Client::Client(zmq::context_t& ctx, std::string server_name, const std::string& 
 }
 
 pb::Envelope Client::request(pb::Envelope request) {
+  send(std::move(request));
+  return receive();
+}
+
+void Client::send(pb::Envelope request) {
   const std::int64_t step = request.step();
+  sent_step_ = step;
   request.set_protocol_version(kProtocolVersion);
   request.set_sequence(++sequence_);
   std::string bytes;
@@ -34,13 +40,20 @@ pb::Envelope Client::request(pb::Envelope request) {
     if (zmq::poll(&out, 1, timeout_) <= 0)
       throw PeerError(name_, step, "could not send within " + std::to_string(timeout_.count()) + " ms");
     socket_.send(zmq::buffer(bytes), zmq::send_flags::none);
+    deadline_ = std::chrono::steady_clock::now() + timeout_;
+  } catch (const zmq::error_t& e) {
+    throw PeerError(name_, step, std::string("transport error: ") + e.what());
+  }
+}
 
+pb::Envelope Client::receive() {
+  const std::int64_t step = sent_step_;
+  try {
     // Wait in short slices so a dead child is noticed long before the timeout.
-    const auto deadline = std::chrono::steady_clock::now() + timeout_;
     zmq::message_t reply;
     for (;;) {
       auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-          deadline - std::chrono::steady_clock::now());
+          deadline_ - std::chrono::steady_clock::now());
       if (left.count() <= 0)
         throw PeerError(name_, step, "no reply within " + std::to_string(timeout_.count()) + " ms");
       zmq::pollitem_t in{socket_.handle(), 0, ZMQ_POLLIN, 0};

@@ -25,13 +25,15 @@ class PeerError : public std::runtime_error {
  public:
   PeerError(const std::string& server, std::int64_t step, const std::string& what)
       : std::runtime_error(server + " at step " + std::to_string(step) + ": " + what),
-        server_(server), step_(step) {}
+        server_(server), step_(step), detail_(what) {}
   const std::string& server() const { return server_; }
   std::int64_t step() const { return step_; }
+  const std::string& detail() const { return detail_; }  // what went wrong, without server and step
 
  private:
   std::string server_;
   std::int64_t step_;
+  std::string detail_;
 };
 
 // The process's single ZeroMQ context.
@@ -46,6 +48,10 @@ class Client {
   // Sends `request` (version and sequence filled in) and returns the checked reply. Throws
   // PeerError on timeout, garbled reply, wrong version, wrong sequence or an error status.
   pb::Envelope request(pb::Envelope request);
+  // request() in two halves, so that work can run while the server computes: send() one
+  // request, then receive() its reply (the same checks and timeout, counted from the send).
+  void send(pb::Envelope request);
+  pb::Envelope receive();
   const std::string& server_name() const { return name_; }
   void set_timeout(std::chrono::milliseconds t) { timeout_ = t; }
 
@@ -55,6 +61,8 @@ class Client {
   std::chrono::milliseconds timeout_;
   std::function<void()> alive_;
   std::uint64_t sequence_ = 0;
+  std::int64_t sent_step_ = 0;  // the step of the request awaiting its reply
+  std::chrono::steady_clock::time_point deadline_;
 };
 
 // Server side: a handler maps a decoded request to a reply body; the loop fills in version,

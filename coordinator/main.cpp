@@ -2,7 +2,7 @@
 // coupling loop and writes the output (DESIGN.md section 5).
 //   coordinator run [SCENE] [--out DIR] [--transport ipc|inproc] [--fluid EP] [--dem EP]
 //                   [--dem-command "CMD {endpoint}"] [--fluid-command "CMD {endpoint}"] [--timeout S]
-//                   [--checkpoint-every N]
+//                   [--checkpoint-every N] [--coupling auto|hub|direct]
 //   coordinator resume DIR [--transport ...] [--timeout S] [--checkpoint-every N] [--quiet] ...
 //   coordinator check [SCENE]
 // Without SCENE the embedded default scene (scenes/default.pbtxt) is used.
@@ -16,6 +16,14 @@
 #include "scene.hpp"
 #include "stability.hpp"
 
+namespace {
+
+coord::CouplingPath coupling_path(const std::string& name) {
+  return name == "hub" ? coord::CouplingPath::kHub : name == "direct" ? coord::CouplingPath::kDirect : coord::CouplingPath::kAuto;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   // Idle OpenMP threads must not spin (over inproc they share this process with the DEM server
   // and the coordinator), and the coordinator's short bursts get a short time slice (launch.hpp).
@@ -24,7 +32,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   std::string scene_path;
   coord::RunOptions options;
-  std::string out_dir = "out", transport = "ipc";
+  std::string out_dir = "out", transport = "ipc", coupling = "auto";
   double timeout = 0;
   bool quiet = false;
 
@@ -44,6 +52,12 @@ int main(int argc, char** argv) {
                     "start this fluid process instead of fluid_server; {endpoint} is replaced by its endpoint");
     sub->add_option("--timeout", timeout, "seconds to wait for any server reply (overrides time.server_timeout)")
         ->check(CLI::PositiveNumber);
+    sub->add_option("--coupling", coupling,
+                    "with fluid and particles: hub (every message through the coordinator), direct (the fluid "
+                    "server exchanges loads and states with the DEM server itself between events) or auto "
+                    "(direct where the fluid server offers it and can reach the DEM server)")
+        ->check(CLI::IsMember({"auto", "hub", "direct"}))
+        ->capture_default_str();
     sub->add_flag("--quiet", quiet, "no progress lines");
   };
 
@@ -84,6 +98,7 @@ int main(int argc, char** argv) {
                                               : coord::Transport::kIpc;
       if (timeout > 0) options.timeout = timeout;
       options.progress = !quiet;
+      options.coupling = coupling_path(coupling);
       return coord::run_scene(scene, options, std::cerr);
     }
     const coord::ResolvedScene scene = scene_path.empty()
@@ -101,6 +116,7 @@ int main(int argc, char** argv) {
                                               : coord::Transport::kIpc;
     if (timeout > 0) options.timeout = timeout;
     options.progress = !quiet;
+    options.coupling = coupling_path(coupling);
     if (checkpoint_every > 0) options.checkpoint_every = checkpoint_every;
     for (const auto& w : scene.warnings) std::cerr << "warning: " << w << "\n";
     for (const auto& w : coord::stability_warnings(scene)) std::cerr << "warning: " << w << "\n";

@@ -26,6 +26,7 @@
 #include "output.hpp"
 #include "summary.pb.h"
 #include "transport.hpp"
+#include "units.hpp"
 
 namespace coord {
 
@@ -115,37 +116,13 @@ std::string hms(double s) {
   return buf;
 }
 
-// Particle states SI -> lattice units for the fluid server (physics.md section 1): positions in
-// cell units from the lattice origin (cell i spans [i, i+1)), velocities u dt/dx, spins w dt.
-pb::ParticleStates to_lattice(const pb::ParticleStates& si, const ResolvedScene& s) {
-  const auto& f = s.fluid;
-  pb::ParticleStates out;
-  out.mutable_id()->CopyFrom(si.id());
-  const int n = si.id_size();
-  out.mutable_radius()->Resize(n, 0.0);
-  out.mutable_position()->Resize(3 * n, 0.0);
-  out.mutable_velocity()->Resize(3 * n, 0.0);
-  out.mutable_angular_velocity()->Resize(3 * n, 0.0);
-  for (int i = 0; i < n; ++i) {
-    out.set_radius(i, si.radius(i) / f.dx);
-    for (int a = 0; a < 3; ++a) {
-      const int k = 3 * i + a;
-      out.set_position(k, (si.position(k) - s.origin[a]) / f.dx);
-      out.set_velocity(k, si.velocity(k) * f.dt / f.dx);
-      out.set_angular_velocity(k, si.angular_velocity(k) * f.dt);
-    }
-  }
-  return out;
-}
-
-// Hydrodynamic loads lattice -> SI: force x rho0 dx^4 / dt^2, torque x rho0 dx^5 / dt^2.
-pb::HydroLoads to_si(const pb::HydroLoads& lat, const ResolvedScene& s) {
-  const auto& f = s.fluid;
-  const double fs = f.rho0 * std::pow(f.dx, 4) / (f.dt * f.dt), ts = fs * f.dx;
-  pb::HydroLoads out = lat;
-  for (int k = 0; k < out.force_size(); ++k) out.set_force(k, lat.force(k) * fs);
-  for (int k = 0; k < out.torque_size(); ++k) out.set_torque(k, lat.torque(k) * ts);
-  return out;
+lbmdem::LatticeUnits units_of(const ResolvedScene& s) {
+  lbmdem::LatticeUnits u;
+  u.dx = s.fluid.dx;
+  u.dt = s.fluid.dt;
+  u.rho0 = s.fluid.rho0;
+  u.origin = s.origin;
+  return u;
 }
 
 // One server: a child process, a thread (inproc) or nothing (connected to one running elsewhere).
@@ -213,6 +190,10 @@ class CouplingRun {
   void setup_servers();
   void loop();
   std::int64_t next_event(std::int64_t n) const;
+  void choose_coupling_path();
+  void advance_direct();
+  void write_outputs();
+  double timeout_seconds() const { return opt_.timeout.value_or(s_.server_timeout); }
   void check_fluid_health(const pb::Health& h, std::int64_t step);
   void check_dem_reply(const pb::Envelope& reply, std::int64_t target);
   std::string fluid_cause(double max_speed) const;
@@ -258,6 +239,10 @@ class CouplingRun {
   std::vector<double> last_ux_plane_;
   bool have_fluid_health_ = false;
   bool memory_logged_ = false;
+  bool fluid_dem_client_ = false;  // the fluid server offers the direct path (capability dem_client)
+  bool direct_ = false;            // this run couples over the direct path
+  std::int64_t coupled_requests_ = 0;
+  double link_codec_ = 0;          // the fluid server's codec time on the direct path
 
   Clock::time_point t_start_;
   double wall_offset_ = 0;  // wall time of the run before it was resumed
@@ -332,8 +317,12 @@ void CouplingRun::start(Server& server, const std::string& role) {
          << "\n";
   }
   const auto timeout = std::chrono::milliseconds(long(1000 * opt_.timeout.value_or(s_.server_timeout)));
-  server.client = std::make_unique<lbmdem::Client>(lbmdem::process_context(), server.name, server.endpoint,
-                                                    timeout, [&server] { server.check_alive(); });
+  // On the direct path the fluid's requests also wait for the DEM: a DEM that dies is noticed then.
+  server.client = std::make_unique<lbmdem::Client>(lbmdem::process_context(), server.name, server.endpoint, timeout,
+                                                    [this, &server] {
+                                                      server.check_alive();
+                                                      if (direct_ && &server == &fluid_) dem_.check_alive();
+                                                    });
 }
 
 void CouplingRun::handshake(Server& server, const std::string& role) {
@@ -352,6 +341,7 @@ void CouplingRun::handshake(Server& server, const std::string& role) {
                      " cannot save or restore its state (capability checkpoint = false): " +
                      (opt_.resume ? "this run cannot be resumed with it" : "drop --checkpoint-every"));
   if (role == "fluid") {
+    fluid_dem_client_ = caps.dem_client();
     if (s_.has_particles && !caps.particles_in_fluid())
       throw InputError(s_.file + ": particles in a fluid need the immersed moving boundary coupling, which " +
                        caps.server_name() + " " + caps.server_version() +
@@ -708,6 +698,98 @@ std::pair<double, double> CouplingRun::coupling_cpu_now() const noexcept {
               (output_messaging_ - loop_output_messaging_start_)};
 }
 
+// Hub or direct (RunOptions::coupling). The fluid server connects to the DEM server's endpoint
+// itself on the direct path, so that endpoint must be one it can reach: an inproc:// one only
+// from a thread of this process.
+void CouplingRun::choose_coupling_path() {
+  direct_ = false;
+  if (!s_.has_fluid || !s_.has_particles || opt_.coupling == CouplingPath::kHub) return;
+  std::string why_not;
+  if (!fluid_dem_client_)
+    why_not = fluid_.name + " does not offer it (capability dem_client = false)";
+  else if (dem_.endpoint.rfind("inproc://", 0) == 0 && !fluid_.thread)
+    why_not = "the DEM server's endpoint " + dem_.endpoint + " is inproc:// and the fluid server is not a thread of the coordinator";
+  if (why_not.empty()) {
+    direct_ = true;
+  } else if (opt_.coupling == CouplingPath::kDirect) {
+    throw InputError("--coupling direct: " + why_not);
+  }
+  log_ << "coordinator: coupling over the " << (direct_ ? "direct path (the fluid server is the DEM's client)" : "hub")
+       << (why_not.empty() || direct_ ? "" : " (no direct path: " + why_not + ")") << "\n";
+}
+
+// The direct path: one request takes the fluid server to the next event, the fluid server
+// exchanging loads and states with the DEM server at every step in between (fluid_service.cpp,
+// on_coupled_advance). It checks each DEM reply as check_dem_reply does, only to stop early; the
+// last reply comes back here and is checked here, with this loop's messages.
+void CouplingRun::advance_direct() {
+  // The fluid stops after the first step that ends this long after the request: a request is
+  // answered within the timeout (one DEM wait) + this + one step, however far the next event.
+  constexpr double kBatchSeconds = 0.5;
+  const std::int64_t target = next_event(step_);
+  pb::Envelope env;
+  env.set_step(target);
+  auto* adv = env.mutable_advance();
+  adv->set_steps(target - step_);
+  adv->set_health(true);  // the target is an event
+  const lbmdem::LatticeUnits units = units_of(s_);
+  *adv->mutable_particles() = lbmdem::states_to_lattice(states_, units);
+  auto* link = adv->mutable_dem_link();
+  link->set_endpoint(dem_.endpoint);
+  link->set_dx(units.dx);
+  link->set_dt(units.dt);
+  link->set_rho0(units.rho0);
+  for (double o : units.origin) link->add_origin(o);
+  link->set_substeps(s_.dem_substeps);
+  link->set_timeout_seconds(timeout_seconds());
+  link->set_max_overlap_ratio(s_.max_overlap);
+  link->set_max_particle_speed(s_.max_particle_speed);
+  link->set_batch_seconds(kBatchSeconds);
+  link->set_contacts_at_end(true);  // contact pairs at report and output steps
+  // One DEM wait plus the batch plus a slow step of the fluid's own, each up to the timeout.
+  const auto timeout = std::chrono::milliseconds(long(1000 * timeout_seconds()));
+  fluid_.client->set_timeout(2 * timeout + std::chrono::milliseconds(long(1000 * kBatchSeconds)));
+  const auto t_req = Clock::now();
+  pb::Envelope reply;
+  try {
+    reply = fluid_.request(env);
+  } catch (...) {
+    fluid_.client->set_timeout(timeout);
+    throw;
+  }
+  fluid_.client->set_timeout(timeout);
+  fluid_wait_ += seconds_since(t_req);
+  ++coupled_requests_;
+  if (!reply.has_advanced() || !reply.advanced().has_coupled() || reply.advanced().step() <= step_ ||
+      reply.advanced().step() > target)
+    throw lbmdem::PeerError(fluid_.name, target,
+                            "reply to a coupled advance is for step " + std::to_string(reply.advanced().step()) +
+                                ", expected " + std::to_string(step_ + 1) + " to " + std::to_string(target));
+  const auto& a = reply.advanced();
+  const auto& c = a.coupled();
+  const std::int64_t reached = a.step();
+  fluid_seconds_ += a.compute_seconds();
+  // The request's wall time that is neither the fluid's compute nor its waits for the DEM and
+  // codec work for it: the coordinator <-> fluid hop (fluid_wait_overhead_seconds).
+  fluid_request_compute_ += a.compute_seconds() - a.deferred_seconds() + c.dem_wait_seconds() + c.codec_seconds();
+  dem_seconds_ += c.dem_compute_seconds();
+  dem_wait_ += c.dem_wait_seconds();
+  dem_overlapped_ += c.dem_overlapped_seconds();
+  link_codec_ += c.codec_seconds();
+  if (reached == target) check_fluid_health(a.health(), target);
+  if (!c.dem_failure().empty()) throw lbmdem::PeerError(dem_.name, reached, c.dem_failure());
+  pb::Envelope dem_reply;
+  dem_reply.set_step(c.dem_step());
+  if (c.has_dem()) *dem_reply.mutable_advanced() = c.dem();
+  check_dem_reply(dem_reply, reached);  // 5. refuse a reply whose step, sub-steps or clock differ
+  max_overlap_ = std::max(max_overlap_, c.max_overlap_ratio());
+  max_particle_speed_ = std::max(max_particle_speed_, c.max_particle_speed());
+  states_ = c.dem().particles();
+  loads_ = c.loads();
+  if (reached == target) contact_pairs_.assign(c.dem().contact_pairs().begin(), c.dem().contact_pairs().end());
+  step_ = reached;
+}
+
 void CouplingRun::loop() {
   t_start_ = Clock::now();
   run_processes_ = process_trees(server_pids());
@@ -721,6 +803,11 @@ void CouplingRun::loop() {
   }
   while (step_ < s_.steps) {
     if (g_signal) throw Interrupted{g_signal};
+    if (direct_) {
+      advance_direct();
+      write_outputs();
+      continue;
+    }
     // Without particles the fluid needs no per-step exchange: advance straight to the next event.
     const std::int64_t target = s_.has_particles ? step_ + 1 : next_event(step_);
     const bool event = target == next_event(step_);
@@ -731,7 +818,7 @@ void CouplingRun::loop() {
       auto* adv = env.mutable_advance();
       adv->set_steps(target - step_);
       adv->set_health(event);
-      if (s_.has_particles) *adv->mutable_particles() = to_lattice(states_, s_);
+      if (s_.has_particles) *adv->mutable_particles() = lbmdem::states_to_lattice(states_, units_of(s_));
       const auto t_req = Clock::now();
       const pb::Envelope reply = fluid_.request(env);
       fluid_wait_ += seconds_since(t_req);
@@ -748,11 +835,12 @@ void CouplingRun::loop() {
       if (s_.has_particles) {
         const auto& l = reply.advanced().loads();
         const int n = states_.id_size();
-        if (l.id_size() != n || l.force_size() != 3 * n || l.torque_size() != 3 * n)
+        ++coupled_requests_;
+      if (l.id_size() != n || l.force_size() != 3 * n || l.torque_size() != 3 * n)
           throw lbmdem::PeerError(fluid_.name, target, "returned hydrodynamic loads for " +
                                                            std::to_string(l.id_size()) + " particles, expected " +
                                                            std::to_string(n));
-        loads_ = to_si(l, s_);
+        loads_ = lbmdem::loads_to_si(l, units_of(s_));
       }
     }
     // 3-4. DEM advances exactly dem_substeps sub-steps with the loads held constant.
@@ -780,15 +868,20 @@ void CouplingRun::loop() {
       }
     }
     step_ = target;
-    if (s_.has_fluid && step_ % s_.field_interval == 0) write_fields(step_);
-    if (s_.has_particles && step_ % s_.particle_interval == 0) write_particles(step_);
-    if (step_ % s_.report_interval == 0 || step_ == s_.steps) {
-      report(step_);
-      if (!memory_logged_) log_memory(step_), memory_logged_ = true;
-    }
-    if (opt_.checkpoint_every > 0 && step_ % opt_.checkpoint_every == 0 && step_ < s_.steps) write_checkpoint();
+    write_outputs();
   }
   if (tty_ && opt_.progress) std::cerr << "\n";
+}
+
+// What is due at step_: field and particle frames, the report, a checkpoint.
+void CouplingRun::write_outputs() {
+  if (s_.has_fluid && step_ % s_.field_interval == 0) write_fields(step_);
+  if (s_.has_particles && step_ % s_.particle_interval == 0) write_particles(step_);
+  if (step_ % s_.report_interval == 0 || step_ == s_.steps) {
+    report(step_);
+    if (!memory_logged_) log_memory(step_), memory_logged_ = true;
+  }
+  if (opt_.checkpoint_every > 0 && step_ % opt_.checkpoint_every == 0 && step_ < s_.steps) write_checkpoint();
 }
 
 void CouplingRun::write_summary(const std::string& status, const std::string& message) {
@@ -819,6 +912,9 @@ void CouplingRun::write_summary(const std::string& status, const std::string& me
   sum.set_dem_overlapped_seconds(dem_overlapped_);
   sum.set_coordinator_cpu_seconds(coordinator_cpu_);
   sum.set_messaging_cpu_seconds(messaging_cpu_);
+  if (s_.has_fluid && s_.has_particles) sum.set_coupling(direct_ ? "direct" : "hub");
+  sum.set_link_codec_seconds(link_codec_);
+  sum.set_coupled_requests(coupled_requests_);
   sum.set_fluid_wait_overhead_seconds(std::max(0.0, fluid_wait_ - fluid_request_compute_));
   sum.set_dem_wait_overhead_seconds(std::max(0.0, dem_wait_ - dem_seconds_));
   sum.set_max_mach(max_mach_);
@@ -894,6 +990,7 @@ void CouplingRun::write_checkpoint() {
     co->set_coordinator_cpu_seconds(coordinator_cpu);
     co->set_messaging_cpu_seconds(messaging_cpu);
   }
+  co->set_link_codec_seconds(link_codec_);
   co->set_output_seconds(output_seconds_);
   co->set_wall_seconds(wall_seconds());
   if (s_.has_fluid) co->set_precision(s_.fluid.precision);
@@ -944,6 +1041,7 @@ void CouplingRun::restore_servers(const ck::Checkpoint& c) {
   dem_overlapped_ = co.dem_overlapped_seconds();
   coordinator_cpu_ = co.coordinator_cpu_seconds();
   messaging_cpu_ = co.messaging_cpu_seconds();
+  link_codec_ = co.link_codec_seconds();
   output_seconds_ = co.output_seconds();
   wall_offset_ = co.wall_seconds();
   log_ << "coordinator: resumed at step " << step_ << " of " << s_.steps << "\n";
@@ -1006,6 +1104,7 @@ int CouplingRun::execute() {
     if (s_.has_particles) start(dem_, "dem");
     if (s_.has_fluid) handshake(fluid_, "fluid");
     if (s_.has_particles) handshake(dem_, "dem");
+    choose_coupling_path();
     // Output only once both servers have accepted the scene.
     std::filesystem::create_directories(opt_.out_dir);
     RunAttributes attr;

@@ -26,6 +26,14 @@ enum ExitCode : int {
 // tcp:// on the loopback interface, or threads of its own process over inproc://.
 enum class Transport { kIpc, kInproc, kTcp };
 
+// How a coupling step's messages go when the scene has fluid and particles. kHub: through the
+// coordinator, four messages per step (DESIGN.md section 3). kDirect: the coordinator sends the
+// fluid server the steps up to its next event (output, report, checkpoint, check) and the fluid
+// server exchanges loads and states with the DEM server itself, two messages per step, with the
+// same checks and the same bits (docs: README "Coupling paths"). kAuto: direct where the fluid
+// server offers it (capability dem_client) and can reach the DEM server's endpoint, else hub.
+enum class CouplingPath { kAuto, kHub, kDirect };
+
 struct ResumePoint;  // a checkpoint read back (run.cpp)
 
 struct RunOptions {
@@ -36,6 +44,7 @@ struct RunOptions {
   std::string dem_command;     // start this DEM process; "{endpoint}" is replaced by the endpoint
   std::string fluid_command;   // same for the fluid process
   std::optional<double> timeout;  // seconds; overrides the scene's time.server_timeout
+  CouplingPath coupling = CouplingPath::kAuto;
   std::string server_dir;      // where fluid_server and dem_server live; default: beside coordinator
   bool progress = true;        // progress lines on stderr
   // Every this many coupling steps (0: never) the complete state of both servers and of the

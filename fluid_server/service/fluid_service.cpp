@@ -1,11 +1,14 @@
 #include "fluid_service.hpp"
 
+#include <algorithm>
 #include <bit>
+#include <cmath>
 #include <chrono>
 #include <cstring>
 #include <stdexcept>
 
 #include "checkpoint.pb.h"
+#include "units.hpp"
 
 namespace fluid_service {
 
@@ -35,6 +38,7 @@ pb::Envelope FluidService::handle(const pb::Envelope& request, lbmdem::ServeResu
       caps->add_precisions("float");
       caps->add_precisions("double");
       caps->set_checkpoint(true);
+      caps->set_dem_client(ctx_ != nullptr);  // the direct path (Advance.dem_link)
       return reply;
     }
     case pb::Envelope::kSetup:
@@ -97,27 +101,14 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request, lbmdem::Serve
   if (!solver_) throw std::logic_error("advance before setup");
   const auto& adv = request.advance();
   if (adv.steps() < 1) throw std::invalid_argument("advance needs steps >= 1");
+  if (adv.has_dem_link()) return on_coupled_advance(request);
   const auto& ps = adv.particles();
   const int n = ps.id_size();
   // Compute time: set_particles (its checks; the coverage itself is built by the step) and the
   // steps; not the codec.
   double coverage_seconds = 0;
   if (n > 0 || had_particles_) {
-    // Codec: packed arrays (lattice units) -> the library's particle states.
-    if (ps.radius_size() != n || ps.position_size() != 3 * n || ps.velocity_size() != 3 * n ||
-        ps.angular_velocity_size() != 3 * n)
-      throw std::invalid_argument("particle arrays of inconsistent length for " + std::to_string(n) + " particles");
-    particles_.resize(std::size_t(n));
-    for (int i = 0; i < n; ++i) {
-      auto& p = particles_[std::size_t(i)];
-      p.id = ps.id(i);
-      p.radius = ps.radius(i);
-      for (int a = 0; a < 3; ++a) {
-        p.position[a] = ps.position(3 * i + a);
-        p.velocity[a] = ps.velocity(3 * i + a);
-        p.angular_velocity[a] = ps.angular_velocity(3 * i + a);
-      }
-    }
+    read_particles(ps);
     const auto tc = std::chrono::steady_clock::now();
     solver_->set_particles(particles_);
     coverage_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tc).count();
@@ -160,19 +151,210 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request, lbmdem::Serve
   health->set_max_speed(h.max_speed);
   health->set_first_bad_index(h.first_bad_cell);
   for (double v : h.mean_velocity) health->add_mean_velocity(v);
-  if (n > 0) {
-    const std::vector<fluid::HydroLoad> loads = solver_->hydro_loads();
-    auto* l = out->mutable_loads();
-    l->mutable_id()->CopyFrom(ps.id());
-    l->mutable_force()->Resize(3 * n, 0.0);
-    l->mutable_torque()->Resize(3 * n, 0.0);
-    for (int i = 0; i < n; ++i)
-      for (int a = 0; a < 3; ++a) {
-        l->set_force(3 * i + a, loads[std::size_t(i)].force[a]);
-        l->set_torque(3 * i + a, loads[std::size_t(i)].torque[a]);
-      }
-  }
+  if (n > 0) fill_loads(ps, out->mutable_loads());
   out->set_compute_seconds(seconds + deferred_seconds_);
+  deferred_seconds_ = 0;
+  return reply;
+}
+
+void FluidService::read_particles(const pb::ParticleStates& ps) {
+  // Codec: packed arrays (lattice units) -> the library's particle states.
+  const int n = ps.id_size();
+  if (ps.radius_size() != n || ps.position_size() != 3 * n || ps.velocity_size() != 3 * n ||
+      ps.angular_velocity_size() != 3 * n)
+    throw std::invalid_argument("particle arrays of inconsistent length for " + std::to_string(n) + " particles");
+  particles_.resize(std::size_t(n));
+  for (int i = 0; i < n; ++i) {
+    auto& p = particles_[std::size_t(i)];
+    p.id = ps.id(i);
+    p.radius = ps.radius(i);
+    for (int a = 0; a < 3; ++a) {
+      p.position[a] = ps.position(3 * i + a);
+      p.velocity[a] = ps.velocity(3 * i + a);
+      p.angular_velocity[a] = ps.angular_velocity(3 * i + a);
+    }
+  }
+}
+
+void FluidService::fill_loads(const pb::ParticleStates& ps, pb::HydroLoads* l) const {
+  const int n = ps.id_size();
+  const std::vector<fluid::HydroLoad> loads = solver_->hydro_loads();
+  l->mutable_id()->CopyFrom(ps.id());
+  l->mutable_force()->Resize(3 * n, 0.0);
+  l->mutable_torque()->Resize(3 * n, 0.0);
+  for (int i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a) {
+      l->set_force(3 * i + a, loads[std::size_t(i)].force[a]);
+      l->set_torque(3 * i + a, loads[std::size_t(i)].torque[a]);
+    }
+}
+
+namespace {
+
+// Would the coordinator take this DEM reply for `step` (run.cpp, check_dem_reply)? Its step,
+// sub-step count and clock, its arrays' sizes, and its health against the link's limits.
+bool dem_reply_acceptable(const pb::Envelope& reply, std::int64_t step, int n, const pb::DemLink& link) {
+  if (!reply.has_advanced()) return false;
+  const auto& a = reply.advanced();
+  const auto& p = a.particles();
+  const auto& h = a.health();
+  return reply.step() == step && a.step() == step && a.substeps_done() == link.substeps() &&
+         a.clock_substeps() == step * link.substeps() && p.id_size() == n && p.radius_size() == n &&
+         p.position_size() == 3 * n && p.velocity_size() == 3 * n && p.angular_velocity_size() == 3 * n &&
+         h.finite() && !(h.max_overlap_ratio() > link.max_overlap_ratio()) &&
+         !(link.max_particle_speed() > 0 && h.max_speed() > link.max_particle_speed());
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
+
+// The direct path: `steps` coupling steps of DESIGN.md section 3, each one
+//   states (lattice) -> coverage, IMB collision, loads -> loads (SI) to the DEM ->
+//   the sweep, while the DEM advances -> the DEM's states (SI) -> lattice units,
+// the same work and the same bits as the coordinator's loop over its hub, with two messages per
+// step instead of four. The coordinator's per-step refusals are checked here only to stop
+// early: it is sent the DEM's last reply and refuses it itself, with its own messages.
+pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
+  using Clock = std::chrono::steady_clock;
+  const auto t_request = Clock::now();
+  const auto& adv = request.advance();
+  const auto& link = adv.dem_link();
+  if (!ctx_) throw std::invalid_argument("this fluid service has no ZeroMQ context for a DEM link");
+  if (adv.particles().id_size() == 0) throw std::invalid_argument("a DEM link needs particles");
+  if (link.endpoint().empty() || !(link.dx() > 0) || !(link.dt() > 0) || !(link.rho0() > 0) ||
+      link.origin_size() != 3 || link.substeps() < 1 || !(link.timeout_seconds() > 0))
+    throw std::invalid_argument("incomplete DEM link (endpoint, dx, dt, rho0, origin[3], substeps, timeout)");
+  if (solver_->step_count() + adv.steps() != request.step())
+    throw std::invalid_argument("advance to step " + std::to_string(request.step()) + " by " +
+                                std::to_string(adv.steps()) + " steps does not match the fluid clock " +
+                                std::to_string(solver_->step_count()));
+  const auto timeout = std::chrono::milliseconds(std::max<long>(1, long(1000 * link.timeout_seconds())));
+  if (!dem_ || dem_endpoint_ != link.endpoint()) {
+    dem_.reset();
+    dem_ = std::make_unique<lbmdem::Client>(*ctx_, "dem_server", link.endpoint(), timeout);
+    dem_endpoint_ = link.endpoint();
+  }
+  dem_->set_timeout(timeout);
+  lbmdem::LatticeUnits units;
+  units.dx = link.dx();
+  units.dt = link.dt();
+  units.rho0 = link.rho0();
+  for (int a = 0; a < 3; ++a) units.origin[a] = link.origin(a);
+
+  const int n = adv.particles().id_size();
+  const std::int64_t start = solver_->step_count();
+  pb::Envelope reply;
+  auto* out = reply.mutable_advanced();
+  auto* coupled = out->mutable_coupled();
+  pb::ParticleStates lattice = adv.particles();
+  pb::Envelope dem_reply;
+  fluid::Health h{};
+  double fluid_seconds = 0, codec = 0, wait = 0, dem_compute = 0, overlapped = 0, max_overlap = 0, max_speed = 0;
+  try {
+    for (std::int64_t k = 1; k <= adv.steps(); ++k) {
+      const std::int64_t step = start + k;
+      const bool last = k == adv.steps();
+      auto t = Clock::now();
+      read_particles(lattice);
+      codec += seconds_since(t);
+      t = Clock::now();
+      solver_->set_particles(particles_);
+      solver_->begin_step();
+      fluid_seconds += seconds_since(t);
+      t = Clock::now();
+      pb::Envelope dem_request;
+      dem_request.set_step(step);
+      auto* dadv = dem_request.mutable_advance();
+      dadv->set_steps(1);
+      dadv->set_substeps(link.substeps());
+      dadv->set_contacts(last && link.contacts_at_end());
+      {
+        pb::HydroLoads loads;
+        fill_loads(lattice, &loads);
+        *dadv->mutable_loads() = lbmdem::loads_to_si(loads, units);
+      }
+      std::string failure;
+      try {
+        dem_->send(dem_request);
+      } catch (const lbmdem::PeerError& e) {
+        failure = e.detail();
+      }
+      codec += seconds_since(t);
+      t = Clock::now();
+      solver_->end_step();  // the sweep, while the DEM advances
+      if (last && adv.health()) h = solver_->health();
+      fluid_seconds += seconds_since(t);
+      if (failure.empty()) {
+        t = Clock::now();
+        try {
+          dem_reply = dem_->receive();
+        } catch (const lbmdem::PeerError& e) {
+          failure = e.detail();
+        }
+        const double w = seconds_since(t);
+        wait += w;
+        if (failure.empty()) {
+          const double d = dem_reply.advanced().compute_seconds();
+          dem_compute += d;
+          overlapped += std::max(0.0, d - w);
+        }
+      }
+      if (!failure.empty()) {
+        dem_.reset();  // its REQ socket may be waiting for a reply that will not come
+        coupled->set_dem_failure(failure);
+        break;
+      }
+      t = Clock::now();
+      *coupled->mutable_loads() = std::move(*dadv->mutable_loads());
+      const bool acceptable = dem_reply_acceptable(dem_reply, step, n, link);
+      if (acceptable) {
+        const auto& a = dem_reply.advanced();
+        max_overlap = std::max(max_overlap, a.health().max_overlap_ratio());
+        const auto& v = a.particles().velocity();
+        for (int i = 0; i < n; ++i) {
+          const double v2 = v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2];
+          max_speed = std::max(max_speed, std::sqrt(v2));
+        }
+        if (!last) lattice = lbmdem::states_to_lattice(a.particles(), units);
+      }
+      codec += seconds_since(t);
+      if (!acceptable || (!last && seconds_since(t_request) >= link.batch_seconds())) break;
+    }
+  } catch (const lbmdem::PeerError&) {
+    throw;
+  } catch (const std::exception& e) {
+    dem_.reset();
+    throw std::runtime_error("at step " + std::to_string(solver_->step_count() + 1) + " of the coupled advance: " +
+                             e.what());
+  }
+  const std::int64_t step = solver_->step_count();
+  reply.set_step(step);
+  out->set_step(step);
+  if (dem_reply.has_advanced()) {
+    coupled->set_dem_step(dem_reply.step());
+    *coupled->mutable_dem() = std::move(*dem_reply.mutable_advanced());
+  }
+  coupled->set_dem_compute_seconds(dem_compute);
+  coupled->set_dem_overlapped_seconds(overlapped);
+  coupled->set_dem_wait_seconds(wait);
+  coupled->set_codec_seconds(codec);
+  coupled->set_max_overlap_ratio(max_overlap);
+  coupled->set_max_particle_speed(max_speed);
+  if (step == request.step() && adv.health()) {
+    auto* health = out->mutable_health();
+    health->set_finite(h.finite);
+    health->set_min_density(h.min_density);
+    health->set_max_density(h.max_density);
+    health->set_max_speed(h.max_speed);
+    health->set_first_bad_index(h.first_bad_cell);
+    for (double v : h.mean_velocity) health->add_mean_velocity(v);
+  }
+  had_particles_ = true;
+  out->set_compute_seconds(fluid_seconds + deferred_seconds_);
+  out->set_deferred_seconds(deferred_seconds_);
   deferred_seconds_ = 0;
   return reply;
 }
@@ -244,7 +426,7 @@ bool serve(zmq::context_t& ctx, const std::string& endpoint, std::chrono::millis
   zmq::socket_t socket(ctx, zmq::socket_type::rep);
   socket.set(zmq::sockopt::linger, 0);
   socket.bind(endpoint);
-  FluidService service;
+  FluidService service(&ctx);
   return lbmdem::serve(
       socket, [&](const pb::Envelope& r, lbmdem::ServeResult& res) { return service.handle(r, res); },
       idle_timeout);

@@ -23,6 +23,7 @@ namespace {
 
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
+using it::expect_same_frames;
 
 // The shared adhesive duct (process_helpers.hpp): its checkpoint carries pair and wall springs,
 // JKR warm starts and the fluid's populations.
@@ -36,46 +37,6 @@ fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradi
 time { steps: 400 }
 output { field_interval: 50 report_interval: 100 }
 )";
-
-// Every dataset of every frame, as raw bytes, by path.
-std::map<std::string, std::string> frames(const fs::path& file) {
-  std::map<std::string, std::string> out;
-  hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  if (f < 0) return out;
-  for (const char* group : {"/fields", "/particles"}) {
-    for (const std::string& step : it::h5_groups(file, group)) {
-      const std::string gpath = std::string(group) + "/" + step;
-      hid_t g = H5Gopen2(f, gpath.c_str(), H5P_DEFAULT);
-      hsize_t n = 0;
-      H5Gget_num_objs(g, &n);
-      for (hsize_t i = 0; i < n; ++i) {
-        char name[64];
-        H5Gget_objname_by_idx(g, i, name, sizeof name);
-        hid_t d = H5Dopen2(g, name, H5P_DEFAULT);
-        hid_t type = H5Dget_type(d);
-        const std::size_t bytes = H5Dget_storage_size(d);
-        std::string data(bytes, '\0');
-        if (bytes > 0) H5Dread(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data());
-        out[gpath + "/" + name] = data;
-        H5Tclose(type);
-        H5Dclose(d);
-      }
-      H5Gclose(g);
-    }
-  }
-  H5Fclose(f);
-  return out;
-}
-
-void expect_same_frames(const fs::path& reference, const fs::path& resumed) {
-  const auto a = frames(reference), b = frames(resumed);
-  ASSERT_FALSE(a.empty());
-  std::vector<std::string> ka, kb;
-  for (const auto& [k, v] : a) ka.push_back(k);
-  for (const auto& [k, v] : b) kb.push_back(k);
-  ASSERT_EQ(ka, kb);  // the same frames, none missing, none twice
-  for (const auto& [k, v] : a) EXPECT_TRUE(v == b.at(k)) << k << " differs";
-}
 
 int wait_exit(pid_t pid, std::chrono::seconds limit) {
   const auto t0 = std::chrono::steady_clock::now();

@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "dem_service.hpp"
+#include "fluid_service.hpp"
 #include "run.hpp"
 #include "scene.hpp"
 #include "process_helpers.hpp"
@@ -204,6 +205,69 @@ TEST(Integration, SlowButAnsweringServerIsWaitedFor) {
   EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"done\""), std::string::npos);
 }
 
+// The same faults on the direct path: the fluid server is the DEM's client (a thread of the
+// coordinator, so that it reaches the inproc DEM), stops at the faulty reply or failure, and the
+// coordinator names the DEM server and the step as on the hub path.
+const char* kFluidAndSphere = R"(name: "sphere in a duct"
+domain { size { x: 16e-6 y: 12e-6 z: 12e-6 } periodic_x: true }
+fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e6 } }
+particles {
+  normal_stiffness: 20 restitution: 0.5 friction: 0.3
+  particle { radius: 2.5e-6 density: 2500 position { x: 8e-6 y: 6e-6 z: 6e-6 } }
+}
+time { steps: 40 }
+output { particle_interval: 20 report_interval: 20 }
+)";
+
+TEST_P(FaultyDem, DirectPathRefusesTheReplyWithExit3NamingServerAndStep) {
+  static std::atomic<int> n{0};
+  const std::string ep = "inproc://faulty-dem-direct-" + std::to_string(n++);
+  std::atomic<bool> stop{false};
+  std::thread server([&] { faulty_dem(ep, GetParam().first, stop); });
+  const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
+  coord::RunOptions opt;
+  opt.transport = coord::Transport::kInproc;
+  opt.dem_endpoint = ep;
+  opt.coupling = coord::CouplingPath::kDirect;
+  opt.out_dir = out_dir("faulty_direct");
+  opt.progress = false;
+  opt.timeout = 5;
+  std::ostringstream log;
+  const int code = coord::run_scene(scene, opt, log);
+  stop = true;
+  server.join();
+  EXPECT_EQ(code, 3) << log.str();
+  EXPECT_NE(log.str().find("coupling over the direct path"), std::string::npos) << log.str();
+  EXPECT_NE(log.str().find("dem_server at step 3"), std::string::npos) << log.str();
+  EXPECT_NE(log.str().find(GetParam().second), std::string::npos) << log.str();
+  EXPECT_EQ(h5_groups(opt.out_dir / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
+  EXPECT_NE(slurp(opt.out_dir / "summary.json").find("server_failed"), std::string::npos);
+}
+
+// A slow DEM on the direct path is waited for by the fluid server, within the timeout.
+TEST(Integration, SlowButAnsweringDemIsWaitedForOnTheDirectPath) {
+  const std::string ep = "inproc://slow-dem-direct";
+  std::atomic<bool> stop{false};
+  std::thread server([&] { faulty_dem(ep, Fault::kSlow, stop); });
+  const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
+  coord::RunOptions opt;
+  opt.transport = coord::Transport::kInproc;
+  opt.dem_endpoint = ep;
+  opt.coupling = coord::CouplingPath::kDirect;
+  opt.out_dir = out_dir("slow_direct");
+  opt.progress = false;
+  opt.timeout = 2;
+  std::ostringstream log;
+  const auto t0 = std::chrono::steady_clock::now();
+  const int code = coord::run_scene(scene, opt, log);
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  stop = true;
+  server.join();
+  EXPECT_EQ(code, 0) << log.str();
+  EXPECT_GT(took, 3 * 0.4);
+  EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"coupling\": \"direct\""), std::string::npos);
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Faults, FaultyDem,
     ::testing::Values(std::make_pair(Fault::kWrongSubsteps, "took 99 sub-steps, expected 100"),
@@ -272,6 +336,22 @@ TEST(Integration, KillMinus9OfDemServerGivesExit3) {
   scene.replace(scene.find("steps: 200"), 10, "steps: 100000000");
   scene.replace(scene.find("particle_interval: 50 report_interval: 50"), 41, "particle_interval: 10 report_interval: 10");
   kill_child_and_expect_exit3(scene.c_str(), "dem_server", "kill_dem");
+}
+
+// The direct path with the servers as child processes: the DEM killed with -9, or stopped, while
+// the fluid server is its client.
+const char* kLongFluidAndSphere = R"(domain { size { x: 16e-6 y: 12e-6 z: 12e-6 } periodic_x: true }
+fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e6 } }
+particles {
+  normal_stiffness: 20 restitution: 0.5 friction: 0.3
+  particle { radius: 2.5e-6 density: 2500 position { x: 8e-6 y: 6e-6 z: 6e-6 } }
+}
+time { steps: 100000000 }
+output { particle_interval: 10 report_interval: 10 }
+)";
+
+TEST(Integration, KillMinus9OfDemServerOnTheDirectPathGivesExit3) {
+  kill_child_and_expect_exit3(kLongFluidAndSphere, "dem_server", "kill_dem_direct");
 }
 
 }  // namespace
@@ -384,6 +464,25 @@ TEST(Integration, StoppedServerTimesOutWithExit3) {
   close(c.err_fd);
 }
 
+// A stopped DEM on the direct path: the fluid server's wait for it times out (2 s), and the
+// coordinator names the DEM server.
+TEST(Integration, StoppedDemOnTheDirectPathTimesOutWithExit3) {
+  auto [c, children] = start_running(out_dir("sigstop_dem"), kLongFluidAndSphere, {"--timeout", "2"});
+  ASSERT_EQ(children.size(), 2u) << c.err;
+  EXPECT_NE(c.err.find("coupling over the direct path"), std::string::npos) << c.err;
+  ASSERT_EQ(kill(children[1], SIGSTOP), 0);  // fluid_server starts first, dem_server second
+  double waited = 0;
+  const int code = wait_exit(c, 30s, &waited);
+  EXPECT_EQ(code, 3) << c.err;
+  EXPECT_GE(waited, 1.0);
+  EXPECT_LT(waited, 10.0);
+  EXPECT_NE(c.err.find("dem_server at step"), std::string::npos) << c.err;
+  EXPECT_NE(c.err.find("no reply within 2000 ms"), std::string::npos) << c.err;
+  std::this_thread::sleep_for(100ms);
+  for (pid_t p : children) EXPECT_FALSE(alive(p)) << "process " << p << " left behind";
+  close(c.err_fd);
+}
+
 // A coordinator killed with -9 leaves no server running: the children have a parent-death signal.
 TEST(Integration, CoordinatorKilledLeavesNoServer) {
   auto [c, children] = start_running(out_dir("killcoord"), kLongFluid, {});
@@ -464,6 +563,148 @@ output { field_interval: 100000 report_interval: 50 }
   // Only the initial frame was written (the next was due at step 100000).
   EXPECT_EQ(h5_groups(dir / "out" / "run.h5", "/fields"), (std::vector<std::string>{"0000000000"}));
   close(c.err_fd);
+}
+
+}  // namespace
+
+// ---- the direct path against the hub ---------------------------------------------------------
+
+namespace {
+
+const std::string kAdhesiveDuct = std::string("name: \"adhesive duct\"\n") + it::kAdhesiveDuctBody +
+                                  "time { steps: 120 }\n"
+                                  "output { field_interval: 60 particle_interval: 30 report_interval: 30 }\n";
+
+int run_inproc(const std::string& text, coord::CouplingPath path, const fs::path& dir, std::string* log_out = nullptr,
+               std::int64_t checkpoint_every = 0) {
+  const auto scene = coord::parse_scene(text, "scene.pbtxt");
+  coord::RunOptions opt;
+  opt.transport = coord::Transport::kInproc;
+  opt.coupling = path;
+  opt.out_dir = dir;
+  opt.progress = false;
+  opt.checkpoint_every = checkpoint_every;
+  std::ostringstream log;
+  const int code = coord::run_scene(scene, opt, log);
+  if (log_out) *log_out = log.str();
+  return code;
+}
+
+// The series without its last two columns (wall time and MLUPS).
+std::string series_without_timing(const fs::path& file) {
+  std::istringstream in(slurp(file));
+  std::string line, out;
+  while (std::getline(in, line)) {
+    for (int k = 0; k < 2; ++k) line = line.substr(0, line.rfind(','));
+    out += line + "\n";
+  }
+  return out;
+}
+
+// Two messages per step instead of four, and one coordinator request per event instead of one
+// per step: the same work in the same order, so the same bits in every frame and row.
+TEST(DirectPath, WritesTheHubsFramesBitForBitWithOneRequestPerEvent) {
+  const fs::path hub = out_dir("direct_hub"), direct = out_dir("direct_direct");
+  std::string log;
+  ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kHub, hub, &log), 0) << log;
+  EXPECT_EQ(log.find("direct path"), std::string::npos) << log;
+  ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kAuto, direct, &log), 0) << log;
+  EXPECT_NE(log.find("coupling over the direct path"), std::string::npos) << log;
+  it::expect_same_frames(hub / "run.h5", direct / "run.h5");
+  EXPECT_EQ(it::frames(direct / "run.h5").size(), 3u * 3 + 5u * 8);  // 3 field and 5 particle frames
+  EXPECT_EQ(series_without_timing(hub / "series.csv"), series_without_timing(direct / "series.csv"));
+  const std::string sh = slurp(hub / "summary.json"), sd = slurp(direct / "summary.json");
+  EXPECT_NE(sh.find("\"coupling\": \"hub\""), std::string::npos) << sh;
+  EXPECT_NE(sh.find("\"coupled_requests\": \"120\""), std::string::npos) << sh;
+  EXPECT_NE(sd.find("\"coupling\": \"direct\""), std::string::npos) << sd;
+  EXPECT_NE(sd.find("\"coupled_requests\": \"4\""), std::string::npos) << sd;  // events at 30, 60, 90, 120
+  for (const char* key : {"\"max_overlap_ratio\"", "\"max_particle_speed\"", "\"kinetic_energy\"", "\"agglomerate_count\""}) {
+    auto value = [key](const std::string& json) { return json.substr(json.find(key), json.find('\n', json.find(key)) - json.find(key)); };
+    EXPECT_EQ(value(sh), value(sd)) << key;
+  }
+}
+
+// A checkpoint written on one path resumes on the other with the same bits.
+TEST(DirectPath, ACheckpointOfTheHubResumesOnTheDirectPath) {
+  const fs::path ref = out_dir("direct_ref"), run = out_dir("direct_resume");
+  ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kHub, ref), 0);
+  std::string log;
+  ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kHub, run, &log, 60), 0) << log;  // last checkpoint: 60
+  coord::ResolvedScene scene;
+  std::int64_t every = 0;
+  coord::RunOptions opt;
+  opt.resume = coord::read_checkpoint(run, scene, &every);
+  opt.checkpoint_every = every;
+  opt.out_dir = run;
+  opt.transport = coord::Transport::kInproc;
+  opt.coupling = coord::CouplingPath::kDirect;
+  opt.progress = false;
+  std::ostringstream resumed;
+  ASSERT_EQ(coord::run_scene(scene, opt, resumed), 0) << resumed.str();
+  EXPECT_NE(resumed.str().find("resumed at step 60"), std::string::npos) << resumed.str();
+  it::expect_same_frames(ref / "run.h5", run / "run.h5");
+}
+
+// A particle limit crossed between two events: the fluid server stops at that step and the
+// coordinator refuses it with the hub's message, at the hub's step.
+TEST(DirectPath, AParticleLimitStopsAtTheHubsStepWithTheHubsMessage) {
+  const std::string scene = R"(name: "closing pair"
+domain { size { x: 24e-6 y: 16e-6 z: 16e-6 } periodic_x: true }
+fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 }
+particles {
+  normal_stiffness: 20 restitution: 0.5 friction: 0.3
+  particle { id: 11 radius: 2.5e-6 density: 2500 position { x: 6.9e-6 y: 8e-6 z: 8e-6 } velocity { x: 0.5 } }
+  particle { id: 12 radius: 2.5e-6 density: 2500 position { x: 12.1e-6 y: 8e-6 z: 8e-6 } velocity { x: -0.5 } }
+}
+time { steps: 200 }
+output { report_interval: 100 }
+stability { max_overlap: 0.001 }
+)";
+  std::string hub_log, direct_log;
+  ASSERT_EQ(run_inproc(scene, coord::CouplingPath::kHub, out_dir("limit_hub"), &hub_log), 4) << hub_log;
+  ASSERT_EQ(run_inproc(scene, coord::CouplingPath::kDirect, out_dir("limit_direct"), &direct_log), 4) << direct_log;
+  auto message = [](const std::string& log) {
+    const auto at = log.find("coordinator: particles became unstable at step ");
+    return at == std::string::npos ? std::string("<none>") : log.substr(at, log.find('\n', at) - at);
+  };
+  EXPECT_NE(message(hub_log), "<none>") << hub_log;
+  EXPECT_EQ(message(hub_log), message(direct_log));
+  EXPECT_NE(message(direct_log).find("between particles 11 and 12"), std::string::npos) << direct_log;
+  EXPECT_EQ(message(hub_log).find("at step 100"), std::string::npos) << "the limit must be crossed between events";
+}
+
+// Servers the coordinator connects to (--fluid, --dem) rather than starts: a fluid server it did
+// not start as its own thread may run in another process, which an inproc:// endpoint does not
+// reach, so the direct path is not assumed. --coupling direct is refused with the reason, auto
+// takes the hub.
+TEST(DirectPath, IsRefusedWhereTheFluidServerIsNotTheCoordinatorsThread) {
+  for (const auto path : {coord::CouplingPath::kDirect, coord::CouplingPath::kAuto}) {
+    static std::atomic<int> n{0};
+    const std::string fluid_ep = "inproc://outside-fluid-" + std::to_string(n), dem_ep = "inproc://outside-dem-" + std::to_string(n++);
+    std::thread fluid([&] { fluid_service::serve(lbmdem::process_context(), fluid_ep, 20s); });
+    std::thread dem([&] { dem_service::serve(lbmdem::process_context(), dem_ep, "linear", 20s); });
+    const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
+    coord::RunOptions opt;
+    opt.fluid_endpoint = fluid_ep;
+    opt.dem_endpoint = dem_ep;
+    opt.coupling = path;
+    opt.out_dir = out_dir("outside");
+    opt.progress = false;
+    std::ostringstream log;
+    const int code = coord::run_scene(scene, opt, log);
+    fluid.join();
+    dem.join();
+    if (path == coord::CouplingPath::kDirect) {
+      EXPECT_EQ(code, 2) << log.str();
+      EXPECT_NE(log.str().find("--coupling direct: the DEM server's endpoint " + dem_ep + " is inproc://"),
+                std::string::npos)
+          << log.str();
+    } else {
+      EXPECT_EQ(code, 0) << log.str();
+      EXPECT_NE(log.str().find("coupling over the hub (no direct path: "), std::string::npos) << log.str();
+      EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"coupling\": \"hub\""), std::string::npos);
+    }
+  }
 }
 
 }  // namespace

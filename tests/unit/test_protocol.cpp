@@ -310,6 +310,119 @@ TEST(Protocol, FluidServiceAnswersLoadsBeforeTheSweepWithTheBitsOfAWholeStep) {
     ASSERT_EQ(reply.snapshot().velocity(i), expected.velocity[std::size_t(i)]) << "entry " << i;
 }
 
+
+// The direct path at the fluid service (Advance.dem_link) against a real DEM service: it takes
+// the steps asked for, and stops early where the coordinator would refuse the DEM's reply and
+// when its batch time is up; an incomplete link, or a service without a context, is refused.
+TEST(Protocol, FluidServiceOnTheDirectPathStopsWhereTheCoordinatorWouldAndWhenItsTimeIsUp) {
+  const std::string ep = "inproc://direct-path-protocol";
+  std::thread dem([&] { dem_service::serve(lbmdem::process_context(), ep, "linear", 20s); });
+  lbmdem::Client client(lbmdem::process_context(), "dem_server", ep, 5000ms);
+  {
+    pb::Envelope ds;
+    auto* d = ds.mutable_setup()->mutable_dem();
+    for (double v : {0.0, 0.0, 0.0}) d->add_domain_lo(v);
+    for (double v : {16e-6, 12e-6, 12e-6}) d->add_domain_hi(v);
+    d->set_periodic_x(true);
+    d->set_fluid_density(1000);
+    d->set_substep(1e-9);
+    d->set_substeps_per_step(100);
+    d->set_contact_model("linear");
+    d->set_normal_stiffness(20);
+    d->set_restitution(0.5);
+    d->set_friction(0.3);
+    auto* p = d->mutable_particles();
+    p->add_id(7);
+    p->add_radius(2.5e-6);
+    for (double v : {5e-6, 6e-6, 6e-6}) p->add_position(v);
+    for (double v : {0.01, 0.0, 0.0}) p->add_velocity(v);
+    for (int a = 0; a < 3; ++a) p->add_angular_velocity(0);
+    d->add_density(2500);
+    client.request(ds);
+  }
+  fluid_service::FluidService service(&lbmdem::process_context());
+  lbmdem::ServeResult result;
+  {
+    pb::Envelope setup;
+    auto* f = setup.mutable_setup()->mutable_fluid();
+    f->set_nx(16);
+    f->set_ny(12);
+    f->set_nz(12);
+    f->set_periodic_x(true);
+    f->set_tau(0.8);
+    f->set_threads(1);
+    service.handle(setup, result);
+  }
+  pb::Envelope hello;
+  hello.mutable_hello();
+  EXPECT_TRUE(service.handle(hello, result).capabilities().dem_client());
+  // Advance from `from` by `steps` with the link; particle 7 at its lattice position (dx 1 um).
+  auto advance = [&](std::int64_t from, std::int64_t steps, double batch_seconds, double max_overlap) {
+    pb::Envelope env;
+    env.set_step(from + steps);
+    auto* a = env.mutable_advance();
+    a->set_steps(steps);
+    a->set_health(true);
+    auto* ps = a->mutable_particles();
+    ps->add_id(7);
+    ps->add_radius(2.5);
+    for (double v : {5.0 + 0.001 * from, 6.0, 6.0}) ps->add_position(v);
+    for (int k = 0; k < 3; ++k) ps->add_velocity(0), ps->add_angular_velocity(0);
+    auto* l = a->mutable_dem_link();
+    l->set_endpoint(ep);
+    l->set_dx(1e-6);
+    l->set_dt(1e-7);
+    l->set_rho0(1000);
+    for (int k = 0; k < 3; ++k) l->add_origin(0);
+    l->set_substeps(100);
+    l->set_timeout_seconds(5);
+    l->set_max_overlap_ratio(max_overlap);
+    l->set_batch_seconds(batch_seconds);
+    l->set_contacts_at_end(true);
+    return env;
+  };
+  {  // three steps, all taken: the DEM's last reply, its clock, the fluid's health at the target
+    const pb::Envelope r = service.handle(advance(0, 3, 60, 0.5), result);
+    EXPECT_EQ(r.advanced().step(), 3);
+    const auto& c = r.advanced().coupled();
+    EXPECT_TRUE(c.dem_failure().empty()) << c.dem_failure();
+    EXPECT_EQ(c.dem_step(), 3);
+    EXPECT_EQ(c.dem().clock_substeps(), 300);
+    ASSERT_EQ(c.dem().particles().id_size(), 1);
+    ASSERT_EQ(c.loads().force_size(), 3);
+    EXPECT_NE(c.loads().force(0), 0);  // SI loads of a sphere moving through fluid at rest
+    EXPECT_TRUE(r.advanced().health().finite());
+    EXPECT_GT(c.dem_compute_seconds(), 0);
+  }
+  {  // no batch time: one step, then the reply; no health, since it stopped before the target
+    const pb::Envelope r = service.handle(advance(3, 3, 0, 0.5), result);
+    EXPECT_EQ(r.advanced().step(), 4);
+    EXPECT_EQ(r.advanced().coupled().dem_step(), 4);
+    EXPECT_FALSE(r.advanced().has_health());
+  }
+  {  // an overlap limit no reply meets (-1): the first reply is one the coordinator refuses
+    const pb::Envelope r = service.handle(advance(4, 3, 60, -1), result);
+    EXPECT_EQ(r.advanced().step(), 5);
+    EXPECT_EQ(r.advanced().coupled().dem_step(), 5);
+  }
+  {  // an incomplete link changes nothing
+    pb::Envelope env = advance(5, 1, 60, 0.5);
+    env.mutable_advance()->mutable_dem_link()->clear_origin();
+    EXPECT_THROW(service.handle(env, result), std::invalid_argument);
+    fluid_service::FluidService without_context;
+    EXPECT_FALSE(without_context.handle(hello, result).capabilities().dem_client());
+  }
+  {  // the DEM and the fluid are still at step 5: the next request takes them on
+    const pb::Envelope r = service.handle(advance(5, 1, 60, 0.5), result);
+    EXPECT_EQ(r.advanced().step(), 6);
+    EXPECT_EQ(r.advanced().coupled().dem().clock_substeps(), 600);
+  }
+  pb::Envelope shutdown;
+  shutdown.mutable_shutdown();
+  client.request(shutdown);
+  dem.join();
+}
+
 }  // namespace
 
 // --- Time slices (launch.hpp) ---------------------------------------------------------------
