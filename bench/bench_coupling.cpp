@@ -6,8 +6,10 @@
 //     as a fraction of the particle-free one, and the coupling overhead (wall time outside both
 //     servers' compute: messaging, codecs, coordinator) over inproc, ipc and tcp, beside the
 //     CPU time of the coupling's threads (the coordinator's loop and the ZeroMQ I/O threads of
-//     all three processes) as a share of the machine's CPUs over the run (cores x wall time):
-//     on this 2-core machine that time is taken from the fluid's sweep;
+//     all three processes, and on the direct path the fluid server's codec time for the DEM's
+//     messages) as a share of the machine's CPUs over the run (cores x wall time): on this
+//     2-core machine that time is taken from the fluid's sweep; the direct path (the default)
+//     over each transport, and the hub over ipc;
 //   - parallel efficiency 1 -> 2 fluid threads of the particle-free and the coupled step;
 //   - "skip what a scene does not need" (DESIGN.md section 8): each item with and without;
 //   - the instability checks at the default interval against checking every step.
@@ -43,10 +45,12 @@ struct Result {
   double wall = 0;
 };
 
-Result run(const std::string& text, coord::Transport transport, const std::string& tag) {
+Result run(const std::string& text, coord::Transport transport, const std::string& tag,
+           coord::CouplingPath path = coord::CouplingPath::kAuto) {
   const coord::ResolvedScene scene = coord::parse_scene(text, tag);
   coord::RunOptions opt;
   opt.transport = transport;
+  opt.coupling = path;
   opt.out_dir = fs::temp_directory_path() / ("lbmdem_bench_coupling_" + std::to_string(getpid()) + "_" + tag);
   opt.progress = false;
   opt.server_dir = LBMDEM_BINARY_DIR;
@@ -116,7 +120,8 @@ struct Row {
   std::string name, precision = "double";
   int threads = 2;
   double mlups = 0, roofline_fraction = -1, bytes_per_cell = -1, overhead_fraction = -1, seconds_per_step = 0;
-  double coupling_cpu_fraction = 0;  // coordinator + messaging CPU / (cores x wall)
+  // coordinator + messaging CPU (+ the fluid's codec time for the DEM on the direct path) / (cores x wall)
+  double coupling_cpu_fraction = 0;
   std::string note;
 };
 
@@ -149,7 +154,8 @@ void add(const std::string& name, const Result& r, int threads, std::int64_t cel
   const auto& s = r.summary;
   row.overhead_fraction = r.wall > 0 ? s.coupling_seconds() / r.wall : 0;
   row.coupling_cpu_fraction =
-      r.wall > 0 ? (s.coordinator_cpu_seconds() + s.messaging_cpu_seconds()) / (cores() * r.wall) : 0;
+      r.wall > 0 ? (s.coordinator_cpu_seconds() + s.messaging_cpu_seconds() + s.link_codec_seconds()) / (cores() * r.wall)
+                 : 0;
   rows.push_back(row);
   print(rows.back());
 }
@@ -192,20 +198,22 @@ int main(int argc, char** argv) {
   const Result free2 = run(duct_scene(0, steps, 2), coord::Transport::kIpc, "free2");
   add("duct 200x60x60, no particles, ipc", free2, 2, cells, steps,
       "efficiency 1->2 threads " + std::to_string(int(std::lround(100 * free1.wall / (2 * free2.wall)))) + " %");
-  Result coupled[3];
-  const char* tname[3] = {"inproc", "ipc", "tcp"};
-  const coord::Transport tr[3] = {coord::Transport::kInproc, coord::Transport::kIpc, coord::Transport::kTcp};
-  for (int t = 0; t < 3; ++t) {
-    coupled[t] = run(duct_scene(0.01, steps, 2), tr[t], std::string("case9_") + tname[t]);
+  // The default (direct) path over each transport, and the hub over ipc beside it.
+  Result coupled[4];
+  const char* tname[4] = {"inproc", "ipc", "tcp", "ipc, hub"};
+  const coord::Transport tr[4] = {coord::Transport::kInproc, coord::Transport::kIpc, coord::Transport::kTcp,
+                                  coord::Transport::kIpc};
+  for (int t = 0; t < 4; ++t) {
+    coupled[t] = run(duct_scene(0.01, steps, 2), tr[t], std::string("case9_") + std::to_string(t),
+                     t == 3 ? coord::CouplingPath::kHub : coord::CouplingPath::kAuto);
+    const auto& s = coupled[t].summary;
     add(std::string("duct case 9, 1 % particles, ") + tname[t], coupled[t], 2, cells, steps,
-        std::to_string(int(std::lround(100 * free2.wall / coupled[t].wall))) +
-               " % of the particle-free rate; fluid " +
-               std::to_string(int(std::lround(100 * coupled[t].summary.fluid_seconds() / coupled[t].wall))) +
-               " %, DEM " + std::to_string(int(std::lround(100 * coupled[t].summary.dem_seconds() / coupled[t].wall))) +
-               " % (" +
-               std::to_string(int(std::lround(100 * coupled[t].summary.dem_overlapped_seconds() /
-                                              std::max(1e-12, coupled[t].summary.dem_seconds())))) +
-               " % of it during the fluid's sweep)");
+        std::to_string(int(std::lround(100 * free2.wall / coupled[t].wall))) + " % of the particle-free rate; " +
+            s.coupling() + ", " + std::to_string(s.coupled_requests()) + " requests; fluid " +
+            std::to_string(int(std::lround(100 * s.fluid_seconds() / coupled[t].wall))) + " %, DEM " +
+            std::to_string(int(std::lround(100 * s.dem_seconds() / coupled[t].wall))) + " % (" +
+            std::to_string(int(std::lround(100 * s.dem_overlapped_seconds() / std::max(1e-12, s.dem_seconds())))) +
+            " % of it during the fluid's sweep)");
   }
   {  // float populations (the covered cells' collision is in double either way)
     const Result free_f = run(duct_scene(0, steps, 2, "", 3e-3, "JKR", "", true), coord::Transport::kIpc, "free_f");

@@ -3,11 +3,12 @@
 #   bench_fluid        fluid kernel MLUPS and fraction of the measured bandwidth roofline
 #   bench_dem          DEM particle sub-steps per second per core, by model, N and solid fraction
 #   bench_coupling     coupled runs: duct case 9 against the particle-free duct over inproc, ipc
-#                      and tcp, thread scaling, skipped-work rows, cost of the instability checks
+#                      and tcp (the direct fluid-DEM path) and over ipc through the hub, thread
+#                      scaling, skipped-work rows, cost of the instability checks
 # The fluid and coupling rows are also written to bench/results.json (one object per row: name,
 # precision, threads, mlups, roofline_fraction, bytes_per_cell, overhead_fraction; the coupled
-# rows also coupling_cpu_fraction: the coordinator's and the ZeroMQ I/O threads' CPU time over
-# cores x wall time).
+# rows also coupling_cpu_fraction: the coordinator's and the ZeroMQ I/O threads' CPU time, and
+# the fluid server's codec time for the DEM's messages, over cores x wall time).
 #   bench_imb_study    (with --study) run time against error of the IMB coupling; writes
 #                      bench/imb_study.csv and, with python3-matplotlib, bench/imb_study.png
 #   bench_stability_map (with --stability) the stability stress map (about 10 minutes on one core,
