@@ -44,7 +44,7 @@ target_link_libraries(lbmdem_proto PUBLIC protobuf::libprotobuf)
 target_compile_options(lbmdem_proto PRIVATE -Wno-unused-parameter)
 
 # ---- shared transport (ZeroMQ envelopes) ---------------------------------------------------------
-add_library(lbmdem_transport STATIC common/transport.cpp common/units.cpp)
+add_library(lbmdem_transport STATIC common/transport.cpp common/units.cpp common/dem_step.cpp)
 target_include_directories(lbmdem_transport PUBLIC ${CMAKE_SOURCE_DIR}/common)
 target_link_libraries(lbmdem_transport PUBLIC lbmdem_proto cppzmq Threads::Threads)
 target_compile_definitions(lbmdem_transport PUBLIC LBMDEM_VERSION="${PROJECT_VERSION}")

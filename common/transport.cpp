@@ -54,9 +54,13 @@ pb::Envelope Client::receive() {
     for (;;) {
       auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
           deadline_ - std::chrono::steady_clock::now());
-      if (left.count() <= 0)
-        throw PeerError(name_, step, "no reply within " + std::to_string(timeout_.count()) + " ms");
       zmq::pollitem_t in{socket_.handle(), 0, ZMQ_POLLIN, 0};
+      // Past the deadline, a reply that came meanwhile (while the caller worked between send()
+      // and receive()) is still taken: one more look without waiting.
+      if (left.count() <= 0 && (zmq::poll(&in, 1, std::chrono::milliseconds(0)) <= 0 ||
+                                !socket_.recv(reply, zmq::recv_flags::dontwait)))
+        throw PeerError(name_, step, "no reply within " + std::to_string(timeout_.count()) + " ms");
+      if (left.count() <= 0) break;
       const auto slice = std::min(left, std::chrono::milliseconds(50));
       int ready = 0;
       try {

@@ -26,6 +26,7 @@
 #include "output.hpp"
 #include "summary.pb.h"
 #include "transport.hpp"
+#include "dem_step.hpp"
 #include "units.hpp"
 
 namespace coord {
@@ -192,10 +193,12 @@ class CouplingRun {
   std::int64_t next_event(std::int64_t n) const;
   void choose_coupling_path();
   void advance_direct();
+  void check_dem_during_direct_steps() const;
   void write_outputs();
   double timeout_seconds() const { return opt_.timeout.value_or(s_.server_timeout); }
   void check_fluid_health(const pb::Health& h, std::int64_t step);
   void check_dem_reply(const pb::Envelope& reply, std::int64_t target);
+  lbmdem::DemLimits dem_limits() const;
   std::string fluid_cause(double max_speed) const;
   std::string dem_cause() const;
   std::string worst_cell(std::int64_t step, bool speed);
@@ -241,6 +244,7 @@ class CouplingRun {
   bool memory_logged_ = false;
   bool fluid_dem_client_ = false;  // the fluid server offers the direct path (capability dem_client)
   bool direct_ = false;            // this run couples over the direct path
+  std::int64_t direct_target_ = -1;  // the target of the direct request in flight (-1: none)
   std::int64_t coupled_requests_ = 0;
   double link_codec_ = 0;          // the fluid server's codec time on the direct path
 
@@ -321,7 +325,7 @@ void CouplingRun::start(Server& server, const std::string& role) {
   server.client = std::make_unique<lbmdem::Client>(lbmdem::process_context(), server.name, server.endpoint, timeout,
                                                     [this, &server] {
                                                       server.check_alive();
-                                                      if (direct_ && &server == &fluid_) dem_.check_alive();
+                                                      if (direct_ && &server == &fluid_) check_dem_during_direct_steps();
                                                     });
 }
 
@@ -516,24 +520,33 @@ std::string CouplingRun::dem_cause() const {
   return out;
 }
 
+lbmdem::DemLimits CouplingRun::dem_limits() const {
+  lbmdem::DemLimits l;
+  l.substeps = s_.dem_substeps;
+  l.max_overlap_ratio = s_.max_overlap;
+  l.max_particle_speed = s_.max_particle_speed;
+  return l;
+}
+
 void CouplingRun::check_dem_reply(const pb::Envelope& reply, std::int64_t target) {
   // DESIGN.md section 3, item 5: the reply's step, sub-step count and integer clock must match.
-  if (!reply.has_advanced()) throw lbmdem::PeerError(dem_.name, target, "answered advance without a state reply");
+  // The rules are judge_dem_reply's (common/dem_step.hpp), which the direct path applies too.
+  using V = lbmdem::DemVerdict;
+  const int n = states_.id_size();
+  const V verdict = lbmdem::judge_dem_reply(reply, target, n, dem_limits());
+  if (verdict == V::kNoStates) throw lbmdem::PeerError(dem_.name, target, "answered advance without a state reply");
   const auto& a = reply.advanced();
-  if (reply.step() != target || a.step() != target)
+  if (verdict == V::kWrongStep)
     throw lbmdem::PeerError(dem_.name, target, "reply is for step " + std::to_string(a.step()) + ", expected " +
                                                    std::to_string(target));
-  if (a.substeps_done() != s_.dem_substeps)
+  if (verdict == V::kWrongSubsteps)
     throw lbmdem::PeerError(dem_.name, target, "took " + std::to_string(a.substeps_done()) + " sub-steps, expected " +
                                                    std::to_string(s_.dem_substeps));
-  if (a.clock_substeps() != target * s_.dem_substeps)
+  if (verdict == V::kWrongClock)
     throw lbmdem::PeerError(dem_.name, target, "clock at sub-step " + std::to_string(a.clock_substeps()) +
                                                    ", expected " + std::to_string(target * s_.dem_substeps));
-  const int n = states_.id_size();
+  if (verdict == V::kWrongSizes) throw lbmdem::PeerError(dem_.name, target, "returned particle arrays of the wrong size");
   const auto& p = a.particles();
-  if (p.id_size() != n || p.radius_size() != n || p.position_size() != 3 * n || p.velocity_size() != 3 * n ||
-      p.angular_velocity_size() != 3 * n)
-    throw lbmdem::PeerError(dem_.name, target, "returned particle arrays of the wrong size");
   const auto& h = a.health();
   max_overlap_ = std::max(max_overlap_, h.max_overlap_ratio());
   dem_health_ = h;
@@ -541,13 +554,13 @@ void CouplingRun::check_dem_reply(const pb::Envelope& reply, std::int64_t target
   auto id_at = [&](std::int64_t index) {
     return index >= 0 && index < p.id_size() ? "particle " + std::to_string(p.id(int(index))) : std::string("a particle");
   };
-  if (!h.finite())
+  if (verdict == V::kNotFinite)
     throw Unstable(at + id_at(h.first_bad_index()) + " has a non-finite state; " + dem_cause());
-  if (h.max_overlap_ratio() > s_.max_overlap)
+  if (verdict == V::kOverlap)
     throw Unstable(at + "an overlap of " + num(h.max_overlap_ratio()) + " radii, above the limit " +
                    num(s_.max_overlap) + " (stability.max_overlap)" + overlapping_pair(p) + "; " +
                    dem_cause());
-  if (s_.max_particle_speed > 0 && h.max_speed() > s_.max_particle_speed) {
+  if (verdict == V::kSpeed) {
     std::int64_t fastest = -1;
     double v2max = -1;
     for (int i = 0; i < n; ++i) {
@@ -700,7 +713,8 @@ std::pair<double, double> CouplingRun::coupling_cpu_now() const noexcept {
 
 // Hub or direct (RunOptions::coupling). The fluid server connects to the DEM server's endpoint
 // itself on the direct path, so that endpoint must be one it can reach: an inproc:// one only
-// from a thread of this process.
+// from a thread of this process; servers given by endpoint (--fluid, --dem) may run on hosts
+// that do not reach each other, so auto takes the direct path only for servers it started.
 void CouplingRun::choose_coupling_path() {
   direct_ = false;
   if (!s_.has_fluid || !s_.has_particles || opt_.coupling == CouplingPath::kHub) return;
@@ -709,24 +723,37 @@ void CouplingRun::choose_coupling_path() {
     why_not = fluid_.name + " does not offer it (capability dem_client = false)";
   else if (dem_.endpoint.rfind("inproc://", 0) == 0 && !fluid_.thread)
     why_not = "the DEM server's endpoint " + dem_.endpoint + " is inproc:// and the fluid server is not a thread of the coordinator";
+  else if (opt_.coupling == CouplingPath::kAuto && (!opt_.fluid_endpoint.empty() || !opt_.dem_endpoint.empty()))
+    why_not = "servers given by endpoint (--fluid, --dem) may not reach each other; --coupling direct to use it";
   if (why_not.empty()) {
     direct_ = true;
   } else if (opt_.coupling == CouplingPath::kDirect) {
     throw InputError("--coupling direct: " + why_not);
   }
   log_ << "coordinator: coupling over the " << (direct_ ? "direct path (the fluid server is the DEM's client)" : "hub")
-       << (why_not.empty() || direct_ ? "" : " (no direct path: " + why_not + ")") << "\n";
+       << (direct_ ? "" : " (no direct path: " + why_not + ")") << "\n";
+}
+
+// While the fluid server runs direct steps the DEM is its peer, not the coordinator's: a DEM
+// that has died is noticed here, at some step of the request in flight.
+void CouplingRun::check_dem_during_direct_steps() const {
+  try {
+    dem_.check_alive();
+  } catch (const lbmdem::PeerError& e) {
+    if (direct_target_ < 0) throw;
+    throw lbmdem::PeerError(e.server(), step_ + 1,
+                            e.detail() + " (during the fluid server's steps " + std::to_string(step_ + 1) + " to " +
+                                std::to_string(direct_target_) + ")");
+  }
 }
 
 // The direct path: one request takes the fluid server to the next event, the fluid server
 // exchanging loads and states with the DEM server at every step in between (fluid_service.cpp,
-// on_coupled_advance). It checks each DEM reply as check_dem_reply does, only to stop early; the
-// last reply comes back here and is checked here, with this loop's messages.
+// on_coupled_advance). It judges each DEM reply as check_dem_reply does (judge_dem_reply), only
+// to stop early; the last reply comes back here and is checked here, with this loop's messages.
 void CouplingRun::advance_direct() {
-  // The fluid stops after the first step that ends this long after the request: a request is
-  // answered within the timeout (one DEM wait) + this + one step, however far the next event.
-  constexpr double kBatchSeconds = 0.5;
   const std::int64_t target = next_event(step_);
+  direct_target_ = target;
   pb::Envelope env;
   env.set_step(target);
   auto* adv = env.mutable_advance();
@@ -744,30 +771,34 @@ void CouplingRun::advance_direct() {
   link->set_timeout_seconds(timeout_seconds());
   link->set_max_overlap_ratio(s_.max_overlap);
   link->set_max_particle_speed(s_.max_particle_speed);
-  link->set_batch_seconds(kBatchSeconds);
+  link->set_batch_seconds(opt_.direct_batch_seconds);
   link->set_contacts_at_end(true);  // contact pairs at report and output steps
-  // One DEM wait plus the batch plus a slow step of the fluid's own, each up to the timeout.
+  // The fluid's reply is due within the batch time + its last step + one DEM wait (each up to
+  // the timeout): twice the timeout, the batch time and a margin.
   const auto timeout = std::chrono::milliseconds(long(1000 * timeout_seconds()));
-  fluid_.client->set_timeout(2 * timeout + std::chrono::milliseconds(long(1000 * kBatchSeconds)));
+  fluid_.client->set_timeout(2 * timeout + std::chrono::milliseconds(long(1000 * opt_.direct_batch_seconds)) +
+                             std::max(std::chrono::milliseconds(1000), timeout / 10));
   const auto t_req = Clock::now();
   pb::Envelope reply;
   try {
     reply = fluid_.request(env);
   } catch (...) {
     fluid_.client->set_timeout(timeout);
+    direct_target_ = -1;
     throw;
   }
   fluid_.client->set_timeout(timeout);
+  direct_target_ = -1;
   fluid_wait_ += seconds_since(t_req);
   ++coupled_requests_;
-  if (!reply.has_advanced() || !reply.advanced().has_coupled() || reply.advanced().step() <= step_ ||
-      reply.advanced().step() > target)
-    throw lbmdem::PeerError(fluid_.name, target,
-                            "reply to a coupled advance is for step " + std::to_string(reply.advanced().step()) +
-                                ", expected " + std::to_string(step_ + 1) + " to " + std::to_string(target));
   const auto& a = reply.advanced();
   const auto& c = a.coupled();
   const std::int64_t reached = a.step();
+  if (!reply.has_advanced() || !a.has_coupled() || reached < step_ || reached > target ||
+      (reached == step_ && c.fluid_failure().empty()))
+    throw lbmdem::PeerError(fluid_.name, target,
+                            "reply to a coupled advance is for step " + std::to_string(reached) + ", expected " +
+                                std::to_string(step_ + 1) + " to " + std::to_string(target));
   fluid_seconds_ += a.compute_seconds();
   // The request's wall time that is neither the fluid's compute nor its waits for the DEM and
   // codec work for it: the coordinator <-> fluid hop (fluid_wait_overhead_seconds).
@@ -776,17 +807,26 @@ void CouplingRun::advance_direct() {
   dem_wait_ += c.dem_wait_seconds();
   dem_overlapped_ += c.dem_overlapped_seconds();
   link_codec_ += c.codec_seconds();
-  if (reached == target) check_fluid_health(a.health(), target);
-  if (!c.dem_failure().empty()) throw lbmdem::PeerError(dem_.name, reached, c.dem_failure());
-  pb::Envelope dem_reply;
-  dem_reply.set_step(c.dem_step());
-  if (c.has_dem()) *dem_reply.mutable_advanced() = c.dem();
-  check_dem_reply(dem_reply, reached);  // 5. refuse a reply whose step, sub-steps or clock differ
+  // The maxima of the replies the fluid server took; up to the last step, the run is where the
+  // hub would be if that step's checks fail: at the step before it.
   max_overlap_ = std::max(max_overlap_, c.max_overlap_ratio());
   max_particle_speed_ = std::max(max_particle_speed_, c.max_particle_speed());
-  states_ = c.dem().particles();
-  loads_ = c.loads();
-  if (reached == target) contact_pairs_.assign(c.dem().contact_pairs().begin(), c.dem().contact_pairs().end());
+  // A fluid failure comes after the fluid server's step `reached` (and the DEM's reply to it,
+  // if any, was taken); otherwise step `reached`'s checks are still to pass.
+  const bool fluid_failed = !c.fluid_failure().empty();
+  step_ = fluid_failed ? reached : reached - 1;
+  if (!fluid_failed && reached == target) check_fluid_health(a.health(), target);
+  if (!c.dem_failure().empty()) throw lbmdem::PeerError(dem_.name, reached, c.dem_failure());
+  if (!fluid_failed || c.has_dem()) {
+    pb::Envelope dem_reply;
+    dem_reply.set_step(c.dem_step());
+    if (c.has_dem()) *dem_reply.mutable_advanced() = c.dem();
+    check_dem_reply(dem_reply, reached);  // 5. refuse a reply whose step, sub-steps or clock differ
+    states_ = c.dem().particles();
+    loads_ = c.loads();
+    if (reached == target) contact_pairs_.assign(c.dem().contact_pairs().begin(), c.dem().contact_pairs().end());
+  }
+  if (fluid_failed) throw lbmdem::PeerError(fluid_.name, reached + 1, "error reply: " + c.fluid_failure());
   step_ = reached;
 }
 
@@ -845,13 +885,8 @@ void CouplingRun::loop() {
     }
     // 3-4. DEM advances exactly dem_substeps sub-steps with the loads held constant.
     if (s_.has_particles) {
-      pb::Envelope env;
-      env.set_step(target);
-      auto* adv = env.mutable_advance();
-      adv->set_steps(1);
-      adv->set_substeps(s_.dem_substeps);
-      adv->set_contacts(event);  // contact pairs only at report and output steps
-      *adv->mutable_loads() = loads_;
+      // contact pairs only at report and output steps
+      pb::Envelope env = lbmdem::dem_advance_request(target, s_.dem_substeps, event, loads_);
       const auto t_req = Clock::now();
       const pb::Envelope reply = dem_.request(env);
       dem_wait_ += seconds_since(t_req);
@@ -860,12 +895,7 @@ void CouplingRun::loop() {
       if (fluid_split_) split_dem_seconds_ = reply.advanced().compute_seconds();
       states_ = reply.advanced().particles();
       if (event) contact_pairs_.assign(reply.advanced().contact_pairs().begin(), reply.advanced().contact_pairs().end());
-      for (int i = 0; i < states_.id_size(); ++i) {
-        const double v2 = states_.velocity(3 * i) * states_.velocity(3 * i) +
-                          states_.velocity(3 * i + 1) * states_.velocity(3 * i + 1) +
-                          states_.velocity(3 * i + 2) * states_.velocity(3 * i + 2);
-        max_particle_speed_ = std::max(max_particle_speed_, std::sqrt(v2));
-      }
+      max_particle_speed_ = std::max(max_particle_speed_, lbmdem::max_particle_speed(states_));
     }
     step_ = target;
     write_outputs();

@@ -45,6 +45,9 @@ struct RunOptions {
   std::string fluid_command;   // same for the fluid process
   std::optional<double> timeout;  // seconds; overrides the scene's time.server_timeout
   CouplingPath coupling = CouplingPath::kAuto;
+  // Direct path: the fluid server answers after the first step that ends this long after the
+  // request (so that its reply comes within one DEM timeout + this + one step); 0: after every step.
+  double direct_batch_seconds = 0.5;
   std::string server_dir;      // where fluid_server and dem_server live; default: beside coordinator
   bool progress = true;        // progress lines on stderr
   // Every this many coupling steps (0: never) the complete state of both servers and of the

@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "checkpoint.pb.h"
+#include "dem_step.hpp"
 #include "units.hpp"
 
 namespace fluid_service {
@@ -20,6 +21,19 @@ std::array<double, 3> vec3(const google::protobuf::RepeatedField<double>& v, con
   if (v.empty()) return {0, 0, 0};
   if (v.size() != 3) throw std::invalid_argument(std::string(name) + " must have 3 components");
   return {v[0], v[1], v[2]};
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+void fill_health(const fluid::Health& h, pb::Health* health) {
+  health->set_finite(h.finite);
+  health->set_min_density(h.min_density);
+  health->set_max_density(h.max_density);
+  health->set_max_speed(h.max_speed);
+  health->set_first_bad_index(h.first_bad_cell);
+  for (double v : h.mean_velocity) health->add_mean_velocity(v);
 }
 
 }  // namespace
@@ -144,13 +158,7 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request, lbmdem::Serve
   out->set_step(step);
   out->set_completes_after_reply(split);
   out->set_deferred_seconds(deferred_seconds_);
-  auto* health = out->mutable_health();
-  health->set_finite(h.finite);
-  health->set_min_density(h.min_density);
-  health->set_max_density(h.max_density);
-  health->set_max_speed(h.max_speed);
-  health->set_first_bad_index(h.first_bad_cell);
-  for (double v : h.mean_velocity) health->add_mean_velocity(v);
+  fill_health(h, out->mutable_health());
   if (n > 0) fill_loads(ps, out->mutable_loads());
   out->set_compute_seconds(seconds + deferred_seconds_);
   deferred_seconds_ = 0;
@@ -189,28 +197,6 @@ void FluidService::fill_loads(const pb::ParticleStates& ps, pb::HydroLoads* l) c
     }
 }
 
-namespace {
-
-// Would the coordinator take this DEM reply for `step` (run.cpp, check_dem_reply)? Its step,
-// sub-step count and clock, its arrays' sizes, and its health against the link's limits.
-bool dem_reply_acceptable(const pb::Envelope& reply, std::int64_t step, int n, const pb::DemLink& link) {
-  if (!reply.has_advanced()) return false;
-  const auto& a = reply.advanced();
-  const auto& p = a.particles();
-  const auto& h = a.health();
-  return reply.step() == step && a.step() == step && a.substeps_done() == link.substeps() &&
-         a.clock_substeps() == step * link.substeps() && p.id_size() == n && p.radius_size() == n &&
-         p.position_size() == 3 * n && p.velocity_size() == 3 * n && p.angular_velocity_size() == 3 * n &&
-         h.finite() && !(h.max_overlap_ratio() > link.max_overlap_ratio()) &&
-         !(link.max_particle_speed() > 0 && h.max_speed() > link.max_particle_speed());
-}
-
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
-}  // namespace
-
 // The direct path: `steps` coupling steps of DESIGN.md section 3, each one
 //   states (lattice) -> coverage, IMB collision, loads -> loads (SI) to the DEM ->
 //   the sweep, while the DEM advances -> the DEM's states (SI) -> lattice units,
@@ -224,17 +210,36 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
   const auto& link = adv.dem_link();
   if (!ctx_) throw std::invalid_argument("this fluid service has no ZeroMQ context for a DEM link");
   if (adv.particles().id_size() == 0) throw std::invalid_argument("a DEM link needs particles");
+  constexpr double kLongestWait = 1e6;  // s: a timeout (and a batch) beyond this is a mistake
+  auto in = [](double v, double lo, double hi) { return std::isfinite(v) && v >= lo && v <= hi; };
   if (link.endpoint().empty() || !(link.dx() > 0) || !(link.dt() > 0) || !(link.rho0() > 0) ||
-      link.origin_size() != 3 || link.substeps() < 1 || !(link.timeout_seconds() > 0))
-    throw std::invalid_argument("incomplete DEM link (endpoint, dx, dt, rho0, origin[3], substeps, timeout)");
+      link.origin_size() != 3 || link.substeps() < 1 || !in(link.timeout_seconds(), 1e-3, kLongestWait) ||
+      !in(link.batch_seconds(), 0, kLongestWait))
+    throw std::invalid_argument(
+        "incomplete DEM link (endpoint, dx, dt, rho0 > 0, origin[3], substeps >= 1, timeout 1 ms to 1e6 s, "
+        "batch 0 to 1e6 s)");
   if (solver_->step_count() + adv.steps() != request.step())
     throw std::invalid_argument("advance to step " + std::to_string(request.step()) + " by " +
                                 std::to_string(adv.steps()) + " steps does not match the fluid clock " +
                                 std::to_string(solver_->step_count()));
-  const auto timeout = std::chrono::milliseconds(std::max<long>(1, long(1000 * link.timeout_seconds())));
+  const auto timeout = std::chrono::milliseconds(std::max<long>(1, std::lround(1000 * link.timeout_seconds())));
+  pb::Envelope reply;
+  auto* out = reply.mutable_advanced();
+  auto* coupled = out->mutable_coupled();
+  const std::int64_t start = solver_->step_count();
+  auto answer = [&](std::int64_t reached) {
+    reply.set_step(reached);
+    out->set_step(reached);
+    return reply;
+  };
   if (!dem_ || dem_endpoint_ != link.endpoint()) {
     dem_.reset();
-    dem_ = std::make_unique<lbmdem::Client>(*ctx_, "dem_server", link.endpoint(), timeout);
+    try {
+      dem_ = std::make_unique<lbmdem::Client>(*ctx_, "dem_server", link.endpoint(), timeout);
+    } catch (const lbmdem::PeerError& e) {
+      coupled->set_fluid_failure("the DEM link: " + e.detail());
+      return answer(start);
+    }
     dem_endpoint_ = link.endpoint();
   }
   dem_->set_timeout(timeout);
@@ -243,20 +248,22 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
   units.dt = link.dt();
   units.rho0 = link.rho0();
   for (int a = 0; a < 3; ++a) units.origin[a] = link.origin(a);
+  lbmdem::DemLimits limits;
+  limits.substeps = link.substeps();
+  limits.max_overlap_ratio = link.max_overlap_ratio();
+  limits.max_particle_speed = link.max_particle_speed();
 
   const int n = adv.particles().id_size();
-  const std::int64_t start = solver_->step_count();
-  pb::Envelope reply;
-  auto* out = reply.mutable_advanced();
-  auto* coupled = out->mutable_coupled();
   pb::ParticleStates lattice = adv.particles();
   pb::Envelope dem_reply;
   fluid::Health h{};
   double fluid_seconds = 0, codec = 0, wait = 0, dem_compute = 0, overlapped = 0, max_overlap = 0, max_speed = 0;
-  try {
-    for (std::int64_t k = 1; k <= adv.steps(); ++k) {
-      const std::int64_t step = start + k;
-      const bool last = k == adv.steps();
+  std::int64_t step = start;  // the last step completed by both
+  for (std::int64_t k = 1; k <= adv.steps(); ++k) {
+    const bool last = k == adv.steps();
+    bool pending = false;  // a DEM request sent and not yet answered
+    std::string failure;
+    try {
       auto t = Clock::now();
       read_particles(lattice);
       codec += seconds_since(t);
@@ -265,74 +272,62 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
       solver_->begin_step();
       fluid_seconds += seconds_since(t);
       t = Clock::now();
-      pb::Envelope dem_request;
-      dem_request.set_step(step);
-      auto* dadv = dem_request.mutable_advance();
-      dadv->set_steps(1);
-      dadv->set_substeps(link.substeps());
-      dadv->set_contacts(last && link.contacts_at_end());
-      {
-        pb::HydroLoads loads;
-        fill_loads(lattice, &loads);
-        *dadv->mutable_loads() = lbmdem::loads_to_si(loads, units);
-      }
-      std::string failure;
+      pb::HydroLoads loads;
+      fill_loads(lattice, &loads);
+      pb::Envelope dem_request =
+          lbmdem::dem_advance_request(step + 1, link.substeps(), last && link.contacts_at_end(), lbmdem::loads_to_si(loads, units));
       try {
         dem_->send(dem_request);
+        pending = true;
       } catch (const lbmdem::PeerError& e) {
         failure = e.detail();
       }
       codec += seconds_since(t);
       t = Clock::now();
       solver_->end_step();  // the sweep, while the DEM advances
+      const double sweep = seconds_since(t);
       if (last && adv.health()) h = solver_->health();
       fluid_seconds += seconds_since(t);
-      if (failure.empty()) {
+      *coupled->mutable_loads() = std::move(*dem_request.mutable_advance()->mutable_loads());
+      if (pending) {
         t = Clock::now();
         try {
           dem_reply = dem_->receive();
+          pending = false;
         } catch (const lbmdem::PeerError& e) {
           failure = e.detail();
         }
-        const double w = seconds_since(t);
-        wait += w;
+        wait += seconds_since(t);
         if (failure.empty()) {
+          // As on the hub: the DEM's compute counts as overlapped up to the sweep's length.
           const double d = dem_reply.advanced().compute_seconds();
           dem_compute += d;
-          overlapped += std::max(0.0, d - w);
+          overlapped += std::min(d, sweep);
         }
       }
-      if (!failure.empty()) {
-        dem_.reset();  // its REQ socket may be waiting for a reply that will not come
-        coupled->set_dem_failure(failure);
-        break;
-      }
-      t = Clock::now();
-      *coupled->mutable_loads() = std::move(*dadv->mutable_loads());
-      const bool acceptable = dem_reply_acceptable(dem_reply, step, n, link);
-      if (acceptable) {
-        const auto& a = dem_reply.advanced();
-        max_overlap = std::max(max_overlap, a.health().max_overlap_ratio());
-        const auto& v = a.particles().velocity();
-        for (int i = 0; i < n; ++i) {
-          const double v2 = v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2];
-          max_speed = std::max(max_speed, std::sqrt(v2));
-        }
-        if (!last) lattice = lbmdem::states_to_lattice(a.particles(), units);
-      }
-      codec += seconds_since(t);
-      if (!acceptable || (!last && seconds_since(t_request) >= link.batch_seconds())) break;
+    } catch (const std::exception& e) {
+      // The lattice may be part-way through step + 1; the coordinator ends the run.
+      dem_.reset();
+      coupled->set_fluid_failure(*e.what() ? e.what() : "unnamed error");
+      break;
     }
-  } catch (const lbmdem::PeerError&) {
-    throw;
-  } catch (const std::exception& e) {
-    dem_.reset();
-    throw std::runtime_error("at step " + std::to_string(solver_->step_count() + 1) + " of the coupled advance: " +
-                             e.what());
+    ++step;
+    if (!failure.empty()) {
+      dem_.reset();  // its REQ socket may still wait for a reply that will not come
+      coupled->set_dem_failure(failure);
+      break;
+    }
+    const auto t = Clock::now();
+    const bool acceptable = lbmdem::judge_dem_reply(dem_reply, step, n, limits) == lbmdem::DemVerdict::kOk;
+    if (acceptable) {
+      const auto& a = dem_reply.advanced();
+      max_overlap = std::max(max_overlap, a.health().max_overlap_ratio());
+      max_speed = std::max(max_speed, lbmdem::max_particle_speed(a.particles()));
+      if (!last) lattice = lbmdem::states_to_lattice(a.particles(), units);
+    }
+    codec += seconds_since(t);
+    if (!acceptable || (!last && seconds_since(t_request) >= link.batch_seconds())) break;
   }
-  const std::int64_t step = solver_->step_count();
-  reply.set_step(step);
-  out->set_step(step);
   if (dem_reply.has_advanced()) {
     coupled->set_dem_step(dem_reply.step());
     *coupled->mutable_dem() = std::move(*dem_reply.mutable_advanced());
@@ -343,20 +338,12 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
   coupled->set_codec_seconds(codec);
   coupled->set_max_overlap_ratio(max_overlap);
   coupled->set_max_particle_speed(max_speed);
-  if (step == request.step() && adv.health()) {
-    auto* health = out->mutable_health();
-    health->set_finite(h.finite);
-    health->set_min_density(h.min_density);
-    health->set_max_density(h.max_density);
-    health->set_max_speed(h.max_speed);
-    health->set_first_bad_index(h.first_bad_cell);
-    for (double v : h.mean_velocity) health->add_mean_velocity(v);
-  }
+  if (step == request.step() && adv.health()) fill_health(h, out->mutable_health());
   had_particles_ = true;
   out->set_compute_seconds(fluid_seconds + deferred_seconds_);
   out->set_deferred_seconds(deferred_seconds_);
   deferred_seconds_ = 0;
-  return reply;
+  return answer(step);
 }
 
 // The populations as raw doubles (the machine is little-endian, as checkpoint.proto says).

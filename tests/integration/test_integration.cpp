@@ -104,7 +104,7 @@ TEST(Integration, DemOnlySceneStartsNoFluidServer) {
 }
 
 // A DEM server that answers through the real DemService but corrupts its replies from step 3 on.
-enum class Fault { kWrongSubsteps, kWrongVersion, kGarbled, kWrongClock, kSlow };
+enum class Fault { kWrongSubsteps, kWrongVersion, kGarbled, kWrongClock, kSlow, kFarAway };
 
 void faulty_dem(const std::string& ep, Fault fault, std::atomic<bool>& stop) {
   zmq::socket_t rep(lbmdem::process_context(), zmq::socket_type::rep);
@@ -147,6 +147,12 @@ void faulty_dem(const std::string& ep, Fault fault, std::atomic<bool>& stop) {
         case Fault::kSlow:  // a correct reply, late: 8 of the coordinator's 50 ms wait slices
           if (req.step() <= 5) std::this_thread::sleep_for(std::chrono::milliseconds(400));
           break;
+        case Fault::kFarAway:  // a well-formed reply with a particle far outside the domain
+          if (reply.has_advanced() && reply.advanced().particles().position_size() > 0) {
+            reply.mutable_advanced()->mutable_particles()->set_position(0, 1.0);
+            bytes = reply.SerializeAsString();
+          }
+          break;
       }
     }
     rep.send(zmq::buffer(bytes), zmq::send_flags::none);
@@ -176,7 +182,7 @@ TEST_P(FaultyDem, CoordinatorRefusesTheReplyWithExit3NamingServerAndStep) {
   stop = true;
   server.join();
   EXPECT_EQ(code, 3) << log.str();
-  EXPECT_NE(log.str().find("dem_server at step 3"), std::string::npos) << log.str();
+  EXPECT_NE(log.str().find("dem_server at step 3:"), std::string::npos) << log.str();
   EXPECT_NE(log.str().find(GetParam().second), std::string::npos) << log.str();
   // What was written before the fault stays readable.
   EXPECT_EQ(h5_groups(opt.out_dir / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
@@ -238,7 +244,7 @@ TEST_P(FaultyDem, DirectPathRefusesTheReplyWithExit3NamingServerAndStep) {
   server.join();
   EXPECT_EQ(code, 3) << log.str();
   EXPECT_NE(log.str().find("coupling over the direct path"), std::string::npos) << log.str();
-  EXPECT_NE(log.str().find("dem_server at step 3"), std::string::npos) << log.str();
+  EXPECT_NE(log.str().find("dem_server at step 3:"), std::string::npos) << log.str();
   EXPECT_NE(log.str().find(GetParam().second), std::string::npos) << log.str();
   EXPECT_EQ(h5_groups(opt.out_dir / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
   EXPECT_NE(slurp(opt.out_dir / "summary.json").find("server_failed"), std::string::npos);
@@ -268,6 +274,41 @@ TEST(Integration, SlowButAnsweringDemIsWaitedForOnTheDirectPath) {
   EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"coupling\": \"direct\""), std::string::npos);
 }
 
+// States the fluid server refuses (a particle 1 m away) stop both paths at the same step with
+// the same message naming the fluid server; what was written stays.
+TEST(Integration, StatesTheFluidRefusesStopBothPathsAlike) {
+  std::string messages[2], energies[2];
+  const coord::CouplingPath paths[2] = {coord::CouplingPath::kHub, coord::CouplingPath::kDirect};
+  for (int k = 0; k < 2; ++k) {
+    const std::string ep = "inproc://far-away-dem-" + std::to_string(k);
+    std::atomic<bool> stop{false};
+    std::thread server([&] { faulty_dem(ep, Fault::kFarAway, stop); });
+    const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
+    coord::RunOptions opt;
+    opt.transport = coord::Transport::kInproc;
+    opt.dem_endpoint = ep;
+    opt.coupling = paths[k];
+    opt.out_dir = out_dir("far_away");
+    opt.progress = false;
+    opt.timeout = 5;
+    std::ostringstream log;
+    const int code = coord::run_scene(scene, opt, log);
+    stop = true;
+    server.join();
+    EXPECT_EQ(code, 3) << log.str();
+    const auto at = log.str().find("coordinator: fluid_server at step ");
+    ASSERT_NE(at, std::string::npos) << log.str();
+    messages[k] = log.str().substr(at, log.str().find('\n', at) - at);
+    const std::string summary = slurp(opt.out_dir / "summary.json");
+    EXPECT_NE(summary.find("\"steps\": \"3\""), std::string::npos) << summary;  // the DEM's step 3 was taken
+    const auto e = summary.find("\"kinetic_energy\"");
+    energies[k] = e == std::string::npos ? "<none>" : summary.substr(e, summary.find('\n', e) - e);
+  }
+  EXPECT_EQ(energies[0], energies[1]);  // the DEM's health of step 3 on both
+  EXPECT_NE(messages[0].find("fluid_server at step 4: error reply: "), std::string::npos) << messages[0];
+  EXPECT_EQ(messages[0], messages[1]);
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Faults, FaultyDem,
     ::testing::Values(std::make_pair(Fault::kWrongSubsteps, "took 99 sub-steps, expected 100"),
@@ -278,12 +319,15 @@ INSTANTIATE_TEST_SUITE_P(
 
 // ---- child processes over ipc ------------------------------------------------------------------
 
-void kill_child_and_expect_exit3(const char* scene_text, const char* child_name, const char* tag) {
+void kill_child_and_expect_exit3(const char* scene_text, const char* child_name, const char* tag,
+                                 const std::vector<std::string>& extra = {}) {
   const fs::path dir = out_dir(tag);
   fs::create_directories(dir);
   const fs::path scene = dir / "scene.pbtxt";
   std::ofstream(scene) << scene_text;
-  Proc c = start_coordinator({"run", scene.string(), "--out", (dir / "out").string(), "--timeout", "10"});
+  std::vector<std::string> args = {"run", scene.string(), "--out", (dir / "out").string(), "--timeout", "10"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  Proc c = start_coordinator(args);
   // Wait until the child is started and the run has written its first frame.
   const std::regex started(std::string("started ") + child_name + " \\(pid ([0-9]+)\\)");
   std::smatch m;
@@ -314,6 +358,8 @@ void kill_child_and_expect_exit3(const char* scene_text, const char* child_name,
   EXPECT_EQ(WEXITSTATUS(status), 3) << c.err;
   EXPECT_NE(c.err.find(std::string(child_name) + " at step"), std::string::npos) << c.err;
   EXPECT_NE(c.err.find("killed by signal 9"), std::string::npos) << c.err;
+  for (const std::string& e : extra)
+    if (e == "direct") EXPECT_NE(c.err.find("coupling over the direct path"), std::string::npos) << c.err;
   for (pid_t p : all_children) EXPECT_FALSE(alive(p)) << "process " << p << " left behind";
   // run.h5 readable up to the last completed output.
   const auto groups = h5_groups(dir / "out" / "run.h5", child_name == std::string("fluid_server") ? "/fields" : "/particles");
@@ -351,7 +397,7 @@ output { particle_interval: 10 report_interval: 10 }
 )";
 
 TEST(Integration, KillMinus9OfDemServerOnTheDirectPathGivesExit3) {
-  kill_child_and_expect_exit3(kLongFluidAndSphere, "dem_server", "kill_dem_direct");
+  kill_child_and_expect_exit3(kLongFluidAndSphere, "dem_server", "kill_dem_direct", {"--coupling", "direct"});
 }
 
 }  // namespace
@@ -576,7 +622,7 @@ const std::string kAdhesiveDuct = std::string("name: \"adhesive duct\"\n") + it:
                                   "output { field_interval: 60 particle_interval: 30 report_interval: 30 }\n";
 
 int run_inproc(const std::string& text, coord::CouplingPath path, const fs::path& dir, std::string* log_out = nullptr,
-               std::int64_t checkpoint_every = 0) {
+               std::int64_t checkpoint_every = 0, double batch_seconds = 0.5) {
   const auto scene = coord::parse_scene(text, "scene.pbtxt");
   coord::RunOptions opt;
   opt.transport = coord::Transport::kInproc;
@@ -584,10 +630,18 @@ int run_inproc(const std::string& text, coord::CouplingPath path, const fs::path
   opt.out_dir = dir;
   opt.progress = false;
   opt.checkpoint_every = checkpoint_every;
+  opt.direct_batch_seconds = batch_seconds;
   std::ostringstream log;
   const int code = coord::run_scene(scene, opt, log);
   if (log_out) *log_out = log.str();
   return code;
+}
+
+// An integer field of summary.json ("key": "123"), or -1.
+long long summary_int(const fs::path& dir, const std::string& key) {
+  const std::string json = slurp(dir / "summary.json");
+  const auto at = json.find("\"" + key + "\": \"");
+  return at == std::string::npos ? -1 : std::atoll(json.c_str() + at + key.size() + 5);
 }
 
 // The series without its last two columns (wall time and MLUPS).
@@ -604,45 +658,61 @@ std::string series_without_timing(const fs::path& file) {
 // Two messages per step instead of four, and one coordinator request per event instead of one
 // per step: the same work in the same order, so the same bits in every frame and row.
 TEST(DirectPath, WritesTheHubsFramesBitForBitWithOneRequestPerEvent) {
-  const fs::path hub = out_dir("direct_hub"), direct = out_dir("direct_direct");
+  const fs::path hub = out_dir("direct_hub"), direct = out_dir("direct_direct"), stepwise = out_dir("direct_stepwise");
   std::string log;
   ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kHub, hub, &log), 0) << log;
   EXPECT_EQ(log.find("direct path"), std::string::npos) << log;
   ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kAuto, direct, &log), 0) << log;
   EXPECT_NE(log.find("coupling over the direct path"), std::string::npos) << log;
-  it::expect_same_frames(hub / "run.h5", direct / "run.h5");
+  // No batch time: the fluid server answers after every step, short of the event (no health,
+  // no contact pairs asked), and the next request goes on from there.
+  ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kDirect, stepwise, &log, 0, 0.0), 0) << log;
   EXPECT_EQ(it::frames(direct / "run.h5").size(), 3u * 3 + 5u * 8);  // 3 field and 5 particle frames
-  EXPECT_EQ(series_without_timing(hub / "series.csv"), series_without_timing(direct / "series.csv"));
-  const std::string sh = slurp(hub / "summary.json"), sd = slurp(direct / "summary.json");
-  EXPECT_NE(sh.find("\"coupling\": \"hub\""), std::string::npos) << sh;
-  EXPECT_NE(sh.find("\"coupled_requests\": \"120\""), std::string::npos) << sh;
-  EXPECT_NE(sd.find("\"coupling\": \"direct\""), std::string::npos) << sd;
-  EXPECT_NE(sd.find("\"coupled_requests\": \"4\""), std::string::npos) << sd;  // events at 30, 60, 90, 120
-  for (const char* key : {"\"max_overlap_ratio\"", "\"max_particle_speed\"", "\"kinetic_energy\"", "\"agglomerate_count\""}) {
-    auto value = [key](const std::string& json) { return json.substr(json.find(key), json.find('\n', json.find(key)) - json.find(key)); };
-    EXPECT_EQ(value(sh), value(sd)) << key;
+  for (const fs::path& other : {direct, stepwise}) {
+    it::expect_same_frames(hub / "run.h5", other / "run.h5");
+    EXPECT_EQ(series_without_timing(hub / "series.csv"), series_without_timing(other / "series.csv"));
+    const std::string sh = slurp(hub / "summary.json"), so = slurp(other / "summary.json");
+    for (const char* key : {"\"max_overlap_ratio\"", "\"max_particle_speed\"", "\"kinetic_energy\"", "\"agglomerate_count\"",
+                            "\"steps\"", "\"dem_substeps_total\""}) {
+      auto value = [key](const std::string& json) {
+        const auto at = json.find(key);
+        return at == std::string::npos ? std::string("<none>") : json.substr(at, json.find('\n', at) - at);
+      };
+      EXPECT_EQ(value(sh), value(so)) << key;
+    }
   }
+  EXPECT_NE(slurp(hub / "summary.json").find("\"coupling\": \"hub\""), std::string::npos);
+  EXPECT_NE(slurp(direct / "summary.json").find("\"coupling\": \"direct\""), std::string::npos);
+  EXPECT_EQ(summary_int(hub, "coupled_requests"), 120);
+  EXPECT_EQ(summary_int(stepwise, "coupled_requests"), 120);
+  // Events at 30, 60, 90 and 120: at least one request each, more only if 30 steps took 0.5 s.
+  EXPECT_GE(summary_int(direct, "coupled_requests"), 4);
+  EXPECT_LT(summary_int(direct, "coupled_requests"), 120);
 }
 
 // A checkpoint written on one path resumes on the other with the same bits.
-TEST(DirectPath, ACheckpointOfTheHubResumesOnTheDirectPath) {
-  const fs::path ref = out_dir("direct_ref"), run = out_dir("direct_resume");
+TEST(DirectPath, ACheckpointOfOnePathResumesOnTheOther) {
+  const fs::path ref = out_dir("direct_ref");
   ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kHub, ref), 0);
-  std::string log;
-  ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kHub, run, &log, 60), 0) << log;  // last checkpoint: 60
-  coord::ResolvedScene scene;
-  std::int64_t every = 0;
-  coord::RunOptions opt;
-  opt.resume = coord::read_checkpoint(run, scene, &every);
-  opt.checkpoint_every = every;
-  opt.out_dir = run;
-  opt.transport = coord::Transport::kInproc;
-  opt.coupling = coord::CouplingPath::kDirect;
-  opt.progress = false;
-  std::ostringstream resumed;
-  ASSERT_EQ(coord::run_scene(scene, opt, resumed), 0) << resumed.str();
-  EXPECT_NE(resumed.str().find("resumed at step 60"), std::string::npos) << resumed.str();
-  it::expect_same_frames(ref / "run.h5", run / "run.h5");
+  const coord::CouplingPath paths[2] = {coord::CouplingPath::kHub, coord::CouplingPath::kDirect};
+  for (int k = 0; k < 2; ++k) {
+    const fs::path run = out_dir("direct_resume_" + std::to_string(k));
+    std::string log;
+    ASSERT_EQ(run_inproc(kAdhesiveDuct, paths[k], run, &log, 60), 0) << log;  // the last checkpoint: step 60
+    coord::ResolvedScene scene;
+    std::int64_t every = 0;
+    coord::RunOptions opt;
+    opt.resume = coord::read_checkpoint(run, scene, &every);
+    opt.checkpoint_every = every;
+    opt.out_dir = run;
+    opt.transport = coord::Transport::kInproc;
+    opt.coupling = paths[1 - k];
+    opt.progress = false;
+    std::ostringstream resumed;
+    ASSERT_EQ(coord::run_scene(scene, opt, resumed), 0) << resumed.str();
+    EXPECT_NE(resumed.str().find("resumed at step 60"), std::string::npos) << resumed.str();
+    it::expect_same_frames(ref / "run.h5", run / "run.h5");
+  }
 }
 
 // A particle limit crossed between two events: the fluid server stops at that step and the
@@ -661,8 +731,9 @@ output { report_interval: 100 }
 stability { max_overlap: 0.001 }
 )";
   std::string hub_log, direct_log;
-  ASSERT_EQ(run_inproc(scene, coord::CouplingPath::kHub, out_dir("limit_hub"), &hub_log), 4) << hub_log;
-  ASSERT_EQ(run_inproc(scene, coord::CouplingPath::kDirect, out_dir("limit_direct"), &direct_log), 4) << direct_log;
+  const fs::path hub_dir = out_dir("limit_hub"), direct_dir = out_dir("limit_direct");
+  ASSERT_EQ(run_inproc(scene, coord::CouplingPath::kHub, hub_dir, &hub_log), 4) << hub_log;
+  ASSERT_EQ(run_inproc(scene, coord::CouplingPath::kDirect, direct_dir, &direct_log), 4) << direct_log;
   auto message = [](const std::string& log) {
     const auto at = log.find("coordinator: particles became unstable at step ");
     return at == std::string::npos ? std::string("<none>") : log.substr(at, log.find('\n', at) - at);
@@ -671,6 +742,16 @@ stability { max_overlap: 0.001 }
   EXPECT_EQ(message(hub_log), message(direct_log));
   EXPECT_NE(message(direct_log).find("between particles 11 and 12"), std::string::npos) << direct_log;
   EXPECT_EQ(message(hub_log).find("at step 100"), std::string::npos) << "the limit must be crossed between events";
+  // The summaries stop at the same step (the one before the refused reply), with the same maxima.
+  for (const char* key : {"steps", "dem_substeps_total"})
+    EXPECT_EQ(summary_int(hub_dir, key), summary_int(direct_dir, key)) << key;
+  auto value = [](const fs::path& dir, const std::string& key) {
+    const std::string json = slurp(dir / "summary.json");
+    const auto at = json.find("\"" + key + "\"");
+    return at == std::string::npos ? std::string("<none>") : json.substr(at, json.find('\n', at) - at);
+  };
+  for (const char* key : {"max_overlap_ratio", "max_particle_speed"})
+    EXPECT_EQ(value(hub_dir, key), value(direct_dir, key)) << key;
 }
 
 // Servers the coordinator connects to (--fluid, --dem) rather than starts: a fluid server it did

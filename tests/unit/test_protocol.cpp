@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -357,7 +358,8 @@ TEST(Protocol, FluidServiceOnTheDirectPathStopsWhereTheCoordinatorWouldAndWhenIt
   hello.mutable_hello();
   EXPECT_TRUE(service.handle(hello, result).capabilities().dem_client());
   // Advance from `from` by `steps` with the link; particle 7 at its lattice position (dx 1 um).
-  auto advance = [&](std::int64_t from, std::int64_t steps, double batch_seconds, double max_overlap) {
+  auto advance = [&](std::int64_t from, std::int64_t steps, double batch_seconds, double max_overlap,
+                     double max_speed = 0) {
     pb::Envelope env;
     env.set_step(from + steps);
     auto* a = env.mutable_advance();
@@ -377,6 +379,7 @@ TEST(Protocol, FluidServiceOnTheDirectPathStopsWhereTheCoordinatorWouldAndWhenIt
     l->set_substeps(100);
     l->set_timeout_seconds(5);
     l->set_max_overlap_ratio(max_overlap);
+    l->set_max_particle_speed(max_speed);
     l->set_batch_seconds(batch_seconds);
     l->set_contacts_at_end(true);
     return env;
@@ -405,17 +408,28 @@ TEST(Protocol, FluidServiceOnTheDirectPathStopsWhereTheCoordinatorWouldAndWhenIt
     EXPECT_EQ(r.advanced().step(), 5);
     EXPECT_EQ(r.advanced().coupled().dem_step(), 5);
   }
-  {  // an incomplete link changes nothing
-    pb::Envelope env = advance(5, 1, 60, 0.5);
+  {  // a speed limit below the sphere's speed (it starts at 1 cm/s): refused at the first reply
+    const pb::Envelope r = service.handle(advance(5, 3, 60, 0.5, 1e-6), result);
+    EXPECT_EQ(r.advanced().step(), 6);
+    EXPECT_EQ(r.advanced().coupled().dem_step(), 6);
+    EXPECT_GT(r.advanced().coupled().dem().health().max_speed(), 1e-6);
+  }
+  {  // an incomplete or unbounded link changes nothing
+    pb::Envelope env = advance(6, 1, 60, 0.5);
     env.mutable_advance()->mutable_dem_link()->clear_origin();
+    EXPECT_THROW(service.handle(env, result), std::invalid_argument);
+    env = advance(6, 1, 60, 0.5);
+    env.mutable_advance()->mutable_dem_link()->set_timeout_seconds(HUGE_VAL);
+    EXPECT_THROW(service.handle(env, result), std::invalid_argument);
+    env = advance(6, 1, NAN, 0.5);
     EXPECT_THROW(service.handle(env, result), std::invalid_argument);
     fluid_service::FluidService without_context;
     EXPECT_FALSE(without_context.handle(hello, result).capabilities().dem_client());
   }
-  {  // the DEM and the fluid are still at step 5: the next request takes them on
-    const pb::Envelope r = service.handle(advance(5, 1, 60, 0.5), result);
-    EXPECT_EQ(r.advanced().step(), 6);
-    EXPECT_EQ(r.advanced().coupled().dem().clock_substeps(), 600);
+  {  // the DEM and the fluid are still at step 6: the next request takes them on
+    const pb::Envelope r = service.handle(advance(6, 1, 60, 0.5), result);
+    EXPECT_EQ(r.advanced().step(), 7);
+    EXPECT_EQ(r.advanced().coupled().dem().clock_substeps(), 700);
   }
   pb::Envelope shutdown;
   shutdown.mutable_shutdown();
