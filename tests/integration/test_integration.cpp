@@ -164,56 +164,7 @@ std::string fault_name(const ::testing::TestParamInfo<std::pair<Fault, const cha
   return names[int(info.param.first)];
 }
 
-class FaultyDem : public ::testing::TestWithParam<std::pair<Fault, const char*>> {};
-
-TEST_P(FaultyDem, CoordinatorRefusesTheReplyWithExit3NamingServerAndStep) {
-  static std::atomic<int> n{0};
-  const std::string ep = "inproc://faulty-dem-" + std::to_string(n++);
-  std::atomic<bool> stop{false};
-  std::thread server([&] { faulty_dem(ep, GetParam().first, stop); });
-  const auto scene = coord::parse_scene(kDemBox, "dem.pbtxt");
-  coord::RunOptions opt;
-  opt.dem_endpoint = ep;
-  opt.out_dir = out_dir("faulty");
-  opt.progress = false;
-  opt.timeout = 5;
-  std::ostringstream log;
-  const int code = coord::run_scene(scene, opt, log);
-  stop = true;
-  server.join();
-  EXPECT_EQ(code, 3) << log.str();
-  EXPECT_NE(log.str().find("dem_server at step 3:"), std::string::npos) << log.str();
-  EXPECT_NE(log.str().find(GetParam().second), std::string::npos) << log.str();
-  // What was written before the fault stays readable.
-  EXPECT_EQ(h5_groups(opt.out_dir / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
-  EXPECT_NE(slurp(opt.out_dir / "summary.json").find("server_failed"), std::string::npos);
-}
-
-// A slow but answering server is waited for (within the timeout), not declared dead.
-TEST(Integration, SlowButAnsweringServerIsWaitedFor) {
-  const std::string ep = "inproc://slow-dem";
-  std::atomic<bool> stop{false};
-  std::thread server([&] { faulty_dem(ep, Fault::kSlow, stop); });
-  const auto scene = coord::parse_scene(kDemBox, "dem.pbtxt");
-  coord::RunOptions opt;
-  opt.dem_endpoint = ep;
-  opt.out_dir = out_dir("slow");
-  opt.progress = false;
-  opt.timeout = 2;  // each slow reply takes a fifth of it
-  std::ostringstream log;
-  const auto t0 = std::chrono::steady_clock::now();
-  const int code = coord::run_scene(scene, opt, log);
-  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  stop = true;
-  server.join();
-  EXPECT_EQ(code, 0) << log.str();
-  EXPECT_GT(took, 3 * 0.4);  // it did wait for the three slow replies
-  EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"done\""), std::string::npos);
-}
-
-// The same faults on the direct path: the fluid server is the DEM's client (a thread of the
-// coordinator, so that it reaches the inproc DEM), stops at the faulty reply or failure, and the
-// coordinator names the DEM server and the step as on the hub path.
+// A fluid with one sphere in it, for the faults on the direct path.
 const char* kFluidAndSphere = R"(name: "sphere in a duct"
 domain { size { x: 16e-6 y: 12e-6 z: 12e-6 } periodic_x: true }
 fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e6 } }
@@ -225,53 +176,82 @@ time { steps: 40 }
 output { particle_interval: 20 report_interval: 20 }
 )";
 
-TEST_P(FaultyDem, DirectPathRefusesTheReplyWithExit3NamingServerAndStep) {
+// A run against faulty_dem(fault) at a fresh inproc endpoint: the DEM-only box on the hub, or
+// the sphere in a duct (the fluid server a thread of the coordinator, so that it reaches the
+// inproc DEM) on `path`.
+struct FaultyRun {
+  int code = -1;
+  std::string log;
+  fs::path out;
+};
+
+FaultyRun run_with_faulty_dem(Fault fault, bool with_fluid, coord::CouplingPath path, const std::string& tag,
+                              double timeout) {
   static std::atomic<int> n{0};
-  const std::string ep = "inproc://faulty-dem-direct-" + std::to_string(n++);
+  const std::string ep = "inproc://faulty-dem-" + std::to_string(n++);
   std::atomic<bool> stop{false};
-  std::thread server([&] { faulty_dem(ep, GetParam().first, stop); });
-  const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
+  std::thread server([&] { faulty_dem(ep, fault, stop); });
+  const auto scene = coord::parse_scene(with_fluid ? kFluidAndSphere : kDemBox, "scene.pbtxt");
   coord::RunOptions opt;
-  opt.transport = coord::Transport::kInproc;
+  if (with_fluid) opt.transport = coord::Transport::kInproc;
   opt.dem_endpoint = ep;
-  opt.coupling = coord::CouplingPath::kDirect;
-  opt.out_dir = out_dir("faulty_direct");
+  opt.coupling = path;
+  opt.out_dir = out_dir(tag);
   opt.progress = false;
-  opt.timeout = 5;
+  opt.timeout = timeout;
   std::ostringstream log;
-  const int code = coord::run_scene(scene, opt, log);
+  FaultyRun r;
+  r.code = coord::run_scene(scene, opt, log);
   stop = true;
   server.join();
-  EXPECT_EQ(code, 3) << log.str();
-  EXPECT_NE(log.str().find("coupling over the direct path"), std::string::npos) << log.str();
-  EXPECT_NE(log.str().find("dem_server at step 3:"), std::string::npos) << log.str();
-  EXPECT_NE(log.str().find(GetParam().second), std::string::npos) << log.str();
-  EXPECT_EQ(h5_groups(opt.out_dir / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
-  EXPECT_NE(slurp(opt.out_dir / "summary.json").find("server_failed"), std::string::npos);
+  r.log = log.str();
+  r.out = opt.out_dir;
+  return r;
+}
+
+class FaultyDem : public ::testing::TestWithParam<std::pair<Fault, const char*>> {};
+
+TEST_P(FaultyDem, CoordinatorRefusesTheReplyWithExit3NamingServerAndStep) {
+  const FaultyRun r = run_with_faulty_dem(GetParam().first, false, coord::CouplingPath::kAuto, "faulty", 5);
+  EXPECT_EQ(r.code, 3) << r.log;
+  EXPECT_NE(r.log.find("dem_server at step 3:"), std::string::npos) << r.log;
+  EXPECT_NE(r.log.find(GetParam().second), std::string::npos) << r.log;
+  // What was written before the fault stays readable.
+  EXPECT_EQ(h5_groups(r.out / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
+  EXPECT_NE(slurp(r.out / "summary.json").find("server_failed"), std::string::npos);
+}
+
+// A slow but answering server is waited for (within the timeout), not declared dead.
+TEST(Integration, SlowButAnsweringServerIsWaitedFor) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const FaultyRun r = run_with_faulty_dem(Fault::kSlow, false, coord::CouplingPath::kAuto, "slow", 2);  // each slow reply: a fifth of it
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(r.code, 0) << r.log;
+  EXPECT_GT(took, 3 * 0.4);  // it did wait for the three slow replies
+  EXPECT_NE(slurp(r.out / "summary.json").find("\"done\""), std::string::npos);
+}
+
+// The same faults on the direct path: the fluid server is the DEM's client (a thread of the
+// coordinator, so that it reaches the inproc DEM), stops at the faulty reply or failure, and the
+// coordinator names the DEM server and the step as on the hub path.
+TEST_P(FaultyDem, DirectPathRefusesTheReplyWithExit3NamingServerAndStep) {
+  const FaultyRun r = run_with_faulty_dem(GetParam().first, true, coord::CouplingPath::kDirect, "faulty_direct", 5);
+  EXPECT_EQ(r.code, 3) << r.log;
+  EXPECT_NE(r.log.find("coupling over the direct path"), std::string::npos) << r.log;
+  EXPECT_NE(r.log.find("dem_server at step 3:"), std::string::npos) << r.log;
+  EXPECT_NE(r.log.find(GetParam().second), std::string::npos) << r.log;
+  EXPECT_EQ(h5_groups(r.out / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
+  EXPECT_NE(slurp(r.out / "summary.json").find("server_failed"), std::string::npos);
 }
 
 // A slow DEM on the direct path is waited for by the fluid server, within the timeout.
 TEST(Integration, SlowButAnsweringDemIsWaitedForOnTheDirectPath) {
-  const std::string ep = "inproc://slow-dem-direct";
-  std::atomic<bool> stop{false};
-  std::thread server([&] { faulty_dem(ep, Fault::kSlow, stop); });
-  const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
-  coord::RunOptions opt;
-  opt.transport = coord::Transport::kInproc;
-  opt.dem_endpoint = ep;
-  opt.coupling = coord::CouplingPath::kDirect;
-  opt.out_dir = out_dir("slow_direct");
-  opt.progress = false;
-  opt.timeout = 2;
-  std::ostringstream log;
   const auto t0 = std::chrono::steady_clock::now();
-  const int code = coord::run_scene(scene, opt, log);
+  const FaultyRun r = run_with_faulty_dem(Fault::kSlow, true, coord::CouplingPath::kDirect, "slow_direct", 2);
   const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  stop = true;
-  server.join();
-  EXPECT_EQ(code, 0) << log.str();
+  EXPECT_EQ(r.code, 0) << r.log;
   EXPECT_GT(took, 3 * 0.4);
-  EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"coupling\": \"direct\""), std::string::npos);
+  EXPECT_NE(slurp(r.out / "summary.json").find("\"coupling\": \"direct\""), std::string::npos);
 }
 
 // States the fluid server refuses (a particle 1 m away) stop both paths at the same step with
@@ -280,26 +260,12 @@ TEST(Integration, StatesTheFluidRefusesStopBothPathsAlike) {
   std::string messages[2], energies[2];
   const coord::CouplingPath paths[2] = {coord::CouplingPath::kHub, coord::CouplingPath::kDirect};
   for (int k = 0; k < 2; ++k) {
-    const std::string ep = "inproc://far-away-dem-" + std::to_string(k);
-    std::atomic<bool> stop{false};
-    std::thread server([&] { faulty_dem(ep, Fault::kFarAway, stop); });
-    const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
-    coord::RunOptions opt;
-    opt.transport = coord::Transport::kInproc;
-    opt.dem_endpoint = ep;
-    opt.coupling = paths[k];
-    opt.out_dir = out_dir("far_away");
-    opt.progress = false;
-    opt.timeout = 5;
-    std::ostringstream log;
-    const int code = coord::run_scene(scene, opt, log);
-    stop = true;
-    server.join();
-    EXPECT_EQ(code, 3) << log.str();
-    const auto at = log.str().find("coordinator: fluid_server at step ");
-    ASSERT_NE(at, std::string::npos) << log.str();
-    messages[k] = log.str().substr(at, log.str().find('\n', at) - at);
-    const std::string summary = slurp(opt.out_dir / "summary.json");
+    const FaultyRun r = run_with_faulty_dem(Fault::kFarAway, true, paths[k], "far_away", 5);
+    EXPECT_EQ(r.code, 3) << r.log;
+    const auto at = r.log.find("coordinator: fluid_server at step ");
+    ASSERT_NE(at, std::string::npos) << r.log;
+    messages[k] = r.log.substr(at, r.log.find('\n', at) - at);
+    const std::string summary = slurp(r.out / "summary.json");
     EXPECT_NE(summary.find("\"steps\": \"3\""), std::string::npos) << summary;  // the DEM's step 3 was taken
     const auto e = summary.find("\"kinetic_energy\"");
     energies[k] = e == std::string::npos ? "<none>" : summary.substr(e, summary.find('\n', e) - e);

@@ -231,24 +231,28 @@ TEST(Protocol, WorkAfterTheReplyRunsAfterItIsSentAndItsFailureIsReported) {
   EXPECT_EQ(request_count, 2);  // the later requests were refused without reaching the handler
 }
 
-TEST(Protocol, FluidServiceAnswersLoadsBeforeTheSweepWithTheBitsOfAWholeStep) {
-  // Advance with particles and no health asked: the reply carries the step's loads, says the
-  // sweep comes after it, and the later replies count that sweep's time; loads and state equal a
-  // solver that advances whole steps.
-  fluid_service::FluidService service;
-  lbmdem::ServeResult result;
+// The fluid set-up of the service tests: 16 x 12 x 12 cells, periodic in x, one thread, a body
+// force `force_x` along x.
+pb::Envelope small_fluid_setup(double tau, double force_x) {
   pb::Envelope setup;
   auto* f = setup.mutable_setup()->mutable_fluid();
   f->set_nx(16);
   f->set_ny(12);
   f->set_nz(12);
   f->set_periodic_x(true);
-  f->set_tau(0.7);
-  f->add_body_force(1e-5);
-  f->add_body_force(0);
-  f->add_body_force(0);
+  f->set_tau(tau);
+  for (double v : {force_x, 0.0, 0.0}) f->add_body_force(v);
   f->set_threads(1);
-  service.handle(setup, result);
+  return setup;
+}
+
+TEST(Protocol, FluidServiceAnswersLoadsBeforeTheSweepWithTheBitsOfAWholeStep) {
+  // Advance with particles and no health asked: the reply carries the step's loads, says the
+  // sweep comes after it, and the later replies count that sweep's time; loads and state equal a
+  // solver that advances whole steps.
+  fluid_service::FluidService service;
+  lbmdem::ServeResult result;
+  service.handle(small_fluid_setup(0.7, 1e-5), result);
   fluid::FluidSetup s;
   s.nx = 16;
   s.ny = 12;
@@ -343,17 +347,7 @@ TEST(Protocol, FluidServiceOnTheDirectPathStopsWhereTheCoordinatorWouldAndWhenIt
   }
   fluid_service::FluidService service(&lbmdem::process_context());
   lbmdem::ServeResult result;
-  {
-    pb::Envelope setup;
-    auto* f = setup.mutable_setup()->mutable_fluid();
-    f->set_nx(16);
-    f->set_ny(12);
-    f->set_nz(12);
-    f->set_periodic_x(true);
-    f->set_tau(0.8);
-    f->set_threads(1);
-    service.handle(setup, result);
-  }
+  service.handle(small_fluid_setup(0.8, 0), result);
   pb::Envelope hello;
   hello.mutable_hello();
   EXPECT_TRUE(service.handle(hello, result).capabilities().dem_client());
