@@ -717,7 +717,11 @@ std::pair<double, double> CouplingRun::coupling_cpu_now() const noexcept {
 // that do not reach each other, so auto takes the direct path only for servers it started.
 void CouplingRun::choose_coupling_path() {
   direct_ = false;
-  if (!s_.has_fluid || !s_.has_particles || opt_.coupling == CouplingPath::kHub) return;
+  if (!s_.has_fluid || !s_.has_particles) return;
+  if (opt_.coupling == CouplingPath::kHub) {
+    log_ << "coordinator: coupling over the hub (--coupling hub)\n";
+    return;
+  }
   std::string why_not;
   if (!fluid_dem_client_)
     why_not = fluid_.name + " does not offer it (capability dem_client = false)";

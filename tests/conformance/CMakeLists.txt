@@ -34,11 +34,11 @@ if(NOT _lbmdem_python)
   endif()
 endif()
 
-# lbmdem_conformance_test(NAME SOURCES ... [TIMEOUT S]): GoogleTest driving DEM processes.
+# lbmdem_conformance_test(NAME SOURCES ... [LIBS ...] [TIMEOUT S]): GoogleTest driving DEM processes.
 function(lbmdem_conformance_test name)
-  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES" ${ARGN})
+  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
-  target_link_libraries(${name} PRIVATE lbmdem_transport GTest::gtest GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE lbmdem_transport ${T_LIBS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE LBMDEM_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
                                              LBMDEM_BINARY_DIR="${CMAKE_BINARY_DIR}"
                                              LBMDEM_PYTHON="${_lbmdem_python}")
@@ -52,3 +52,7 @@ endfunction()
 
 lbmdem_conformance_test(test_dem_conformance SOURCES test_dem_conformance.cpp)
 lbmdem_conformance_test(test_python_dem_match SOURCES test_python_dem_match.cpp TIMEOUT 300)
+# The Python DEM coupled to fluid_server through the coordinator, on both coupling paths.
+lbmdem_conformance_test(test_python_dem_coupled SOURCES test_python_dem_coupled.cpp LIBS coordinator_lib TIMEOUT 300)
+target_include_directories(test_python_dem_coupled PRIVATE ${CMAKE_SOURCE_DIR}/tests/integration)
+add_dependencies(test_python_dem_coupled fluid_server)

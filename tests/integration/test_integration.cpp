@@ -325,7 +325,7 @@ void kill_child_and_expect_exit3(const char* scene_text, const char* child_name,
   EXPECT_NE(c.err.find(std::string(child_name) + " at step"), std::string::npos) << c.err;
   EXPECT_NE(c.err.find("killed by signal 9"), std::string::npos) << c.err;
   for (const std::string& e : extra)
-    if (e == "direct") EXPECT_NE(c.err.find("coupling over the direct path"), std::string::npos) << c.err;
+    if (e == "direct" || e == "hub") EXPECT_NE(c.err.find("coupling over the " + std::string(e == "hub" ? "hub" : "direct path")), std::string::npos) << c.err;
   for (pid_t p : all_children) EXPECT_FALSE(alive(p)) << "process " << p << " left behind";
   // run.h5 readable up to the last completed output.
   const auto groups = h5_groups(dir / "out" / "run.h5", child_name == std::string("fluid_server") ? "/fields" : "/particles");
@@ -364,6 +364,11 @@ output { particle_interval: 10 report_interval: 10 }
 
 TEST(Integration, KillMinus9OfDemServerOnTheDirectPathGivesExit3) {
   kill_child_and_expect_exit3(kLongFluidAndSphere, "dem_server", "kill_dem_direct", {"--coupling", "direct"});
+}
+
+// The same through the hub, which the coupled runs with child processes no longer take by default.
+TEST(Integration, KillMinus9OfDemServerOnTheHubWithAFluidGivesExit3) {
+  kill_child_and_expect_exit3(kLongFluidAndSphere, "dem_server", "kill_dem_hub", {"--coupling", "hub"});
 }
 
 }  // namespace
