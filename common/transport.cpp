@@ -57,10 +57,18 @@ pb::Envelope Client::receive() {
       zmq::pollitem_t in{socket_.handle(), 0, ZMQ_POLLIN, 0};
       // Past the deadline, a reply that came meanwhile (while the caller worked between send()
       // and receive()) is still taken: one more look without waiting.
-      if (left.count() <= 0 && (zmq::poll(&in, 1, std::chrono::milliseconds(0)) <= 0 ||
-                                !socket_.recv(reply, zmq::recv_flags::dontwait)))
-        throw PeerError(name_, step, "no reply within " + std::to_string(timeout_.count()) + " ms");
-      if (left.count() <= 0) break;
+      if (left.count() <= 0) {
+        int ready = 0;
+        try {
+          ready = zmq::poll(&in, 1, std::chrono::milliseconds(0));
+        } catch (const zmq::error_t& e) {
+          if (e.num() != EINTR) throw;
+          if (alive_) alive_();  // a signal: the owner decides first
+        }
+        if (ready <= 0 || !socket_.recv(reply, zmq::recv_flags::dontwait))
+          throw PeerError(name_, step, "no reply within " + std::to_string(timeout_.count()) + " ms");
+        break;
+      }
       const auto slice = std::min(left, std::chrono::milliseconds(50));
       int ready = 0;
       try {

@@ -729,6 +729,8 @@ void CouplingRun::choose_coupling_path() {
     why_not = "the DEM server's endpoint " + dem_.endpoint + " is inproc:// and the fluid server is not a thread of the coordinator";
   else if (opt_.coupling == CouplingPath::kAuto && (!opt_.fluid_endpoint.empty() || !opt_.dem_endpoint.empty()))
     why_not = "servers given by endpoint (--fluid, --dem) may not reach each other; --coupling direct to use it";
+  else if (!(timeout_seconds() >= 1e-3 && timeout_seconds() <= 1e6))  // the range DemLink takes
+    why_not = "the server timeout " + num(timeout_seconds()) + " s is outside the direct path's 1 ms to 1e6 s";
   if (why_not.empty()) {
     direct_ = true;
   } else if (opt_.coupling == CouplingPath::kDirect) {
@@ -811,26 +813,36 @@ void CouplingRun::advance_direct() {
   dem_wait_ += c.dem_wait_seconds();
   dem_overlapped_ += c.dem_overlapped_seconds();
   link_codec_ += c.codec_seconds();
-  // The maxima of the replies the fluid server took; up to the last step, the run is where the
-  // hub would be if that step's checks fail: at the step before it.
+  // What the hub has taken in by the time it comes to the DEM's last reply `dem`: the replies
+  // before it (their maxima, the latest one's health). Then `dem` is taken as the hub takes a
+  // reply: checked (its overlap and health counted), its states and their speed.
   max_overlap_ = std::max(max_overlap_, c.max_overlap_ratio());
   max_particle_speed_ = std::max(max_particle_speed_, c.max_particle_speed());
-  // A fluid failure comes after the fluid server's step `reached` (and the DEM's reply to it,
-  // if any, was taken); otherwise step `reached`'s checks are still to pass.
-  const bool fluid_failed = !c.fluid_failure().empty();
-  step_ = fluid_failed ? reached : reached - 1;
-  if (!fluid_failed && reached == target) check_fluid_health(a.health(), target);
-  if (!c.dem_failure().empty()) throw lbmdem::PeerError(dem_.name, reached, c.dem_failure());
-  if (!fluid_failed || c.has_dem()) {
+  if (c.has_previous_health()) dem_health_ = c.previous_health();
+  loads_ = c.loads();  // those of step `reached`, as on the hub whatever follows
+  auto take_dem = [&](std::int64_t at) {
     pb::Envelope dem_reply;
     dem_reply.set_step(c.dem_step());
     if (c.has_dem()) *dem_reply.mutable_advanced() = c.dem();
-    check_dem_reply(dem_reply, reached);  // 5. refuse a reply whose step, sub-steps or clock differ
+    check_dem_reply(dem_reply, at);  // 5. refuse a reply whose step, sub-steps or clock differ
     states_ = c.dem().particles();
-    loads_ = c.loads();
-    if (reached == target) contact_pairs_.assign(c.dem().contact_pairs().begin(), c.dem().contact_pairs().end());
+    max_particle_speed_ = std::max(max_particle_speed_, lbmdem::max_particle_speed(states_));
+  };
+  if (!c.dem_failure().empty()) {  // the DEM's request of step `reached` failed; `dem` is step reached - 1's
+    step_ = reached - 1;
+    if (c.has_dem()) take_dem(reached - 1);
+    if (reached == target) check_fluid_health(a.health(), target);  // the hub checks it first
+    throw lbmdem::PeerError(dem_.name, reached, c.dem_failure());
   }
-  if (fluid_failed) throw lbmdem::PeerError(fluid_.name, reached + 1, "error reply: " + c.fluid_failure());
+  if (!c.fluid_failure().empty()) {  // step `reached` was completed by both; the fluid failed in the next
+    step_ = reached;
+    if (c.has_dem()) take_dem(reached);
+    throw lbmdem::PeerError(fluid_.name, reached + 1, "error reply: " + c.fluid_failure());
+  }
+  step_ = reached - 1;  // until step `reached` passes the hub's checks
+  if (reached == target) check_fluid_health(a.health(), target);
+  take_dem(reached);
+  if (reached == target) contact_pairs_.assign(c.dem().contact_pairs().begin(), c.dem().contact_pairs().end());
   step_ = reached;
 }
 
@@ -880,7 +892,7 @@ void CouplingRun::loop() {
         const auto& l = reply.advanced().loads();
         const int n = states_.id_size();
         ++coupled_requests_;
-      if (l.id_size() != n || l.force_size() != 3 * n || l.torque_size() != 3 * n)
+        if (l.id_size() != n || l.force_size() != 3 * n || l.torque_size() != 3 * n)
           throw lbmdem::PeerError(fluid_.name, target, "returned hydrodynamic loads for " +
                                                            std::to_string(l.id_size()) + " particles, expected " +
                                                            std::to_string(n));

@@ -222,23 +222,20 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
     throw std::invalid_argument("advance to step " + std::to_string(request.step()) + " by " +
                                 std::to_string(adv.steps()) + " steps does not match the fluid clock " +
                                 std::to_string(solver_->step_count()));
-  const auto timeout = std::chrono::milliseconds(std::max<long>(1, std::lround(1000 * link.timeout_seconds())));
+  const auto timeout = std::chrono::milliseconds(std::max<long>(1, long(1000 * link.timeout_seconds())));
   pb::Envelope reply;
   auto* out = reply.mutable_advanced();
   auto* coupled = out->mutable_coupled();
   const std::int64_t start = solver_->step_count();
-  auto answer = [&](std::int64_t reached) {
-    reply.set_step(reached);
-    out->set_step(reached);
-    return reply;
-  };
   if (!dem_ || dem_endpoint_ != link.endpoint()) {
     dem_.reset();
     try {
       dem_ = std::make_unique<lbmdem::Client>(*ctx_, "dem_server", link.endpoint(), timeout);
     } catch (const lbmdem::PeerError& e) {
       coupled->set_fluid_failure("the DEM link: " + e.detail());
-      return answer(start);
+      reply.set_step(start);
+      out->set_step(start);
+      return reply;
     }
     dem_endpoint_ = link.endpoint();
   }
@@ -255,9 +252,17 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
 
   const int n = adv.particles().id_size();
   pb::ParticleStates lattice = adv.particles();
-  pb::Envelope dem_reply;
+  pb::Envelope dem_reply;  // the last reply received (the coordinator judges it itself)
   fluid::Health h{};
   double fluid_seconds = 0, codec = 0, wait = 0, dem_compute = 0, overlapped = 0, max_overlap = 0, max_speed = 0;
+  // The replies before the last, all accepted: their maxima and the latest one's health.
+  auto fold = [&](const pb::Envelope& accepted) {
+    if (!accepted.has_advanced()) return;
+    const auto& a = accepted.advanced();
+    max_overlap = std::max(max_overlap, a.health().max_overlap_ratio());
+    max_speed = std::max(max_speed, lbmdem::max_particle_speed(a.particles()));
+    *coupled->mutable_previous_health() = a.health();
+  };
   std::int64_t step = start;  // the last step completed by both
   for (std::int64_t k = 1; k <= adv.steps(); ++k) {
     const bool last = k == adv.steps();
@@ -292,8 +297,10 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
       if (pending) {
         t = Clock::now();
         try {
-          dem_reply = dem_->receive();
+          pb::Envelope fresh = dem_->receive();
           pending = false;
+          fold(dem_reply);
+          dem_reply = std::move(fresh);
         } catch (const lbmdem::PeerError& e) {
           failure = e.detail();
         }
@@ -319,12 +326,7 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
     }
     const auto t = Clock::now();
     const bool acceptable = lbmdem::judge_dem_reply(dem_reply, step, n, limits) == lbmdem::DemVerdict::kOk;
-    if (acceptable) {
-      const auto& a = dem_reply.advanced();
-      max_overlap = std::max(max_overlap, a.health().max_overlap_ratio());
-      max_speed = std::max(max_speed, lbmdem::max_particle_speed(a.particles()));
-      if (!last) lattice = lbmdem::states_to_lattice(a.particles(), units);
-    }
+    if (acceptable && !last) lattice = lbmdem::states_to_lattice(dem_reply.advanced().particles(), units);
     codec += seconds_since(t);
     if (!acceptable || (!last && seconds_since(t_request) >= link.batch_seconds())) break;
   }
@@ -343,7 +345,9 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
   out->set_compute_seconds(fluid_seconds + deferred_seconds_);
   out->set_deferred_seconds(deferred_seconds_);
   deferred_seconds_ = 0;
-  return answer(step);
+  reply.set_step(step);
+  out->set_step(step);
+  return reply;
 }
 
 // The populations as raw doubles (the machine is little-endian, as checkpoint.proto says).

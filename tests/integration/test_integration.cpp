@@ -103,10 +103,10 @@ TEST(Integration, DemOnlySceneStartsNoFluidServer) {
   EXPECT_NEAR(pos[3], 2e-3 + 0.01 * t, 1e-12);
 }
 
-// A DEM server that answers through the real DemService but corrupts its replies from step 3 on.
+// A DEM server that answers through the real DemService but corrupts its replies from step `from` on.
 enum class Fault { kWrongSubsteps, kWrongVersion, kGarbled, kWrongClock, kSlow, kFarAway };
 
-void faulty_dem(const std::string& ep, Fault fault, std::atomic<bool>& stop) {
+void faulty_dem(const std::string& ep, Fault fault, std::atomic<bool>& stop, std::int64_t from = 3) {
   zmq::socket_t rep(lbmdem::process_context(), zmq::socket_type::rep);
   rep.set(zmq::sockopt::linger, 0);
   rep.set(zmq::sockopt::rcvtimeo, 100);
@@ -127,7 +127,7 @@ void faulty_dem(const std::string& ep, Fault fault, std::atomic<bool>& stop) {
     reply.set_protocol_version(lbmdem::kProtocolVersion);
     reply.set_sequence(req.sequence());
     std::string bytes = reply.SerializeAsString();
-    if (req.has_advance() && req.step() >= 3) {
+    if (req.has_advance() && req.step() >= from) {
       switch (fault) {
         case Fault::kWrongSubsteps:
           reply.mutable_advanced()->set_substeps_done(99);
@@ -186,11 +186,11 @@ struct FaultyRun {
 };
 
 FaultyRun run_with_faulty_dem(Fault fault, bool with_fluid, coord::CouplingPath path, const std::string& tag,
-                              double timeout) {
+                              double timeout, std::int64_t from = 3) {
   static std::atomic<int> n{0};
   const std::string ep = "inproc://faulty-dem-" + std::to_string(n++);
   std::atomic<bool> stop{false};
-  std::thread server([&] { faulty_dem(ep, fault, stop); });
+  std::thread server([&] { faulty_dem(ep, fault, stop, from); });
   const auto scene = coord::parse_scene(with_fluid ? kFluidAndSphere : kDemBox, "scene.pbtxt");
   coord::RunOptions opt;
   if (with_fluid) opt.transport = coord::Transport::kInproc;
@@ -254,25 +254,46 @@ TEST(Integration, SlowButAnsweringDemIsWaitedForOnTheDirectPath) {
   EXPECT_NE(slurp(r.out / "summary.json").find("\"coupling\": \"direct\""), std::string::npos);
 }
 
-// States the fluid server refuses (a particle 1 m away) stop both paths at the same step with
-// the same message naming the fluid server; what was written stays.
-TEST(Integration, StatesTheFluidRefusesStopBothPathsAlike) {
-  std::string messages[2], energies[2];
-  const coord::CouplingPath paths[2] = {coord::CouplingPath::kHub, coord::CouplingPath::kDirect};
-  for (int k = 0; k < 2; ++k) {
-    const FaultyRun r = run_with_faulty_dem(Fault::kFarAway, true, paths[k], "far_away", 5);
-    EXPECT_EQ(r.code, 3) << r.log;
-    const auto at = r.log.find("coordinator: fluid_server at step ");
-    ASSERT_NE(at, std::string::npos) << r.log;
-    messages[k] = r.log.substr(at, r.log.find('\n', at) - at);
-    const std::string summary = slurp(r.out / "summary.json");
-    EXPECT_NE(summary.find("\"steps\": \"3\""), std::string::npos) << summary;  // the DEM's step 3 was taken
-    const auto e = summary.find("\"kinetic_energy\"");
-    energies[k] = e == std::string::npos ? "<none>" : summary.substr(e, summary.find('\n', e) - e);
+// A summary field of a run directory ("key": value up to the line's end), or "<none>".
+std::string summary_field(const fs::path& dir, const std::string& key) {
+  const std::string json = slurp(dir / "summary.json");
+  const auto at = json.find("\"" + key + "\"");
+  return at == std::string::npos ? std::string("<none>") : json.substr(at, json.find('\n', at) - at);
+}
+
+// A failed run ends alike on both paths: the same message (the first line naming a server), and
+// a summary that stops at the same step with the same DEM figures. The faults: states the fluid
+// server refuses (a particle 1 m away) from the DEM's step 3 (the fluid fails in step 4, inside
+// a request) or 20 (in step 21, the first of a request), a refused reply (wrong sub-step count)
+// and a DEM failure (a garbled reply).
+TEST(Integration, AFailedRunEndsAlikeOnBothPaths) {
+  struct Case {
+    Fault fault;
+    std::int64_t from;
+    const char* message;  // the start of the line naming the server
+  };
+  for (const Case& f : {Case{Fault::kFarAway, 3, "coordinator: fluid_server at step 4: error reply: "},
+                        Case{Fault::kFarAway, 20, "coordinator: fluid_server at step 21: error reply: "},
+                        Case{Fault::kWrongSubsteps, 5, "coordinator: dem_server at step 5: took 99 sub-steps"},
+                        Case{Fault::kGarbled, 5, "coordinator: dem_server at step 5: garbled reply"}}) {
+    std::string messages[2];
+    fs::path dirs[2];
+    const coord::CouplingPath paths[2] = {coord::CouplingPath::kHub, coord::CouplingPath::kDirect};
+    for (int k = 0; k < 2; ++k) {
+      const FaultyRun r =
+          run_with_faulty_dem(f.fault, true, paths[k], k == 0 ? "failed_hub" : "failed_direct", 5, f.from);
+      dirs[k] = r.out;
+      EXPECT_EQ(r.code, 3) << r.log;
+      const auto at = r.log.find("coordinator: " + std::string(f.fault == Fault::kFarAway ? "fluid" : "dem") + "_server at step ");
+      ASSERT_NE(at, std::string::npos) << r.log;
+      messages[k] = r.log.substr(at, r.log.find('\n', at) - at);
+    }
+    EXPECT_EQ(messages[0].rfind(f.message, 0), 0u) << messages[0];
+    EXPECT_EQ(messages[0], messages[1]);
+    for (const char* key : {"steps", "dem_substeps_total", "kinetic_energy", "max_overlap_ratio", "max_particle_speed",
+                            "status"})
+      EXPECT_EQ(summary_field(dirs[0], key), summary_field(dirs[1], key)) << key << ", fault from step " << f.from;
   }
-  EXPECT_EQ(energies[0], energies[1]);  // the DEM's health of step 3 on both
-  EXPECT_NE(messages[0].find("fluid_server at step 4: error reply: "), std::string::npos) << messages[0];
-  EXPECT_EQ(messages[0], messages[1]);
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -326,6 +347,8 @@ void kill_child_and_expect_exit3(const char* scene_text, const char* child_name,
   EXPECT_NE(c.err.find("killed by signal 9"), std::string::npos) << c.err;
   for (const std::string& e : extra)
     if (e == "direct" || e == "hub") EXPECT_NE(c.err.find("coupling over the " + std::string(e == "hub" ? "hub" : "direct path")), std::string::npos) << c.err;
+  for (const std::string& e : extra)  // the DEM died while the fluid server was its client
+    if (e == "direct") EXPECT_NE(c.err.find("(during the fluid server's steps "), std::string::npos) << c.err;
   for (pid_t p : all_children) EXPECT_FALSE(alive(p)) << "process " << p << " left behind";
   // run.h5 readable up to the last completed output.
   const auto groups = h5_groups(dir / "out" / "run.h5", child_name == std::string("fluid_server") ? "/fields" : "/particles");
@@ -756,6 +779,38 @@ TEST(DirectPath, IsRefusedWhereTheFluidServerIsNotTheCoordinatorsThread) {
       EXPECT_NE(log.str().find("coupling over the hub (no direct path: "), std::string::npos) << log.str();
       EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"coupling\": \"hub\""), std::string::npos);
     }
+  }
+}
+
+
+// Servers given by ipc endpoints (threads of this process, as they could be processes anywhere):
+// auto takes the hub, since it cannot know that they reach each other; direct takes the path.
+TEST(DirectPath, AutoTakesTheHubForServersGivenByEndpoint) {
+  for (const auto path : {coord::CouplingPath::kAuto, coord::CouplingPath::kDirect}) {
+    const std::string stem = (fs::temp_directory_path() / ("lbmdem_given_" + std::to_string(getpid()) + "_" +
+                                                           std::to_string(int(path)))).string();
+    const std::string fluid_ep = "ipc://" + stem + "-fluid", dem_ep = "ipc://" + stem + "-dem";
+    std::thread fluid([&] { fluid_service::serve(lbmdem::process_context(), fluid_ep, 20s); });
+    std::thread dem([&] { dem_service::serve(lbmdem::process_context(), dem_ep, "linear", 20s); });
+    const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
+    coord::RunOptions opt;
+    opt.fluid_endpoint = fluid_ep;
+    opt.dem_endpoint = dem_ep;
+    opt.coupling = path;
+    opt.out_dir = out_dir("given");
+    opt.progress = false;
+    std::ostringstream log;
+    const int code = coord::run_scene(scene, opt, log);
+    fluid.join();
+    dem.join();
+    EXPECT_EQ(code, 0) << log.str();
+    if (path == coord::CouplingPath::kAuto) {
+      EXPECT_NE(log.str().find("coupling over the hub (no direct path: servers given by endpoint"), std::string::npos)
+          << log.str();
+    } else {
+      EXPECT_NE(log.str().find("coupling over the direct path"), std::string::npos) << log.str();
+    }
+    for (const char* suffix : {"-fluid", "-dem"}) std::filesystem::remove(stem + suffix);
   }
 }
 

@@ -136,6 +136,38 @@ TEST(Protocol, ClientTimesOutOnASilentServer) {
   EXPECT_LT(waited, 3.0);  // generous: a loaded CI machine
 }
 
+// send() then receive() later: a reply that came while the caller worked is taken even when the
+// timeout, counted from the send, has passed by the time receive() looks.
+TEST(Protocol, ClientTakesAReplyThatCameWhileItWorkedPastTheTimeout) {
+  const std::string ep = "inproc://late-receive";
+  zmq::socket_t rep(lbmdem::process_context(), zmq::socket_type::rep);
+  rep.bind(ep);
+  std::thread server([&] {
+    zmq::message_t m;
+    if (!rep.recv(m)) return;
+    pb::Envelope req;
+    req.ParseFromArray(m.data(), int(m.size()));
+    pb::Envelope reply;
+    reply.set_protocol_version(lbmdem::kProtocolVersion);
+    reply.set_sequence(req.sequence());
+    reply.mutable_ack();
+    rep.send(zmq::buffer(reply.SerializeAsString()), zmq::send_flags::none);  // at once
+  });
+  lbmdem::Client client(lbmdem::process_context(), "late", ep, 100ms);
+  pb::Envelope hello;
+  hello.mutable_hello();
+  client.send(hello);
+  std::this_thread::sleep_for(300ms);  // work: the timeout passes meanwhile
+  EXPECT_TRUE(client.receive().has_ack());
+  server.join();
+  // Nothing sent back this time: the timeout, past already, is reported at once.
+  client.send(hello);
+  std::this_thread::sleep_for(150ms);
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_THROW(client.receive(), lbmdem::PeerError);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 50ms);
+}
+
 TEST(Protocol, ClientRefusesGarbledAndWrongVersionReplies) {
   for (int mode = 0; mode < 3; ++mode) {
     const std::string ep = endpoint("liar");
