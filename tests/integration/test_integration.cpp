@@ -748,40 +748,48 @@ stability { max_overlap: 0.001 }
     EXPECT_EQ(value(hub_dir, key), value(direct_dir, key)) << key;
 }
 
-// Servers the coordinator connects to (--fluid, --dem) rather than starts: a fluid server it did
-// not start as its own thread may run in another process, which an inproc:// endpoint does not
-// reach, so the direct path is not assumed. --coupling direct is refused with the reason, auto
-// takes the hub.
+// A run of the sphere in a duct against a fluid and a DEM server served by threads of this
+// process at the given endpoints (--fluid, --dem): the coordinator connects to them.
+int run_against_given_servers(const std::string& fluid_ep, const std::string& dem_ep, coord::CouplingPath path,
+                              const fs::path& dir, std::string* log_out) {
+  std::thread fluid([&] { fluid_service::serve(lbmdem::process_context(), fluid_ep, 20s); });
+  std::thread dem([&] { dem_service::serve(lbmdem::process_context(), dem_ep, "linear", 20s); });
+  const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
+  coord::RunOptions opt;
+  opt.fluid_endpoint = fluid_ep;
+  opt.dem_endpoint = dem_ep;
+  opt.coupling = path;
+  opt.out_dir = dir;
+  opt.progress = false;
+  std::ostringstream log;
+  const int code = coord::run_scene(scene, opt, log);
+  fluid.join();
+  dem.join();
+  *log_out = log.str();
+  return code;
+}
+
+// Servers the coordinator connects to rather than starts: a fluid server it did not start as its
+// own thread may run in another process, which an inproc:// endpoint does not reach, so the
+// direct path is not assumed. --coupling direct is refused with the reason, auto takes the hub.
 TEST(DirectPath, IsRefusedWhereTheFluidServerIsNotTheCoordinatorsThread) {
   for (const auto path : {coord::CouplingPath::kDirect, coord::CouplingPath::kAuto}) {
     static std::atomic<int> n{0};
     const std::string fluid_ep = "inproc://outside-fluid-" + std::to_string(n), dem_ep = "inproc://outside-dem-" + std::to_string(n++);
-    std::thread fluid([&] { fluid_service::serve(lbmdem::process_context(), fluid_ep, 20s); });
-    std::thread dem([&] { dem_service::serve(lbmdem::process_context(), dem_ep, "linear", 20s); });
-    const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
-    coord::RunOptions opt;
-    opt.fluid_endpoint = fluid_ep;
-    opt.dem_endpoint = dem_ep;
-    opt.coupling = path;
-    opt.out_dir = out_dir("outside");
-    opt.progress = false;
-    std::ostringstream log;
-    const int code = coord::run_scene(scene, opt, log);
-    fluid.join();
-    dem.join();
+    const fs::path dir = out_dir("outside");
+    std::string log;
+    const int code = run_against_given_servers(fluid_ep, dem_ep, path, dir, &log);
     if (path == coord::CouplingPath::kDirect) {
-      EXPECT_EQ(code, 2) << log.str();
-      EXPECT_NE(log.str().find("--coupling direct: the DEM server's endpoint " + dem_ep + " is inproc://"),
-                std::string::npos)
-          << log.str();
+      EXPECT_EQ(code, 2) << log;
+      EXPECT_NE(log.find("--coupling direct: the DEM server's endpoint " + dem_ep + " is inproc://"), std::string::npos)
+          << log;
     } else {
-      EXPECT_EQ(code, 0) << log.str();
-      EXPECT_NE(log.str().find("coupling over the hub (no direct path: "), std::string::npos) << log.str();
-      EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"coupling\": \"hub\""), std::string::npos);
+      EXPECT_EQ(code, 0) << log;
+      EXPECT_NE(log.find("coupling over the hub (no direct path: "), std::string::npos) << log;
+      EXPECT_NE(slurp(dir / "summary.json").find("\"coupling\": \"hub\""), std::string::npos);
     }
   }
 }
-
 
 // Servers given by ipc endpoints (threads of this process, as they could be processes anywhere):
 // auto takes the hub, since it cannot know that they reach each other; direct takes the path.
@@ -789,26 +797,14 @@ TEST(DirectPath, AutoTakesTheHubForServersGivenByEndpoint) {
   for (const auto path : {coord::CouplingPath::kAuto, coord::CouplingPath::kDirect}) {
     const std::string stem = (fs::temp_directory_path() / ("lbmdem_given_" + std::to_string(getpid()) + "_" +
                                                            std::to_string(int(path)))).string();
-    const std::string fluid_ep = "ipc://" + stem + "-fluid", dem_ep = "ipc://" + stem + "-dem";
-    std::thread fluid([&] { fluid_service::serve(lbmdem::process_context(), fluid_ep, 20s); });
-    std::thread dem([&] { dem_service::serve(lbmdem::process_context(), dem_ep, "linear", 20s); });
-    const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
-    coord::RunOptions opt;
-    opt.fluid_endpoint = fluid_ep;
-    opt.dem_endpoint = dem_ep;
-    opt.coupling = path;
-    opt.out_dir = out_dir("given");
-    opt.progress = false;
-    std::ostringstream log;
-    const int code = coord::run_scene(scene, opt, log);
-    fluid.join();
-    dem.join();
-    EXPECT_EQ(code, 0) << log.str();
+    std::string log;
+    const int code = run_against_given_servers("ipc://" + stem + "-fluid", "ipc://" + stem + "-dem", path,
+                                               out_dir("given"), &log);
+    EXPECT_EQ(code, 0) << log;
     if (path == coord::CouplingPath::kAuto) {
-      EXPECT_NE(log.str().find("coupling over the hub (no direct path: servers given by endpoint"), std::string::npos)
-          << log.str();
+      EXPECT_NE(log.find("coupling over the hub (no direct path: servers given by endpoint"), std::string::npos) << log;
     } else {
-      EXPECT_NE(log.str().find("coupling over the direct path"), std::string::npos) << log.str();
+      EXPECT_NE(log.find("coupling over the direct path"), std::string::npos) << log;
     }
     for (const char* suffix : {"-fluid", "-dem"}) std::filesystem::remove(stem + suffix);
   }
