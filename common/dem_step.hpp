@@ -9,6 +9,10 @@
 
 namespace lbmdem {
 
+// The range of a DemLink's waits (coupling.proto): its timeout, and its batch time from 0.
+inline constexpr double kDemLinkShortestTimeout = 1e-3;  // s
+inline constexpr double kDemLinkLongestWait = 1e6;       // s: beyond this a wait is a mistake
+
 struct DemLimits {
   int substeps = 0;                // sub-steps per coupling step
   double max_overlap_ratio = 0;    // largest overlap / radius

@@ -49,27 +49,15 @@ void Client::send(pb::Envelope request) {
 pb::Envelope Client::receive() {
   const std::int64_t step = sent_step_;
   try {
-    // Wait in short slices so a dead child is noticed long before the timeout.
+    // Wait in short slices so a dead child is noticed long before the timeout. Past the
+    // deadline one more look without waiting: a reply that came while the caller worked between
+    // send() and receive() is still taken.
     zmq::message_t reply;
     for (;;) {
-      auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
           deadline_ - std::chrono::steady_clock::now());
       zmq::pollitem_t in{socket_.handle(), 0, ZMQ_POLLIN, 0};
-      // Past the deadline, a reply that came meanwhile (while the caller worked between send()
-      // and receive()) is still taken: one more look without waiting.
-      if (left.count() <= 0) {
-        int ready = 0;
-        try {
-          ready = zmq::poll(&in, 1, std::chrono::milliseconds(0));
-        } catch (const zmq::error_t& e) {
-          if (e.num() != EINTR) throw;
-          if (alive_) alive_();  // a signal: the owner decides first
-        }
-        if (ready <= 0 || !socket_.recv(reply, zmq::recv_flags::dontwait))
-          throw PeerError(name_, step, "no reply within " + std::to_string(timeout_.count()) + " ms");
-        break;
-      }
-      const auto slice = std::min(left, std::chrono::milliseconds(50));
+      const auto slice = std::clamp(left, std::chrono::milliseconds(0), std::chrono::milliseconds(50));
       int ready = 0;
       try {
         ready = zmq::poll(&in, 1, slice);
@@ -77,10 +65,9 @@ pb::Envelope Client::receive() {
         if (e.num() != EINTR) throw;
         // A signal: let the owner decide (it throws when the run is to stop), else wait on.
       }
-      if (ready > 0) {
-        if (!socket_.recv(reply, zmq::recv_flags::dontwait)) continue;
-        break;
-      }
+      if (ready > 0 && socket_.recv(reply, zmq::recv_flags::dontwait)) break;
+      if (left.count() <= 0)
+        throw PeerError(name_, step, "no reply within " + std::to_string(timeout_.count()) + " ms");
       if (alive_) alive_();
     }
     pb::Envelope env;

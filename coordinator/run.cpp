@@ -729,8 +729,9 @@ void CouplingRun::choose_coupling_path() {
     why_not = "the DEM server's endpoint " + dem_.endpoint + " is inproc:// and the fluid server is not a thread of the coordinator";
   else if (opt_.coupling == CouplingPath::kAuto && (!opt_.fluid_endpoint.empty() || !opt_.dem_endpoint.empty()))
     why_not = "servers given by endpoint (--fluid, --dem) may not reach each other; --coupling direct to use it";
-  else if (!(timeout_seconds() >= 1e-3 && timeout_seconds() <= 1e6))  // the range DemLink takes
-    why_not = "the server timeout " + num(timeout_seconds()) + " s is outside the direct path's 1 ms to 1e6 s";
+  else if (!(timeout_seconds() >= lbmdem::kDemLinkShortestTimeout && timeout_seconds() <= lbmdem::kDemLinkLongestWait))
+    why_not = "the server timeout " + num(timeout_seconds()) + " s is outside the direct path's " +
+              num(lbmdem::kDemLinkShortestTimeout) + " to " + num(lbmdem::kDemLinkLongestWait) + " s";
   if (why_not.empty()) {
     direct_ = true;
   } else if (opt_.coupling == CouplingPath::kDirect) {
@@ -773,10 +774,11 @@ void CouplingRun::advance_direct() {
   link->set_dt(units.dt);
   link->set_rho0(units.rho0);
   for (double o : units.origin) link->add_origin(o);
-  link->set_substeps(s_.dem_substeps);
+  const lbmdem::DemLimits limits = dem_limits();  // the rules check_dem_reply applies
+  link->set_substeps(limits.substeps);
   link->set_timeout_seconds(timeout_seconds());
-  link->set_max_overlap_ratio(s_.max_overlap);
-  link->set_max_particle_speed(s_.max_particle_speed);
+  link->set_max_overlap_ratio(limits.max_overlap_ratio);
+  link->set_max_particle_speed(limits.max_particle_speed);
   link->set_batch_seconds(opt_.direct_batch_seconds);
   link->set_contacts_at_end(true);  // contact pairs at report and output steps
   // The fluid's reply is due within the batch time + its last step + one DEM wait (each up to

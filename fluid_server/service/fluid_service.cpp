@@ -128,10 +128,7 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request, lbmdem::Serve
     coverage_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tc).count();
     had_particles_ = n > 0;
   }
-  if (solver_->step_count() + adv.steps() != request.step())
-    throw std::invalid_argument("advance to step " + std::to_string(request.step()) + " by " +
-                                std::to_string(adv.steps()) + " steps does not match the fluid clock " +
-                                std::to_string(solver_->step_count()));
+  check_clock(request);
   const auto t0 = std::chrono::steady_clock::now();
   // A coupling step with particles and no health asked (every step but the checks): the loads
   // go back first and the sweep runs after the reply, while the coordinator takes the loads to
@@ -163,6 +160,14 @@ pb::Envelope FluidService::on_advance(const pb::Envelope& request, lbmdem::Serve
   out->set_compute_seconds(seconds + deferred_seconds_);
   deferred_seconds_ = 0;
   return reply;
+}
+
+void FluidService::check_clock(const pb::Envelope& request) const {
+  const auto& adv = request.advance();
+  if (solver_->step_count() + adv.steps() != request.step())
+    throw std::invalid_argument("advance to step " + std::to_string(request.step()) + " by " +
+                                std::to_string(adv.steps()) + " steps does not match the fluid clock " +
+                                std::to_string(solver_->step_count()));
 }
 
 void FluidService::read_particles(const pb::ParticleStates& ps) {
@@ -210,18 +215,14 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
   const auto& link = adv.dem_link();
   if (!ctx_) throw std::invalid_argument("this fluid service has no ZeroMQ context for a DEM link");
   if (adv.particles().id_size() == 0) throw std::invalid_argument("a DEM link needs particles");
-  constexpr double kLongestWait = 1e6;  // s: a timeout (and a batch) beyond this is a mistake
-  auto in = [](double v, double lo, double hi) { return std::isfinite(v) && v >= lo && v <= hi; };
+  auto in = [](double v, double lo) { return std::isfinite(v) && v >= lo && v <= lbmdem::kDemLinkLongestWait; };
   if (link.endpoint().empty() || !(link.dx() > 0) || !(link.dt() > 0) || !(link.rho0() > 0) ||
-      link.origin_size() != 3 || link.substeps() < 1 || !in(link.timeout_seconds(), 1e-3, kLongestWait) ||
-      !in(link.batch_seconds(), 0, kLongestWait))
+      link.origin_size() != 3 || link.substeps() < 1 || !in(link.timeout_seconds(), lbmdem::kDemLinkShortestTimeout) ||
+      !in(link.batch_seconds(), 0))
     throw std::invalid_argument(
         "incomplete DEM link (endpoint, dx, dt, rho0 > 0, origin[3], substeps >= 1, timeout 1 ms to 1e6 s, "
         "batch 0 to 1e6 s)");
-  if (solver_->step_count() + adv.steps() != request.step())
-    throw std::invalid_argument("advance to step " + std::to_string(request.step()) + " by " +
-                                std::to_string(adv.steps()) + " steps does not match the fluid clock " +
-                                std::to_string(solver_->step_count()));
+  check_clock(request);
   const auto timeout = std::chrono::milliseconds(std::max<long>(1, long(1000 * link.timeout_seconds())));
   pb::Envelope reply;
   auto* out = reply.mutable_advanced();
@@ -298,7 +299,6 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
         t = Clock::now();
         try {
           pb::Envelope fresh = dem_->receive();
-          pending = false;
           fold(dem_reply);
           dem_reply = std::move(fresh);
         } catch (const lbmdem::PeerError& e) {

@@ -26,6 +26,7 @@ class FluidService {
   lbmdem::pb::Envelope on_setup(const lbmdem::pb::FluidSetup& setup);
   lbmdem::pb::Envelope on_advance(const lbmdem::pb::Envelope& request, lbmdem::ServeResult& result);
   lbmdem::pb::Envelope on_coupled_advance(const lbmdem::pb::Envelope& request);
+  void check_clock(const lbmdem::pb::Envelope& request) const;  // the advance's steps end at its step
   void read_particles(const lbmdem::pb::ParticleStates& ps);  // codec -> particles_
   void fill_loads(const lbmdem::pb::ParticleStates& ps, lbmdem::pb::HydroLoads* out) const;
   lbmdem::pb::Envelope on_snapshot(const lbmdem::pb::SnapshotRequest& request);

@@ -211,14 +211,18 @@ FaultyRun run_with_faulty_dem(Fault fault, bool with_fluid, coord::CouplingPath 
 
 class FaultyDem : public ::testing::TestWithParam<std::pair<Fault, const char*>> {};
 
-TEST_P(FaultyDem, CoordinatorRefusesTheReplyWithExit3NamingServerAndStep) {
-  const FaultyRun r = run_with_faulty_dem(GetParam().first, false, coord::CouplingPath::kAuto, "faulty", 5);
+// Exit 3 naming the DEM server, step 3 and `what`; what was written before the fault stays readable.
+void expect_refused_at_step_3(const FaultyRun& r, const char* what) {
   EXPECT_EQ(r.code, 3) << r.log;
   EXPECT_NE(r.log.find("dem_server at step 3:"), std::string::npos) << r.log;
-  EXPECT_NE(r.log.find(GetParam().second), std::string::npos) << r.log;
-  // What was written before the fault stays readable.
+  EXPECT_NE(r.log.find(what), std::string::npos) << r.log;
   EXPECT_EQ(h5_groups(r.out / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
   EXPECT_NE(slurp(r.out / "summary.json").find("server_failed"), std::string::npos);
+}
+
+TEST_P(FaultyDem, CoordinatorRefusesTheReplyWithExit3NamingServerAndStep) {
+  expect_refused_at_step_3(run_with_faulty_dem(GetParam().first, false, coord::CouplingPath::kAuto, "faulty", 5),
+                           GetParam().second);
 }
 
 // A slow but answering server is waited for (within the timeout), not declared dead.
@@ -236,12 +240,8 @@ TEST(Integration, SlowButAnsweringServerIsWaitedFor) {
 // coordinator names the DEM server and the step as on the hub path.
 TEST_P(FaultyDem, DirectPathRefusesTheReplyWithExit3NamingServerAndStep) {
   const FaultyRun r = run_with_faulty_dem(GetParam().first, true, coord::CouplingPath::kDirect, "faulty_direct", 5);
-  EXPECT_EQ(r.code, 3) << r.log;
   EXPECT_NE(r.log.find("coupling over the direct path"), std::string::npos) << r.log;
-  EXPECT_NE(r.log.find("dem_server at step 3:"), std::string::npos) << r.log;
-  EXPECT_NE(r.log.find(GetParam().second), std::string::npos) << r.log;
-  EXPECT_EQ(h5_groups(r.out / "run.h5", "/particles"), (std::vector<std::string>{"0000000000"}));
-  EXPECT_NE(slurp(r.out / "summary.json").find("server_failed"), std::string::npos);
+  expect_refused_at_step_3(r, GetParam().second);
 }
 
 // A slow DEM on the direct path is waited for by the fluid server, within the timeout.
@@ -375,23 +375,21 @@ TEST(Integration, KillMinus9OfDemServerGivesExit3) {
 
 // The direct path with the servers as child processes: the DEM killed with -9, or stopped, while
 // the fluid server is its client.
-const char* kLongFluidAndSphere = R"(domain { size { x: 16e-6 y: 12e-6 z: 12e-6 } periodic_x: true }
-fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e6 } }
-particles {
-  normal_stiffness: 20 restitution: 0.5 friction: 0.3
-  particle { radius: 2.5e-6 density: 2500 position { x: 8e-6 y: 6e-6 z: 6e-6 } }
-}
-time { steps: 100000000 }
-output { particle_interval: 10 report_interval: 10 }
-)";
+// The sphere in a duct, run for as long as a test needs (it is stopped from outside).
+const std::string kLongFluidAndSphere = [] {
+  std::string text = kFluidAndSphere;
+  text.replace(text.find("time { steps: 40 }"), 18, "time { steps: 100000000 }");
+  text.replace(text.find("particle_interval: 20 report_interval: 20"), 42, "particle_interval: 10 report_interval: 10");
+  return text;
+}();
 
 TEST(Integration, KillMinus9OfDemServerOnTheDirectPathGivesExit3) {
-  kill_child_and_expect_exit3(kLongFluidAndSphere, "dem_server", "kill_dem_direct", {"--coupling", "direct"});
+  kill_child_and_expect_exit3(kLongFluidAndSphere.c_str(), "dem_server", "kill_dem_direct", {"--coupling", "direct"});
 }
 
 // The same through the hub, which the coupled runs with child processes no longer take by default.
 TEST(Integration, KillMinus9OfDemServerOnTheHubWithAFluidGivesExit3) {
-  kill_child_and_expect_exit3(kLongFluidAndSphere, "dem_server", "kill_dem_hub", {"--coupling", "hub"});
+  kill_child_and_expect_exit3(kLongFluidAndSphere.c_str(), "dem_server", "kill_dem_hub", {"--coupling", "hub"});
 }
 
 }  // namespace
@@ -507,7 +505,7 @@ TEST(Integration, StoppedServerTimesOutWithExit3) {
 // A stopped DEM on the direct path: the fluid server's wait for it times out (2 s), and the
 // coordinator names the DEM server.
 TEST(Integration, StoppedDemOnTheDirectPathTimesOutWithExit3) {
-  auto [c, children] = start_running(out_dir("sigstop_dem"), kLongFluidAndSphere, {"--timeout", "2"});
+  auto [c, children] = start_running(out_dir("sigstop_dem"), kLongFluidAndSphere.c_str(), {"--timeout", "2"});
   ASSERT_EQ(children.size(), 2u) << c.err;
   EXPECT_NE(c.err.find("coupling over the direct path"), std::string::npos) << c.err;
   ASSERT_EQ(kill(children[1], SIGSTOP), 0);  // fluid_server starts first, dem_server second
