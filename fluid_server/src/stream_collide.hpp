@@ -163,10 +163,12 @@ inline void aa_local_row(const FluidSegments& segments, std::int64_t row_start, 
 }
 
 // Row r of the neighbour step (layout kCollided): its runs, and its dirty cells into `dirty`
-// (the caller flushes it; its capacity holds the dirty cells of kRowBlock rows).
+// (the caller flushes it; its capacity holds the dirty cells of kRowBlock rows). The body;
+// aa_neighbour_row below is the function the sweeps call.
 template <class Real>
-inline void aa_neighbour_row(const Geometry& g, std::int64_t r, Real* a, std::int64_t stride,
-                             const BgkGuoCollision<Real>& collide, DirtyCells<Real>& dirty) {
+[[gnu::always_inline]] inline void aa_neighbour_row_body(const Geometry& g, std::int64_t r, Real* a,
+                                                         std::int64_t stride, const BgkGuoCollision<Real>& collide,
+                                                         DirtyCells<Real>& dirty) {
   constexpr int kQ = D3Q19::kQ;
   constexpr auto seq = std::make_integer_sequence<int, kQ>{};
   const std::int64_t run_b = g.run_begin[r], run_e = g.run_begin[r + 1];
@@ -201,6 +203,29 @@ inline void aa_neighbour_row(const Geometry& g, std::int64_t r, Real* a, std::in
     ++dirty.n;
   }
 }
+
+template <class Real>
+inline void aa_neighbour_row(const Geometry& g, std::int64_t r, Real* a, std::int64_t stride,
+                             const BgkGuoCollision<Real>& collide, DirtyCells<Real>& dirty) {
+  aa_neighbour_row_body(g, r, a, stride, collide, dirty);
+}
+
+// In float the neighbour step's runs are vectorised with 256-bit vectors (8 lanes) instead of
+// 512-bit ones (16): its 19 streams start at x0 - c_x, so most vectors are unaligned, and a
+// 64-byte vector that is not aligned splits two cache lines, while a 32-byte one does so only
+// half the time. Zen 4 executes a 512-bit operation as two 256-bit halves anyway. The local step
+// (aligned streams) and the double kernel keep 512 bits: there the narrower vectors were slower
+// (bench/RESULTS.md). Every lane runs the same operations, so the width changes no result.
+// (GCC on x86-64 only: the attribute is GCC's.)
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+template <>
+[[gnu::target("prefer-vector-width=256")]] inline void aa_neighbour_row<float>(const Geometry& g, std::int64_t r,
+                                                                             float* a, std::int64_t stride,
+                                                                             const BgkGuoCollision<float>& collide,
+                                                                             DirtyCells<float>& dirty) {
+  aa_neighbour_row_body(g, r, a, stride, collide, dirty);
+}
+#endif
 
 // Row r alone, in either layout, its dirty cells flushed (the early rows of
 // LatticeSolver::first_half, lattice.cpp).
