@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -238,19 +239,21 @@ TEST_P(BothPrecisions, FastKernelMatchesPullKernelBitForBit) {
   // (pull_oracle.hpp): every cell gets the same inputs and the same arithmetic, so the in-place
   // kernel's index rules (both layouts, links, wraps, runs and dirty cells) must reproduce it
   // bit for bit. No tolerance: any index error moves values by ~1e-3.
-  const int nx = 11, ny = 7, nz = 6;
-  for (const auto& [name, s] : kernel_cases(nx, ny, nz)) {
-    for (int steps : {1, 2, 5, 6}) {
-      auto fast = make_fluid_solver(s, GetParam());
-      const auto f0 = random_populations(nx * ny * nz, 31);
-      fast->set_populations(f0);
-      fast->advance(steps);
-      const auto expected = GetParam() == Precision::kDouble
-                                ? pull_steps_fast_collision<double>(s, f0, steps)
-                                : pull_steps_fast_collision<float>(s, f0, steps);
-      EXPECT_EQ(fast->populations(), expected) << name << ", " << steps << " steps";
+  // Rows of 11 cells (runs shorter than a float vector of the local step) and of 37 (vector
+  // bodies and remainders of every width: 16 or 8 lanes in float, 8 in double).
+  for (const auto [nx, ny, nz] : {std::array<int, 3>{11, 7, 6}, std::array<int, 3>{37, 5, 4}})
+    for (const auto& [name, s] : kernel_cases(nx, ny, nz)) {
+      for (int steps : {1, 2, 5, 6}) {
+        auto fast = make_fluid_solver(s, GetParam());
+        const auto f0 = random_populations(nx * ny * nz, 31);
+        fast->set_populations(f0);
+        fast->advance(steps);
+        const auto expected = GetParam() == Precision::kDouble
+                                  ? pull_steps_fast_collision<double>(s, f0, steps)
+                                  : pull_steps_fast_collision<float>(s, f0, steps);
+        EXPECT_EQ(fast->populations(), expected) << name << ", nx " << nx << ", " << steps << " steps";
+      }
     }
-  }
 }
 
 TEST_P(BothPrecisions, PopulationsRoundTripExactlyAtEitherParity) {
@@ -329,12 +332,9 @@ TEST_P(BothPrecisions, ResultDoesNotDependOnThreadCount) {
   EXPECT_EQ(one->populations(), two->populations());
 }
 
-TEST_P(BothPrecisions, ShiftedLatticeGivesShiftedResultBitForBit) {
-  // A lattice periodic in x, shifted by one cell: cells at x = 0 and nx - 1 (the gathered dirty
-  // cells) trade places with cells inside the vectorised runs (main loop and remainder), so
-  // every path of the fast kernel must give a cell the same bits.
-  const int nx = 11, ny = 7, nz = 6;
-  const std::int64_t cells = nx * ny * nz;
+// ShiftedLatticeGivesShiftedResultBitForBit at one size.
+void shifted_lattice_gives_shifted_result(Precision precision, int nx, int ny, int nz) {
+  const std::int64_t cells = std::int64_t(nx) * ny * nz;
   auto shifted = [&](const std::vector<double>& f) {
     std::vector<double> g(f.size());
     for (int q = 0; q < kQ; ++q)
@@ -346,15 +346,24 @@ TEST_P(BothPrecisions, ShiftedLatticeGivesShiftedResultBitForBit) {
     if (!s.periodic[0] || !s.solid.empty()) continue;  // the duct and the periodic box
     const auto f0 = random_populations(cells, 3);
     for (int steps : {1, 2, 5}) {
-      auto a = make_fluid_solver(s, GetParam());
-      auto b = make_fluid_solver(s, GetParam());
+      auto a = make_fluid_solver(s, precision);
+      auto b = make_fluid_solver(s, precision);
       a->set_populations(f0);
       b->set_populations(shifted(f0));
       a->advance(steps);
       b->advance(steps);
-      EXPECT_EQ(shifted(a->populations()), b->populations()) << name << ", " << steps << " steps";
+      EXPECT_EQ(shifted(a->populations()), b->populations()) << name << ", nx " << nx << ", " << steps << " steps";
     }
   }
+}
+
+TEST_P(BothPrecisions, ShiftedLatticeGivesShiftedResultBitForBit) {
+  // A lattice periodic in x, shifted by one cell: cells at x = 0 and nx - 1 (the gathered dirty
+  // cells) trade places with cells inside the vectorised runs (main loop and remainder), so
+  // every path of the fast kernel must give a cell the same bits. Rows of 11 and 37 cells, as in
+  // FastKernelMatchesPullKernelBitForBit.
+  for (const auto [nx, ny, nz] : {std::array<int, 3>{11, 7, 6}, std::array<int, 3>{37, 5, 4}})
+    shifted_lattice_gives_shifted_result(GetParam(), nx, ny, nz);
 }
 
 INSTANTIATE_TEST_SUITE_P(Fluid, BothPrecisions, ::testing::Values(Precision::kDouble, Precision::kFloat),
