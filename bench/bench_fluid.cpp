@@ -20,7 +20,9 @@
 //    1e-3 cells per step, 2 threads; per step set_particles (checks, the rows no particle
 //    reaches), begin_step (the coverage, with those rows swept meanwhile, then the covered cells'
 //    collision and loads) and end_step (the other rows, the covered cells' results), against a
-//    particle-free step of the same solver; alternated, best of 3 rounds.
+//    particle-free step of the same solver; alternated, best of 3 rounds. Then, from the
+//    solver's particle_phases(), what begin_step spends on the coverage, the covered cells'
+//    collision and the loads in that round.
 // Usage: bench_fluid [--quick] [--json FILE] [--particle-step]
 //   --quick      small sizes, for a smoke run
 //   --particle-step  section 4 only (for profiling the step with particles)
@@ -159,6 +161,7 @@ double measure_mlups(const fluid::FluidSetup& setup, fluid::Precision precision,
 // a step with particles, best of `rounds` alternated rounds of `steps` steps each.
 struct ParticleStep {
   double free = 1e30, set = 0, begin = 0, end = 0;  // set_particles, begin_step, end_step
+  fluid::ParticlePhases phases;                      // the solver's particle phases over the round
 };
 ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precision precision, int count,
                                    int steps, int rounds) {
@@ -196,6 +199,7 @@ ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precis
     solver->advance(steps);
     best.free = std::min(best.free, seconds_since(t0) / steps);
     double set = 0, begin = 0, end = 0;
+    const fluid::ParticlePhases before = solver->particle_phases();
     for (int n = 0; n < steps; ++n) {
       for (auto& p : ps) p.position[0] += p.velocity[0];
       t0 = Clock::now();
@@ -209,8 +213,17 @@ ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precis
       begin += std::chrono::duration<double>(t2 - t1).count();
       end += std::chrono::duration<double>(t3 - t2).count();
     }
-    if (set + begin + end < (best.set + best.begin + best.end) * steps)
-      best = {best.free, set / steps, begin / steps, end / steps};
+    if (set + begin + end < (best.set + best.begin + best.end) * steps) {
+      const fluid::ParticlePhases after = solver->particle_phases();
+      fluid::ParticlePhases d;
+      d.coverage_builds = after.coverage_builds - before.coverage_builds;
+      d.coverage_seconds = after.coverage_seconds - before.coverage_seconds;
+      d.early_rows = after.early_rows - before.early_rows;
+      d.collisions = after.collisions - before.collisions;
+      d.collision_seconds = after.collision_seconds - before.collision_seconds;
+      d.loads_seconds = after.loads_seconds - before.loads_seconds;
+      best = {best.free, set / steps, begin / steps, end / steps, d};
+    }
   }
   return best;
 }
@@ -221,6 +234,7 @@ void print_particle_step(const Case& duct, bool quick) {
               " ms per step, best of 3 alternated rounds)\n", duct.name.c_str(), spheres);
   std::printf("%-6s %12s %13s %10s %10s %10s %18s\n", "real", "no particles", "set_particles", "begin_step", "end_step",
               "total", "particle-free rate");
+  std::vector<ParticleStep> rows;
   for (fluid::Precision p : {fluid::Precision::kDouble, fluid::Precision::kFloat}) {
     fluid::FluidSetup s = duct.setup;
     s.threads = 2;
@@ -228,9 +242,24 @@ void print_particle_step(const Case& duct, bool quick) {
     const double total = m.set + m.begin + m.end;
     std::printf("%-6s %12.3f %13.3f %10.3f %10.3f %10.3f %17.1f%%\n", p == fluid::Precision::kDouble ? "double" : "float",
                 m.free * 1e3, m.set * 1e3, m.begin * 1e3, m.end * 1e3, total * 1e3, 100.0 * m.free / total);
+    rows.push_back(m);
   }
   std::printf("set_particles: checks, rows no particle reaches; begin_step: coverage (free rows swept meanwhile),"
               " covered cells, loads; end_step: the other rows, the covered cells' results\n");
+  // Inside begin_step, per step of the best round (the solver's particle_phases()).
+  std::printf("inside begin_step, ms per step: %-6s %9s %11s %10s %8s %8s\n", "real", "coverage", "early rows",
+              "collision", "loads", "rest");
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const ParticleStep& m = rows[i];
+    const fluid::ParticlePhases& f = m.phases;
+    const double per = f.collisions > 0 ? 1.0 / static_cast<double>(f.collisions) : 0.0;
+    const double rest = m.begin - (f.coverage_seconds + f.collision_seconds + f.loads_seconds) * per;
+    std::printf("                                %-6s %9.3f %11.0f %10.3f %8.3f %8.3f\n", i == 0 ? "double" : "float",
+                f.coverage_seconds * per * 1e3, static_cast<double>(f.early_rows) * per, f.collision_seconds * per * 1e3,
+                f.loads_seconds * per * 1e3, rest * 1e3);
+  }
+  std::printf("coverage: the build and the by-block sort, on one thread while the other sweeps the early rows (rows no"
+              " particle reaches, per step); rest: forking, joining, the early rows' hand-over\n");
 }
 
 }  // namespace

@@ -116,6 +116,7 @@ void LatticeSolver<Real>::coverage_of_particles(Coverage& coverage, int threads)
 template <class Real>
 void LatticeSolver<Real>::refresh_coverage(int threads) {
   if (!coverage_stale_) return;
+  const double start = omp_get_wtime();
   try {
     if (fail_next_coverage_) {
       fail_next_coverage_ = false;
@@ -133,15 +134,22 @@ void LatticeSolver<Real>::refresh_coverage(int threads) {
   exchange_.resize(coverage_.cells.size());
   imb_out_.resize(coverage_.cells.size() * D3Q19::kQ);
   coverage_stale_ = false;
+  phases_.coverage_seconds += omp_get_wtime() - start;
+  ++phases_.coverage_builds;
 }
 
 template <class Real>
 void LatticeSolver<Real>::collide_covered(int threads) {
   refresh_coverage(threads);
   if (coverage_.cells.empty()) return;
+  const double start = omp_get_wtime();
   imb_collide_covered<Real>(geometry_, coverage_, covered_by_block_, layout_, storage_.get(), stride_, imb_, exchange_,
                             imb_out_, threads, &collision_split_);
+  const double collided = omp_get_wtime();
   add_exchange_loads(coverage_, particles_, exchange_, load_sum_, threads);  // the loads are known before the sweep
+  phases_.collision_seconds += collided - start;
+  phases_.loads_seconds += omp_get_wtime() - collided;
+  ++phases_.collisions;
 }
 
 template <class Real>
@@ -183,6 +191,7 @@ void LatticeSolver<Real>::first_half() {
       }
     }
     rows_swept_early_ = swept.load();
+    phases_.early_rows += rows_swept_early_;
     if (failure) {
       // Out of memory in the coverage, with rows already swept: the step cannot be finished or
       // undone. Later steps and readers refuse until the populations are set again.

@@ -49,6 +49,7 @@ class LatticeSolver final : public FluidSolver {
   void begin_step() override;
   void end_step() override;
   bool step_pending() const override { return pending_; }
+  ParticlePhases particle_phases() const override { return phases_; }
 
  private:
   struct FreeDeleter {
@@ -103,6 +104,7 @@ class LatticeSolver final : public FluidSolver {
   std::vector<Exchange> exchange_;   // per covered cell, this step's X of its entries
   std::vector<Real> imb_out_;        // the covered cells' 19 post-collision populations, in block order
   CollisionSplit collision_split_;   // the two threads' shares of the covered cells' collision
+  ParticlePhases phases_;            // particle_phases()
   std::vector<HydroLoad> load_sum_;  // Eq. 12-13 sums over the steps of the current advance
   std::vector<HydroLoad> loads_;
   bool coverage_stale_ = false;           // particles_ set, coverage_ not rebuilt yet

@@ -345,10 +345,17 @@ void kill_child_and_expect_exit3(const char* scene_text, const char* child_name,
   EXPECT_EQ(WEXITSTATUS(status), 3) << c.err;
   EXPECT_NE(c.err.find(std::string(child_name) + " at step"), std::string::npos) << c.err;
   EXPECT_NE(c.err.find("killed by signal 9"), std::string::npos) << c.err;
-  for (const std::string& e : extra)
-    if (e == "direct" || e == "hub") EXPECT_NE(c.err.find("coupling over the " + std::string(e == "hub" ? "hub" : "direct path")), std::string::npos) << c.err;
-  for (const std::string& e : extra)  // the DEM died while the fluid server was its client
-    if (e == "direct") EXPECT_NE(c.err.find("(during the fluid server's steps "), std::string::npos) << c.err;
+  for (const std::string& e : extra) {
+    if (e == "direct" || e == "hub") {
+      EXPECT_NE(c.err.find("coupling over the " + std::string(e == "hub" ? "hub" : "direct path")), std::string::npos)
+          << c.err;
+    }
+  }
+  for (const std::string& e : extra) {  // the DEM died while the fluid server was its client
+    if (e == "direct") {
+      EXPECT_NE(c.err.find("(during the fluid server's steps "), std::string::npos) << c.err;
+    }
+  }
   for (pid_t p : all_children) EXPECT_FALSE(alive(p)) << "process " << p << " left behind";
   // run.h5 readable up to the last completed output.
   const auto groups = h5_groups(dir / "out" / "run.h5", child_name == std::string("fluid_server") ? "/fields" : "/particles");

@@ -1069,6 +1069,51 @@ void expect_two_threads_with_early_rows_give_one_thread(Precision precision) {
   EXPECT_EQ(one->populations(), two.populations());
 }
 
+// particle_phases(): one coverage build per set_particles() (none for steps that keep the
+// particles), one collision pass per step with covered cells, nothing without particles, and the
+// early rows as rows_swept_early() reports them.
+TEST(ParticlePhases, CountTheBuildsThePassesAndTheEarlyRows) {
+  FluidSetup s = early_rows_duct();
+  s.threads = 1;
+  auto one = make_fluid_solver(s, Precision::kDouble);
+  one->advance(3);
+  ParticlePhases f = one->particle_phases();
+  EXPECT_EQ(f.coverage_builds, 0);
+  EXPECT_EQ(f.collisions, 0);
+  EXPECT_EQ(f.coverage_seconds + f.collision_seconds + f.loads_seconds, 0.0);
+  std::vector<ParticleState> ps = early_rows_spheres();
+  one->set_particles(ps);
+  one->advance(2);  // one build, two passes
+  one->set_particles(ps);
+  one->begin_step();
+  one->end_step();
+  f = one->particle_phases();
+  EXPECT_EQ(f.coverage_builds, 2);
+  EXPECT_EQ(f.collisions, 3);
+  EXPECT_GT(f.coverage_seconds, 0.0);
+  EXPECT_GT(f.collision_seconds, 0.0);
+  EXPECT_GE(f.loads_seconds, 0.0);
+  EXPECT_EQ(f.early_rows, 0) << "one thread sweeps no row early";
+  one->set_particles({});
+  one->advance(2);
+  EXPECT_EQ(one->particle_phases().collisions, 3) << "no pass without covered cells";
+
+  s.threads = 2;
+  LatticeSolver<double> two(s);
+  two.hold_coverage_for_early_rows(40);
+  std::int64_t early = 0;
+  for (int step = 0; step < 3; ++step) {
+    for (auto& p : ps) p.position[0] += 0.3;
+    two.set_particles(ps);
+    two.begin_step();
+    early += two.rows_swept_early();
+    two.end_step();
+  }
+  EXPECT_GE(early, 3 * 40);
+  EXPECT_EQ(two.particle_phases().early_rows, early);
+  EXPECT_EQ(two.particle_phases().coverage_builds, 3);
+}
+
 // Out of memory in the coverage's build after rows went early (the coverage's thread held until
 // 40 rows are swept, then its build fails): the step cannot be finished or undone, so the solver
 // refuses steps, readers and new particles, naming the failure, until the populations are set

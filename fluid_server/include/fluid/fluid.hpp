@@ -92,6 +92,18 @@ struct Health {
   std::array<double, 3> mean_velocity{};  // mean over fluid cells (finite ones)
 };
 
+// Wall time of the particle work of the steps, summed since the solver was built: where a step
+// with particles goes (bench_fluid --particle-step prints it). Seconds on the steady clock of
+// omp_get_wtime; the step's sweep is not in it.
+struct ParticlePhases {
+  std::int64_t coverage_builds = 0;  // coverage builds (one per step after set_particles())
+  double coverage_seconds = 0;       // building it and sorting the covered cells by row block
+  std::int64_t early_rows = 0;       // rows the other thread swept meanwhile (two threads)
+  std::int64_t collisions = 0;       // passes over the covered cells (one per step with any)
+  double collision_seconds = 0;      // the covered cells' IMB collision
+  double loads_seconds = 0;          // summing the particles' loads from it
+};
+
 class FluidSolver {
  public:
   virtual ~FluidSolver() = default;
@@ -188,6 +200,8 @@ class FluidSolver {
   virtual void begin_step() = 0;
   virtual void end_step() = 0;
   virtual bool step_pending() const = 0;
+
+  virtual ParticlePhases particle_phases() const = 0;
 };
 
 // Most particles kept per covered cell (see set_particles()).
