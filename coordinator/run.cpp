@@ -1039,6 +1039,7 @@ void CouplingRun::write_checkpoint() {
     co->set_messaging_cpu_seconds(messaging_cpu);
   }
   co->set_link_codec_seconds(link_codec_);
+  co->set_coupled_requests(coupled_requests_);
   co->set_output_seconds(output_seconds_);
   co->set_wall_seconds(wall_seconds());
   if (s_.has_fluid) co->set_precision(s_.fluid.precision);
@@ -1090,6 +1091,7 @@ void CouplingRun::restore_servers(const ck::Checkpoint& c) {
   coordinator_cpu_ = co.coordinator_cpu_seconds();
   messaging_cpu_ = co.messaging_cpu_seconds();
   link_codec_ = co.link_codec_seconds();
+  coupled_requests_ = co.coupled_requests();
   output_seconds_ = co.output_seconds();
   wall_offset_ = co.wall_seconds();
   log_ << "coordinator: resumed at step " << step_ << " of " << s_.steps << "\n";

@@ -711,6 +711,10 @@ TEST(DirectPath, ACheckpointOfOnePathResumesOnTheOther) {
     ASSERT_EQ(coord::run_scene(scene, opt, resumed), 0) << resumed.str();
     EXPECT_NE(resumed.str().find("resumed at step 60"), std::string::npos) << resumed.str();
     it::expect_same_frames(ref / "run.h5", run / "run.h5");
+    // The requests of both parts: 60 on the hub (one per step) and a few on the direct path.
+    const std::int64_t requests = summary_int(run, "coupled_requests");
+    EXPECT_GT(requests, 60) << "the checkpoint carries the first part's requests";
+    EXPECT_LT(requests, 120);
   }
 }
 
