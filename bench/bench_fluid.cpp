@@ -162,6 +162,7 @@ double measure_mlups(const fluid::FluidSetup& setup, fluid::Precision precision,
 struct ParticleStep {
   double free = 1e30, set = 0, begin = 0, end = 0;  // set_particles, begin_step, end_step
   fluid::ParticlePhases phases;                      // the solver's particle phases over the round
+  int steps = 0;                                     // steps of the round
 };
 ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precision precision, int count,
                                    int steps, int rounds) {
@@ -222,7 +223,7 @@ ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precis
       d.collisions = after.collisions - before.collisions;
       d.collision_seconds = after.collision_seconds - before.collision_seconds;
       d.loads_seconds = after.loads_seconds - before.loads_seconds;
-      best = {best.free, set / steps, begin / steps, end / steps, d};
+      best = {best.free, set / steps, begin / steps, end / steps, d, steps};
     }
   }
   return best;
@@ -247,19 +248,23 @@ void print_particle_step(const Case& duct, bool quick) {
   std::printf("set_particles: checks, rows no particle reaches; begin_step: coverage (free rows swept meanwhile),"
               " covered cells, loads; end_step: the other rows, the covered cells' results\n");
   // Inside begin_step, per step of the best round (the solver's particle_phases()).
-  std::printf("inside begin_step, ms per step: %-6s %9s %11s %10s %8s %8s\n", "real", "coverage", "early rows",
-              "collision", "loads", "rest");
+  std::printf("inside begin_step, per step:    %-6s %13s %15s %14s %11s %10s\n", "real", "coverage (ms)",
+              "early rows (n)", "collision (ms)", "loads (ms)", "rest (ms)");
+  bool early = false;
   for (std::size_t i = 0; i < rows.size(); ++i) {
     const ParticleStep& m = rows[i];
     const fluid::ParticlePhases& f = m.phases;
-    const double per = f.collisions > 0 ? 1.0 / static_cast<double>(f.collisions) : 0.0;
+    const double per = m.steps > 0 ? 1.0 / m.steps : 0.0;
     const double rest = m.begin - (f.coverage_seconds + f.collision_seconds + f.loads_seconds) * per;
-    std::printf("                                %-6s %9.3f %11.0f %10.3f %8.3f %8.3f\n", i == 0 ? "double" : "float",
+    std::printf("                                %-6s %13.3f %15.0f %14.3f %11.3f %10.3f\n", i == 0 ? "double" : "float",
                 f.coverage_seconds * per * 1e3, static_cast<double>(f.early_rows) * per, f.collision_seconds * per * 1e3,
                 f.loads_seconds * per * 1e3, rest * 1e3);
+    early = early || f.early_rows > 0;
   }
-  std::printf("coverage: the build and the by-block sort, on one thread while the other sweeps the early rows (rows no"
-              " particle reaches, per step); rest: forking, joining, the early rows' hand-over\n");
+  std::printf("coverage: the build and the by-block sort%s; rest: forking, joining%s\n",
+              early ? ", on one thread while the other sweeps the early rows (rows no particle reaches)"
+                    : " (no early rows: too few rows free of particles, or one thread)",
+              early ? ", the early rows' hand-over" : "");
 }
 
 }  // namespace

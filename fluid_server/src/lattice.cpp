@@ -191,7 +191,6 @@ void LatticeSolver<Real>::first_half() {
       }
     }
     rows_swept_early_ = swept.load();
-    phases_.early_rows += rows_swept_early_;
     if (failure) {
       // Out of memory in the coverage, with rows already swept: the step cannot be finished or
       // undone. Later steps and readers refuse until the populations are set again.
@@ -199,6 +198,7 @@ void LatticeSolver<Real>::first_half() {
       broken_ = failure_what;
       std::rethrow_exception(failure);
     }
+    phases_.early_rows += rows_swept_early_;
   }
   collide_covered(threads_);
 }

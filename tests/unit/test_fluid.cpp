@@ -240,7 +240,8 @@ TEST_P(BothPrecisions, FastKernelMatchesPullKernelBitForBit) {
   // kernel's index rules (both layouts, links, wraps, runs and dirty cells) must reproduce it
   // bit for bit. No tolerance: any index error moves values by ~1e-3.
   // Rows of 11 cells (runs shorter than a float vector of the local step) and of 37 (vector
-  // bodies and remainders of every width: 16 or 8 lanes in float, 8 in double).
+  // bodies of every width in use, with a remainder: 16 lanes in the float local step, 8 in the
+  // float neighbour step and in double).
   for (const auto [nx, ny, nz] : {std::array<int, 3>{11, 7, 6}, std::array<int, 3>{37, 5, 4}})
     for (const auto& [name, s] : kernel_cases(nx, ny, nz)) {
       for (int steps : {1, 2, 5, 6}) {

@@ -1092,7 +1092,7 @@ TEST(ParticlePhases, CountTheBuildsThePassesAndTheEarlyRows) {
   EXPECT_EQ(f.collisions, 3);
   EXPECT_GT(f.coverage_seconds, 0.0);
   EXPECT_GT(f.collision_seconds, 0.0);
-  EXPECT_GE(f.loads_seconds, 0.0);
+  EXPECT_GT(f.loads_seconds, 0.0);
   EXPECT_EQ(f.early_rows, 0) << "one thread sweeps no row early";
   one->set_particles({});
   one->advance(2);

@@ -96,9 +96,11 @@ struct Health {
 // with particles goes (bench_fluid --particle-step prints it). Seconds on the steady clock of
 // omp_get_wtime; the step's sweep is not in it.
 struct ParticlePhases {
-  std::int64_t coverage_builds = 0;  // coverage builds (one per step after set_particles())
+  std::int64_t coverage_builds = 0;  // coverage builds: the first step (or advance_reference)
+                                     // after each set_particles(), also of an empty list
   double coverage_seconds = 0;       // building it and sorting the covered cells by row block
-  std::int64_t early_rows = 0;       // rows the other thread swept meanwhile (two threads)
+  std::int64_t early_rows = 0;       // rows the other thread swept meanwhile (two threads; a
+                                     // step whose build failed is not counted)
   std::int64_t collisions = 0;       // passes over the covered cells (one per step with any)
   double collision_seconds = 0;      // the covered cells' IMB collision
   double loads_seconds = 0;          // summing the particles' loads from it
