@@ -161,8 +161,8 @@ double measure_mlups(const fluid::FluidSetup& setup, fluid::Precision precision,
 // a step with particles, best of `rounds` alternated rounds of `steps` steps each.
 struct ParticleStep {
   double free = 1e30, set = 0, begin = 0, end = 0;  // set_particles, begin_step, end_step
-  fluid::ParticlePhases phases;                      // the solver's particle phases over the round
-  int steps = 0;                                     // steps of the round
+  // Inside begin_step (the solver's particle_phases()): seconds and rows per step.
+  double coverage = 0, early_rows = 0, collision = 0, loads = 0;
 };
 ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precision precision, int count,
                                    int steps, int rounds) {
@@ -216,14 +216,14 @@ ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precis
     }
     if (set + begin + end < (best.set + best.begin + best.end) * steps) {
       const fluid::ParticlePhases after = solver->particle_phases();
-      fluid::ParticlePhases d;
-      d.coverage_builds = after.coverage_builds - before.coverage_builds;
-      d.coverage_seconds = after.coverage_seconds - before.coverage_seconds;
-      d.early_rows = after.early_rows - before.early_rows;
-      d.collisions = after.collisions - before.collisions;
-      d.collision_seconds = after.collision_seconds - before.collision_seconds;
-      d.loads_seconds = after.loads_seconds - before.loads_seconds;
-      best = {best.free, set / steps, begin / steps, end / steps, d, steps};
+      best = {best.free,
+              set / steps,
+              begin / steps,
+              end / steps,
+              (after.coverage_seconds - before.coverage_seconds) / steps,
+              static_cast<double>(after.early_rows - before.early_rows) / steps,
+              (after.collision_seconds - before.collision_seconds) / steps,
+              (after.loads_seconds - before.loads_seconds) / steps};
     }
   }
   return best;
@@ -235,15 +235,16 @@ void print_particle_step(const Case& duct, bool quick) {
               " ms per step, best of 3 alternated rounds)\n", duct.name.c_str(), spheres);
   std::printf("%-6s %12s %13s %10s %10s %10s %18s\n", "real", "no particles", "set_particles", "begin_step", "end_step",
               "total", "particle-free rate");
-  std::vector<ParticleStep> rows;
-  for (fluid::Precision p : {fluid::Precision::kDouble, fluid::Precision::kFloat}) {
+  const char* names[2] = {"double", "float"};
+  ParticleStep rows[2];
+  for (int k = 0; k < 2; ++k) {
     fluid::FluidSetup s = duct.setup;
     s.threads = 2;
-    const ParticleStep m = measure_particle_step(s, p, spheres, quick ? 10 : 100, 3);
+    const ParticleStep& m = rows[k] = measure_particle_step(
+        s, k == 0 ? fluid::Precision::kDouble : fluid::Precision::kFloat, spheres, quick ? 10 : 100, 3);
     const double total = m.set + m.begin + m.end;
-    std::printf("%-6s %12.3f %13.3f %10.3f %10.3f %10.3f %17.1f%%\n", p == fluid::Precision::kDouble ? "double" : "float",
-                m.free * 1e3, m.set * 1e3, m.begin * 1e3, m.end * 1e3, total * 1e3, 100.0 * m.free / total);
-    rows.push_back(m);
+    std::printf("%-6s %12.3f %13.3f %10.3f %10.3f %10.3f %17.1f%%\n", names[k], m.free * 1e3, m.set * 1e3,
+                m.begin * 1e3, m.end * 1e3, total * 1e3, 100.0 * m.free / total);
   }
   std::printf("set_particles: checks, rows no particle reaches; begin_step: coverage (free rows swept meanwhile),"
               " covered cells, loads; end_step: the other rows, the covered cells' results\n");
@@ -251,15 +252,12 @@ void print_particle_step(const Case& duct, bool quick) {
   std::printf("inside begin_step, per step:    %-6s %13s %15s %14s %11s %10s\n", "real", "coverage (ms)",
               "early rows (n)", "collision (ms)", "loads (ms)", "rest (ms)");
   bool early = false;
-  for (std::size_t i = 0; i < rows.size(); ++i) {
-    const ParticleStep& m = rows[i];
-    const fluid::ParticlePhases& f = m.phases;
-    const double per = m.steps > 0 ? 1.0 / m.steps : 0.0;
-    const double rest = m.begin - (f.coverage_seconds + f.collision_seconds + f.loads_seconds) * per;
-    std::printf("                                %-6s %13.3f %15.0f %14.3f %11.3f %10.3f\n", i == 0 ? "double" : "float",
-                f.coverage_seconds * per * 1e3, static_cast<double>(f.early_rows) * per, f.collision_seconds * per * 1e3,
-                f.loads_seconds * per * 1e3, rest * 1e3);
-    early = early || f.early_rows > 0;
+  for (int k = 0; k < 2; ++k) {
+    const ParticleStep& m = rows[k];
+    const double rest = m.begin - (m.coverage + m.collision + m.loads);
+    std::printf("                                %-6s %13.3f %15.0f %14.3f %11.3f %10.3f\n", names[k], m.coverage * 1e3,
+                m.early_rows, m.collision * 1e3, m.loads * 1e3, rest * 1e3);
+    early = early || m.early_rows > 0;
   }
   std::printf("coverage: the build and the by-block sort%s; rest: forking, joining%s\n",
               early ? ", on one thread while the other sweeps the early rows (rows no particle reaches)"

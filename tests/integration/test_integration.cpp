@@ -620,20 +620,27 @@ const std::string kAdhesiveDuct = std::string("name: \"adhesive duct\"\n") + it:
                                   "time { steps: 120 }\n"
                                   "output { field_interval: 60 particle_interval: 30 report_interval: 30 }\n";
 
-int run_inproc(const std::string& text, coord::CouplingPath path, const fs::path& dir, std::string* log_out = nullptr,
-               std::int64_t checkpoint_every = 0, double batch_seconds = 0.5) {
+// A run of the scene `text` on `path` into `dir`, with the other options as `opt` has them (no
+// progress line); its exit code, and its log in *log_out.
+int run_text(const std::string& text, coord::CouplingPath path, const fs::path& dir, coord::RunOptions opt,
+             std::string* log_out) {
   const auto scene = coord::parse_scene(text, "scene.pbtxt");
-  coord::RunOptions opt;
-  opt.transport = coord::Transport::kInproc;
   opt.coupling = path;
   opt.out_dir = dir;
   opt.progress = false;
-  opt.checkpoint_every = checkpoint_every;
-  opt.direct_batch_seconds = batch_seconds;
   std::ostringstream log;
   const int code = coord::run_scene(scene, opt, log);
   if (log_out) *log_out = log.str();
   return code;
+}
+
+int run_inproc(const std::string& text, coord::CouplingPath path, const fs::path& dir, std::string* log_out = nullptr,
+               std::int64_t checkpoint_every = 0, double batch_seconds = 0.5) {
+  coord::RunOptions opt;
+  opt.transport = coord::Transport::kInproc;
+  opt.checkpoint_every = checkpoint_every;
+  opt.direct_batch_seconds = batch_seconds;
+  return run_text(text, path, dir, opt, log_out);
 }
 
 // An integer field of summary.json ("key": "123"), or -1.
@@ -763,18 +770,12 @@ int run_against_given_servers(const std::string& fluid_ep, const std::string& de
                               const fs::path& dir, std::string* log_out) {
   std::thread fluid([&] { fluid_service::serve(lbmdem::process_context(), fluid_ep, 20s); });
   std::thread dem([&] { dem_service::serve(lbmdem::process_context(), dem_ep, "linear", 20s); });
-  const auto scene = coord::parse_scene(kFluidAndSphere, "sphere.pbtxt");
   coord::RunOptions opt;
   opt.fluid_endpoint = fluid_ep;
   opt.dem_endpoint = dem_ep;
-  opt.coupling = path;
-  opt.out_dir = dir;
-  opt.progress = false;
-  std::ostringstream log;
-  const int code = coord::run_scene(scene, opt, log);
+  const int code = run_text(kFluidAndSphere, path, dir, opt, log_out);
   fluid.join();
   dem.join();
-  *log_out = log.str();
   return code;
 }
 
