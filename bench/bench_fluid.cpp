@@ -22,7 +22,9 @@
 //    collision and loads) and end_step (the other rows, the covered cells' results), against a
 //    particle-free step of the same solver; alternated, best of 3 rounds. Then, from the
 //    solver's particle_phases(), what begin_step spends on the coverage, the covered cells'
-//    collision and the loads in that round.
+//    collision and the loads in that round; and all the work the particles add, in
+//    core-milliseconds, beside what 85 % of the particle-free rate leaves for it (issue 5,
+//    target 3).
 // Usage: bench_fluid [--quick] [--json FILE] [--particle-step]
 //   --quick      small sizes, for a smoke run
 //   --particle-step  section 4 only (for profiling the step with particles)
@@ -263,6 +265,24 @@ void print_particle_step(const Case& duct, bool quick) {
               early ? ", on one thread while the other sweeps the early rows (rows no particle reaches)"
                     : " (no early rows: too few rows free of particles, or one thread)",
               early ? ", the early rows' hand-over" : "");
+  // The particle-free step keeps both threads busy for its whole length (its kernel runs at the
+  // bandwidth roofline), so whatever the particles add is work for the same two cores, not idle
+  // time that could be filled: in core-milliseconds per step, the coverage (one thread; the other
+  // sweeps early rows meanwhile, which is sweep work), the collision and the loads (two threads
+  // each), and what end_step takes beyond the sweep of its rows at the particle-free rate (the
+  // covered cells' results written inside it; two threads). A rate of 85 % of the particle-free
+  // one leaves 2 (1 / 0.85 - 1) times the particle-free step for all of it.
+  const double rows_total = static_cast<double>(duct.setup.ny) * duct.setup.nz;
+  std::printf("work beyond the particle-free sweep, core-ms per step (2 cores):\n");
+  std::printf("%-6s %10s %10s %8s %14s %8s %16s\n", "real", "coverage", "collision", "loads", "results write",
+              "total", "85 % allows");
+  for (int k = 0; k < 2; ++k) {
+    const ParticleStep& m = rows[k];
+    const double scatter = m.end - m.free * (1.0 - m.early_rows / rows_total);
+    const double total = m.coverage + 2 * (m.collision + m.loads + scatter);
+    std::printf("%-6s %10.3f %10.3f %8.3f %14.3f %8.3f %16.3f\n", names[k], m.coverage * 1e3, 2e3 * m.collision,
+                2e3 * m.loads, 2e3 * scatter, total * 1e3, 2e3 * m.free * (1 / 0.85 - 1));
+  }
 }
 
 }  // namespace
