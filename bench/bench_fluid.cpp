@@ -265,23 +265,32 @@ void print_particle_step(const Case& duct, bool quick) {
               early ? ", on one thread while the other sweeps the early rows (rows no particle reaches)"
                     : " (no early rows: too few rows free of particles, or one thread)",
               early ? ", the early rows' hand-over" : "");
-  // The particle-free step keeps both threads busy for its whole length (its kernel runs at the
-  // bandwidth roofline), so whatever the particles add is work for the same two cores, not idle
-  // time that could be filled: in core-milliseconds per step, the coverage (one thread; the other
-  // sweeps early rows meanwhile, which is sweep work), the collision and the loads (two threads
-  // each), and what end_step takes beyond the sweep of its rows at the particle-free rate (the
-  // covered cells' results written inside it; two threads). A rate of 85 % of the particle-free
-  // one leaves 2 (1 / 0.85 - 1) times the particle-free step for all of it.
+  // The work the particles add, in core-milliseconds per step.
+  // - The particle-free step keeps both threads busy for its whole length (the duct kernel is
+  //   bandwidth-bound). So what the particles add is work for the same two cores, not idle time
+  //   that better overlap could fill.
+  // - The coverage counts once when the other thread sweeps early rows meanwhile (that is sweep
+  //   work), twice when both threads build it (no early rows).
+  // - The collision and the loads count twice: both threads do them.
+  // - The results written inside the sweep count twice. They are what end_step takes beyond its
+  //   rows at the particle-free rate, assuming every row costs the same and an early row costs
+  //   what it costs in the particle-free step.
+  // - Left out of the sum: set_particles and begin_step's rest (forks, joins, hand-over), and any
+  //   time the second thread waits once it has run out of free rows. The next column,
+  //   2 (step - particle-free step), includes all of it.
+  // - 85 % of the particle-free rate leaves 2 (1 / 0.85 - 1) times the particle-free step.
   const double rows_total = static_cast<double>(duct.setup.ny) * duct.setup.nz;
   std::printf("work beyond the particle-free sweep, core-ms per step (2 cores):\n");
-  std::printf("%-6s %10s %10s %8s %14s %8s %16s\n", "real", "coverage", "collision", "loads", "results write",
-              "total", "85 % allows");
+  std::printf("%-6s %10s %10s %8s %14s %8s %18s %12s\n", "real", "coverage", "collision", "loads", "results write",
+              "sum", "2 (step - free)", "85 % allows");
   for (int k = 0; k < 2; ++k) {
     const ParticleStep& m = rows[k];
+    const double coverage = (m.early_rows > 0 ? 1 : 2) * m.coverage;
     const double scatter = m.end - m.free * (1.0 - m.early_rows / rows_total);
-    const double total = m.coverage + 2 * (m.collision + m.loads + scatter);
-    std::printf("%-6s %10.3f %10.3f %8.3f %14.3f %8.3f %16.3f\n", names[k], m.coverage * 1e3, 2e3 * m.collision,
-                2e3 * m.loads, 2e3 * scatter, total * 1e3, 2e3 * m.free * (1 / 0.85 - 1));
+    const double sum = coverage + 2 * (m.collision + m.loads + scatter);
+    const double step = m.set + m.begin + m.end;
+    std::printf("%-6s %10.3f %10.3f %8.3f %14.3f %8.3f %18.3f %12.3f\n", names[k], coverage * 1e3, 2e3 * m.collision,
+                2e3 * m.loads, 2e3 * scatter, sum * 1e3, 2e3 * (step - m.free), 2e3 * m.free * (1 / 0.85 - 1));
   }
 }
 
