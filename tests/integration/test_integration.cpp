@@ -350,9 +350,7 @@ void kill_child_and_expect_exit3(const char* scene_text, const char* child_name,
       EXPECT_NE(c.err.find("coupling over the " + std::string(e == "hub" ? "hub" : "direct path")), std::string::npos)
           << c.err;
     }
-  }
-  for (const std::string& e : extra) {  // the DEM died while the fluid server was its client
-    if (e == "direct") {
+    if (e == "direct") {  // the DEM died while the fluid server was its client
       EXPECT_NE(c.err.find("(during the fluid server's steps "), std::string::npos) << c.err;
     }
   }

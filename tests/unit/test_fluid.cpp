@@ -178,6 +178,11 @@ TEST_P(BothPrecisions, MomentumGrowsByForcePerStepInPeriodicBox) {
   for (int a = 0; a < 3; ++a) EXPECT_NEAR(p1[a] - p0[a], steps * cells * s.body_force[a], tol) << "axis " << a;
 }
 
+// The lattice sizes of the bit-for-bit kernel tests: rows of 11 cells (runs shorter than a float
+// vector of the local step) and of 37 (vector bodies of every width in use, with a remainder:
+// 16 lanes in the float local step, 8 in the float neighbour step and in double).
+constexpr std::array<std::array<int, 3>, 2> kKernelTestSizes{{{11, 7, 6}, {37, 5, 4}}};
+
 // The set-ups the kernels are compared on: every kind of link (domain walls in x, in y and z, on
 // all faces; solid block and single solid cells), the paper's duct without solids, a periodic
 // box without solids; all with a body force.
@@ -239,10 +244,8 @@ TEST_P(BothPrecisions, FastKernelMatchesPullKernelBitForBit) {
   // (pull_oracle.hpp): every cell gets the same inputs and the same arithmetic, so the in-place
   // kernel's index rules (both layouts, links, wraps, runs and dirty cells) must reproduce it
   // bit for bit. No tolerance: any index error moves values by ~1e-3.
-  // Rows of 11 cells (runs shorter than a float vector of the local step) and of 37 (vector
-  // bodies of every width in use, with a remainder: 16 lanes in the float local step, 8 in the
-  // float neighbour step and in double).
-  for (const auto [nx, ny, nz] : {std::array<int, 3>{11, 7, 6}, std::array<int, 3>{37, 5, 4}})
+  // At each of kKernelTestSizes.
+  for (const auto [nx, ny, nz] : kKernelTestSizes)
     for (const auto& [name, s] : kernel_cases(nx, ny, nz)) {
       for (int steps : {1, 2, 5, 6}) {
         auto fast = make_fluid_solver(s, GetParam());
@@ -361,9 +364,8 @@ void shifted_lattice_gives_shifted_result(Precision precision, int nx, int ny, i
 TEST_P(BothPrecisions, ShiftedLatticeGivesShiftedResultBitForBit) {
   // A lattice periodic in x, shifted by one cell: cells at x = 0 and nx - 1 (the gathered dirty
   // cells) trade places with cells inside the vectorised runs (main loop and remainder), so
-  // every path of the fast kernel must give a cell the same bits. Rows of 11 and 37 cells, as in
-  // FastKernelMatchesPullKernelBitForBit.
-  for (const auto [nx, ny, nz] : {std::array<int, 3>{11, 7, 6}, std::array<int, 3>{37, 5, 4}})
+  // every path of the fast kernel must give a cell the same bits. At each of kKernelTestSizes.
+  for (const auto [nx, ny, nz] : kKernelTestSizes)
     shifted_lattice_gives_shifted_result(GetParam(), nx, ny, nz);
 }
 
