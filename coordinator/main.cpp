@@ -51,7 +51,7 @@ int main(int argc, char** argv) {
     sub->add_option("--fluid-command", options.fluid_command,
                     "start this fluid process instead of fluid_server; {endpoint} is replaced by its endpoint");
     sub->add_option("--timeout", timeout, "seconds to wait for any server reply (overrides time.server_timeout)")
-        ->check(CLI::PositiveNumber);
+        ->check(CLI::Range(coord::kShortestServerTimeout, coord::kLongestServerTimeout));
     sub->add_option("--coupling", coupling,
                     "with fluid and particles: hub (every message through the coordinator), direct (the fluid "
                     "server exchanges loads and states with the DEM server itself between events) or auto "

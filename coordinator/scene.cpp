@@ -121,11 +121,23 @@ constexpr const char* kAxis[3] = {"x", "y", "z"};
 void estimate_flow(ResolvedScene& s) {
   FluidLattice& f = s.fluid;
   const auto& G = f.pressure_gradient;
+  // A force along a walled axis drives no steady through-flow (the walls hold it with a pressure
+  // gradient): the estimate takes the largest component along a periodic axis.
   int axis = -1;
   double gmag = 0;
-  for (int a = 0; a < 3; ++a)
+  bool walled_force = false;
+  for (int a = 0; a < 3; ++a) {
+    if (!s.periodic[a]) {
+      walled_force = walled_force || G[a] != 0;
+      continue;
+    }
     if (std::abs(G[a]) > gmag) { gmag = std::abs(G[a]); axis = a; }
-  if (axis < 0 || gmag == 0) { f.flow_estimate = "no driving force"; return; }
+  }
+  if (axis < 0 || gmag == 0) {
+    f.flow_estimate = walled_force ? "the driving force points at walls only: no through-flow, no estimate"
+                                   : "no driving force";
+    return;
+  }
   const double mu = f.rho0 * f.nu;
   std::vector<double> widths;
   for (int a = 0; a < 3; ++a)
@@ -199,8 +211,9 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
     r.dem_substeps = t.dem_substeps();
   }
   if (t.has_server_timeout()) {
-    if (!(t.server_timeout() > 0) || !std::isfinite(t.server_timeout()))
-      wt.fail("server_timeout", "must be > 0 s, got " + num(t.server_timeout()));
+    if (!(t.server_timeout() >= kShortestServerTimeout && t.server_timeout() <= kLongestServerTimeout))
+      wt.fail("server_timeout", "must be in [" + num(kShortestServerTimeout) + ", " + num(kLongestServerTimeout) +
+                                    "] s, got " + num(t.server_timeout()));
     r.server_timeout = t.server_timeout();
   }
 
@@ -261,6 +274,13 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
     for (int a = 0; a < 3; ++a) f.body_force[a] = f.pressure_gradient[a] * f.dt * f.dt / (f.rho0 * f.dx);
     require_finite(wf, "initial_velocity", fl.initial_velocity());
     for (int a = 0; a < 3; ++a) f.initial_velocity[a] = arr(fl.initial_velocity())[a] * f.dt / f.dx;
+    // Text format takes an enum's number as well as its name, and proto3 keeps numbers that
+    // have no name: refuse those rather than fall back to a default.
+    if (!sc::Fluid::Precision_IsValid(fl.precision()))
+      wf.fail("precision", "has no value " + std::to_string(fl.precision()) + ": use DOUBLE or FLOAT");
+    if (!sc::Fluid::SolidFraction_IsValid(fl.solid_fraction()))
+      wf.fail("solid_fraction", "has no value " + std::to_string(fl.solid_fraction()) +
+                                    ": use LINEAR, SAMPLING or PLAIN");
     f.precision = fl.precision() == sc::Fluid::FLOAT ? "float" : "double";
     f.solid_fraction = fl.solid_fraction() == sc::Fluid::SAMPLING ? "sampling"
                        : fl.solid_fraction() == sc::Fluid::PLAIN  ? "plain"
@@ -283,11 +303,15 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
         return c;
       };
       if (ob.has_box()) {
+        require_finite(wo.child("box"), "lo", ob.box().lo());
+        require_finite(wo.child("box"), "hi", ob.box().hi());
         const auto lo = arr(ob.box().lo()), hi = arr(ob.box().hi());
         for (int a = 0; a < 3; ++a)
           if (!(hi[a] > lo[a])) wo.child("box").fail("hi", "must exceed lo in every component");
         fluid::mark_solid_box(f.solid, f.nx, f.ny, f.nz, to_cells(ob.box().lo()), to_cells(ob.box().hi()));
       } else if (ob.has_half_space()) {
+        require_finite(wo.child("half_space"), "point", ob.half_space().point());
+        require_finite(wo.child("half_space"), "normal", ob.half_space().normal());
         const auto nrm = arr(ob.half_space().normal());
         if (std::hypot(nrm[0], nrm[1], nrm[2]) == 0) wo.child("half_space").fail("normal", "must not be zero");
         fluid::mark_solid_halfspace(f.solid, f.nx, f.ny, f.nz, to_cells(ob.half_space().point()), nrm);
@@ -326,7 +350,8 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
       if (!(t.duration() > 0) || !std::isfinite(t.duration()))
         wt.fail("duration", "must be > 0 s, got " + num(t.duration()));
       {
-        const double steps = std::ceil(t.duration() / r.dt - 1e-9);  // in double: no overflow
+        // In double: no overflow. At least one step, however short the duration.
+        const double steps = std::max(1.0, std::ceil(t.duration() / r.dt - 1e-9));
         if (!(steps <= 1e12)) wt.fail("duration", "is " + num(steps) + " steps; too many (at most 1e12)");
         r.steps = std::int64_t(steps);
       }
@@ -346,6 +371,9 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
     if (r.has_fluid && s.domain().obstacles_size() > 0)
       wd.fail("obstacles", "particles do not see obstacles in this version; a scene cannot have both");
     auto& d = r.dem;
+    if (!sc::Particles::ContactModel_IsValid(P.contact_model()))
+      wp.fail("contact_model", "has no value " + std::to_string(P.contact_model()) +
+                                   ": use LINEAR, HERTZ_MINDLIN or JKR");
     const bool linear = P.contact_model() == sc::Particles::LINEAR ||
                         P.contact_model() == sc::Particles::CONTACT_MODEL_UNSPECIFIED;
     const bool jkr = P.contact_model() == sc::Particles::JKR;
@@ -357,7 +385,7 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
         require_positive(wp, "tangential_stiffness", true, P.tangential_stiffness(), "N/m");
         d.set_tangential_stiffness(P.tangential_stiffness());
       }
-      for (const char* f : {"youngs_modulus", "surface_energy", "wall_surface_energy"})
+      for (const char* f : {"youngs_modulus", "poisson_ratio", "surface_energy", "wall_surface_energy"})
         if (P.GetReflection()->HasField(P, P.GetDescriptor()->FindFieldByName(f)))
           wp.fail(f, "is not used by the linear contact model; choose contact_model: JKR or HERTZ_MINDLIN");
     } else {
@@ -367,6 +395,9 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
       if (!(nu_p > -1 && nu_p <= 0.5)) wp.fail("poisson_ratio", "must be in (-1, 0.5], got " + num(nu_p));
       d.set_poisson_ratio(nu_p);
       if (P.has_normal_stiffness()) wp.fail("normal_stiffness", "is for the linear model; this model uses youngs_modulus");
+      if (P.has_tangential_stiffness())
+        wp.fail("tangential_stiffness", "is for the linear model; this model's tangential stiffness is Mindlin's "
+                                        "8 G* a, from youngs_modulus and poisson_ratio");
     }
     if (jkr) {
       const double gamma = P.has_surface_energy() ? P.surface_energy() : 0.0;
@@ -376,7 +407,7 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
       if (!(angle >= 0) || !std::isfinite(angle))
         wp.fail("critical_rolling_angle", "must be >= 0 rad, got " + num(angle));
       d.set_critical_rolling_angle(angle);
-      if (P.has_wall_surface_energy() && !(P.wall_surface_energy() >= 0))
+      if (P.has_wall_surface_energy() && (!(P.wall_surface_energy() >= 0) || !std::isfinite(P.wall_surface_energy())))
         wp.fail("wall_surface_energy", "must be >= 0 J/m^2, got " + num(P.wall_surface_energy()));
     } else {
       for (const char* f : {"surface_energy", "critical_rolling_angle", "wall_surface_energy", "non_adhesive_walls"}) {
@@ -428,6 +459,7 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
     }
     std::vector<std::pair<std::array<double, 3>, std::array<double, 3>>> planes;
     for (int i = 0; i < P.wall_size(); ++i) {
+      require_finite(wp.child("wall", i), "point", P.wall(i).point());
       const auto nrm = arr(P.wall(i).normal());
       const double len = std::hypot(nrm[0], nrm[1], nrm[2]);
       if (!(len > 0) || !std::isfinite(len)) wp.child("wall", i).fail("normal", "must be a non-zero vector");
@@ -455,6 +487,8 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
       require_finite(w, "position", p.position());
       require_finite(w, "velocity", p.velocity());
       require_finite(w, "angular_velocity", p.angular_velocity());
+      if (!sc::Particle::Kind_IsValid(p.kind()))
+        w.fail("kind", "has no value " + std::to_string(p.kind()) + ": use FREE, FIXED or PRESCRIBED");
       const auto x = arr(p.position());
       for (int a = 0; a < 3; ++a) {
         const double lo = r.origin[a], hi = r.origin[a] + r.size[a];
@@ -602,6 +636,32 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
     r.max_particle_speed = limit("max_particle_speed", st.has_max_particle_speed(), st.max_particle_speed(),
                                  r.has_fluid ? 0.5 * r.fluid.dx / r.dt : 0.0, 0, 1e300, false);
   }
+  // Starting speeds beyond the limits would stop the run at its first check (exit 4): refuse them
+  // here, before any server starts (the checks compare with > as these do).
+  if (r.has_fluid) {
+    const auto& u = r.fluid.initial_velocity;
+    const double u_lat = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    if (u_lat > r.max_lattice_speed)
+      root.child("fluid").fail("initial_velocity", "is " + num(u_lat) + " in lattice units (|u| dt/dx), above "
+                                                   "the stability limit max_lattice_speed = " +
+                                                   num(r.max_lattice_speed) + "; refine dt or dx");
+    if (u_lat > 0.1)
+      r.warnings.push_back("initial lattice velocity " + num(u_lat) + " (Mach " + num(u_lat / kCs) +
+                           ") is above 0.1: compressibility errors of a few per cent");
+  }
+  if (r.has_particles && r.max_particle_speed > 0) {
+    const sc::Particles& P = s.particles();
+    for (int i = 0; i < P.particle_size(); ++i) {
+      const auto& p = P.particle(i);
+      if (p.kind() == sc::Particle::FIXED) continue;  // held at rest whatever its velocity
+      const double v = std::hypot(p.velocity().x(), p.velocity().y(), p.velocity().z());
+      if (v > r.max_particle_speed)
+        root.child("particles").child("particle", i).fail(
+            "velocity", "is " + num(v) + " m/s, above the stability limit max_particle_speed = " +
+                            num(r.max_particle_speed) + " m/s" +
+                            (s.stability().has_max_particle_speed() ? "" : " (0.5 dx/dt)"));
+    }
+  }
   if (o.has_duct_error_plane()) {
     if (!r.has_fluid) wo.fail("duct_error_plane", "needs a fluid");
     if (!r.periodic[0] || r.periodic[1] || r.periodic[2])
@@ -628,7 +688,9 @@ ResolvedScene load_scene_file(const std::string& path) {
 
 double fluid_memory_estimate(const FluidLattice& f) {
   const double bytes = f.precision == "float" ? 4 : 8;
-  return double(f.cells()) * (2 * 19 * bytes + 1);
+  // One population set (the in-place AA pattern) plus the solid flags and boundary tables, about
+  // 2 B per cell: the solver's own check (make_fluid_solver, lattice.cpp).
+  return double(f.cells()) * (19 * bytes + 2);
 }
 
 void print_check(const ResolvedScene& r, std::ostream& out) {
@@ -655,7 +717,7 @@ void print_check(const ResolvedScene& r, std::ostream& out) {
       if (!r.periodic[a]) width = width == 0 ? r.size[a] : std::min(width, r.size[a]);
     if (width > 0) out << "  channel Reynolds number (peak velocity x smallest width / nu) = "
                        << f.expected_max_velocity * width / f.nu << "\n";
-    out << "  memory estimate (two population sets) = " << fluid_memory_estimate(f) / 1e6 << " MB\n";
+    out << "  memory estimate (one population set) = " << fluid_memory_estimate(f) / 1e6 << " MB\n";
   } else {
     out << "fluid: none (no fluid server is started)\n";
   }

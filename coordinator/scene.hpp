@@ -40,6 +40,12 @@ struct FluidLattice {
   std::int64_t cells() const { return std::int64_t(nx) * ny * nz; }
 };
 
+// Range of a server timeout (time.server_timeout, --timeout) [s]: the waits are counted in whole
+// milliseconds, so below 1 ms a wait would be none; beyond 1e6 s (11.6 days) a wait is a mistake.
+// The same as the direct path's limits (kDemLinkShortestTimeout, kDemLinkLongestWait).
+inline constexpr double kShortestServerTimeout = 1e-3;
+inline constexpr double kLongestServerTimeout = 1e6;
+
 struct ResolvedScene {
   std::string file;  // path or "<embedded default>"
   std::string text;  // scene text as read
@@ -57,7 +63,7 @@ struct ResolvedScene {
   double dt = 0;  // coupling step [s] (the LBM step with a fluid)
   std::int64_t steps = 0;
   int dem_substeps = 100;
-  double server_timeout = 60;
+  double server_timeout = 60;  // [s], in [kShortestServerTimeout, kLongestServerTimeout]
 
   std::int64_t field_interval = 0, particle_interval = 0, report_interval = 0;
   // Instability detection (scene.proto, Stability).

@@ -558,8 +558,10 @@ particles {
   };
   for (const Case& c : {Case{"stability { max_overlap: 0.02 }",
                              "above the limit 0.02 (stability.max_overlap) between particles 11 and 12; likely cause:"},
-                        Case{"stability { max_particle_speed: 0.1 }",
-                             "particle 11 moves at 0.5 m/s, above the limit 0.1 m/s (stability.max_particle_speed)"}}) {
+                        // Starting above the limit is refused before the run (scene.cpp): gravity
+                        // takes particle 11 from 0.5 to 0.7 m/s in the first step.
+                        Case{"stability { max_particle_speed: 0.6 }\ngravity { x: 2000 }",
+                             "particle 11 moves at 0.7 m/s, above the limit 0.6 m/s (stability.max_particle_speed)"}}) {
     const auto scene = coord::parse_scene(base + c.stability, "limits.pbtxt");
     coord::RunOptions opt;
     opt.transport = coord::Transport::kInproc;

@@ -78,6 +78,34 @@ TEST(Scene, DurationRoundsUpToWholeSteps) {
   EXPECT_EQ(s.steps, 21);  // 1.01e-6 / 5e-8 = 20.2 -> 21
 }
 
+TEST(Scene, DurationShorterThanAStepRunsOneStep) {
+  const auto s = coord::parse_scene(replace(kDuct, "steps: 10", "duration: 1e-20"), "d.pbtxt");
+  EXPECT_EQ(s.steps, 1);  // "rounded up to whole steps" (scene.proto): never none
+}
+
+TEST(Scene, MemoryEstimateCountsOnePopulationSet) {
+  // The in-place AA pattern keeps one set of 19 populations, plus about 2 B per cell of solid
+  // flags and boundary tables (make_fluid_solver's own check).
+  const auto s = coord::parse_scene(kDuct, "d.pbtxt");
+  EXPECT_DOUBLE_EQ(coord::fluid_memory_estimate(s.fluid), 100.0 * 30 * 30 * (19 * 8 + 2));
+  const auto f = coord::parse_scene(replace(kDuct, "tau: 0.65", "tau: 0.65 precision: FLOAT"), "d.pbtxt");
+  EXPECT_DOUBLE_EQ(coord::fluid_memory_estimate(f.fluid), 100.0 * 30 * 30 * (19 * 4 + 2));
+}
+
+TEST(Scene, ForceAlongAWalledAxisDrivesNoThroughFlow) {
+  // x periodic, the force along y (walled): the walls hold it, no duct or channel flow to estimate.
+  const auto s = coord::parse_scene(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e7 }"),
+                                    "d.pbtxt");
+  EXPECT_EQ(s.fluid.expected_max_velocity, 0.0);
+  EXPECT_NE(s.fluid.flow_estimate.find("no through-flow"), std::string::npos) << s.fluid.flow_estimate;
+  for (const auto& w : s.warnings) EXPECT_EQ(w.find("accelerates without bound"), std::string::npos) << w;
+  // The same force with y periodic too: a plane channel between the z walls, as before.
+  const auto p = coord::parse_scene(replace(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e7 }"),
+                                            "periodic_x: true", "periodic_x: true periodic_y: true"),
+                                    "d.pbtxt");
+  EXPECT_NEAR(p.fluid.expected_max_velocity, 1e7 * 30e-6 * 30e-6 / (8 * 1e-3), 1e-12);
+}
+
 TEST(Scene, DemOnlySceneBuildsWallsAndSubstep) {
   const auto s = coord::parse_scene(kDem, "dem.pbtxt");
   EXPECT_FALSE(s.has_fluid);
@@ -123,6 +151,46 @@ TEST(Scene, RefusesBadInputNamingFileLineAndField) {
        "particles.restitution: must be in (0, 1]"},
       {"no dt without fluid", replace(kDem, " dt: 1e-4", ""), "time.dt: missing"},
       {"nothing to do", "domain { size { x: 1 y: 1 z: 1 } }\ntime { steps: 1 dt: 1 }\n", "nothing to simulate"},
+      // Starting speeds the first stability check would stop at (dx/dt = 20 m/s here: 10 m/s is
+      // 0.5 in lattice units, above the default limit 0.4; the particle limit is 0.5 dx/dt).
+      {"fluid starts too fast", replace(kDuct, "tau: 0.65", "tau: 0.65 initial_velocity { x: 10 }"),
+       "s.pbtxt:10: fluid.initial_velocity: is 0.5 in lattice units"},
+      {"particle starts too fast",
+       std::string(kDuct) + "particles { normal_stiffness: 1e-3 particle { radius: 2.5e-6 density: 2500 "
+                            "position { x: 50e-6 y: 15e-6 z: 15e-6 } velocity { x: 11 } } }\n",
+       "s.pbtxt:14: particles.particle[0].velocity: is 11 m/s, above the stability limit max_particle_speed = 10"},
+      // Enum numbers without a name (text format takes numbers; proto3 keeps unknown ones).
+      {"precision number", replace(kDuct, "tau: 0.65", "tau: 0.65 precision: 7"),
+       "s.pbtxt:10: fluid.precision: has no value 7"},
+      {"solid fraction number", replace(kDuct, "tau: 0.65", "tau: 0.65 solid_fraction: 9"),
+       "s.pbtxt:10: fluid.solid_fraction: has no value 9"},
+      {"contact model number", replace(kDem, "normal_stiffness: 10", "normal_stiffness: 10 contact_model: 5"),
+       "s.pbtxt:5: particles.contact_model: has no value 5"},
+      {"kind number", replace(kDem, "z: 5e-4 } }\n}", "z: 5e-4 } kind: 4 }\n}"),
+       "s.pbtxt:7: particles.particle[1].kind: has no value 4"},
+      // Fields the chosen contact model does not use.
+      {"tangential stiffness with JKR",
+       replace(kDem, "normal_stiffness: 10", "contact_model: JKR youngs_modulus: 1e7 tangential_stiffness: 5"),
+       "s.pbtxt:5: particles.tangential_stiffness: is for the linear model"},
+      {"poisson ratio with linear", replace(kDem, "normal_stiffness: 10", "normal_stiffness: 10 poisson_ratio: 0.3"),
+       "s.pbtxt:5: particles.poisson_ratio: is not used by the linear contact model"},
+      // Non-finite values.
+      {"infinite wall surface energy",
+       replace(kDem, "normal_stiffness: 10", "contact_model: JKR youngs_modulus: 1e7 wall_surface_energy: inf"),
+       "s.pbtxt:5: particles.wall_surface_energy: must be >= 0"},
+      {"NaN half-space point",
+       replace(kDuct, "periodic_x: true", "periodic_x: true obstacles { half_space { point { x: nan } normal { z: 1 } } }"),
+       "s.pbtxt:4: domain.obstacles[0].half_space.point: must be finite"},
+      {"infinite box corner",
+       replace(kDuct, "periodic_x: true",
+               "periodic_x: true obstacles { box { lo { x: -inf } hi { x: 1e-5 y: 1e-5 z: 1e-5 } } }"),
+       "s.pbtxt:4: domain.obstacles[0].box.lo: must be finite"},
+      {"NaN particle wall point", replace(kDem, "normal_stiffness: 10", "normal_stiffness: 10 wall { point { z: nan } normal { z: 1 } }"),
+       "s.pbtxt:5: particles.wall[0].point: must be finite"},
+      {"timeout below a millisecond", replace(kDuct, "steps: 10", "steps: 10 server_timeout: 1e-4"),
+       "s.pbtxt:13: time.server_timeout: must be in [0.001, 1e+06] s"},
+      {"timeout beyond 1e6 s", replace(kDuct, "steps: 10", "steps: 10 server_timeout: 1e16"),
+       "s.pbtxt:13: time.server_timeout: must be in [0.001, 1e+06] s"},
   };
   for (const auto& c : cases) {
     const std::string msg = refusal(c.text);
