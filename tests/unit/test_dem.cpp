@@ -237,6 +237,96 @@ TEST(DemNormalContact, HeadOnPairConservesMomentumAndShowsRestitution) {
   EXPECT_NEAR(sys.particles().velocity[0].y(), 0.01, 1e-14);
 }
 
+// An oblique collision of unequal spheres with friction, from rest in spin. Each step the pair's
+// tangential force F_t turns sphere i by the torque r_i n x F_t about its centre (lever arm: its
+// own radius), so I_1 w_1 / r_1 = I_2 w_2 / r_2 at every step. The pair's total angular momentum
+// (orbital about the origin plus spin) then changes only by delta n x F_t per unit time: the lever
+// arms add up to r_1 + r_2, the centres lie r_1 + r_2 - delta apart. Swapped radii in the torques
+// break the first identity by (r_1 / r_2)^2; a torque of the wrong sign changes the angular
+// momentum by 2 (r_1 + r_2) |J_t| instead of at most delta |J|.
+TEST(DemTangentialContact, ObliqueUnequalPairSpinsByItsLeverArmsAndKeepsAngularMomentum) {
+  const double k = 1e3, e = 0.5, mu = 0.3;
+  const double r1 = 1e-3, r2 = 0.6e-3, rho = 2500;
+  const double m1 = sphere_mass(r1, rho), m2 = sphere_mass(r2, rho);
+  const double reduced = m1 * m2 / (m1 + m2);
+  DemSetup s = base_setup(k, e, mu, kPi * DemSystem::contact_time_scale(reduced, k) / 50);
+  DemSystem sys(s);
+  // Impact parameter half the sum of the radii (30 degrees), and a drift along z so that the
+  // tangential force has components out of the collision plane as well.
+  const double gap = 1e-5;
+  const Vec3 v1(0.1, 0, 0.02), v2(-0.1, 0, 0);
+  sys.add_particle(make_particle(1, r1, rho, Vec3(0.5, 0.5, 0.5), v1));
+  sys.add_particle(make_particle(2, r2, rho, Vec3(0.5 + r1 + r2 + gap, 0.5 + 0.5 * (r1 + r2), 0.5), v2));
+  const Vec3 origin(0.5, 0.5, 0.5);
+  auto angular_momentum = [&] {
+    const auto& p = sys.particles();
+    Vec3 l = Vec3::Zero();
+    for (int i = 0; i < 2; ++i)
+      l += p.mass[i] * (p.position[i] - origin).cross(p.velocity[i]) + p.inertia[i] * p.angular_velocity[i];
+    return l;
+  };
+  const Vec3 l0 = angular_momentum();
+  bool touched = false;
+  double max_overlap = 0, impulse_path = 0, worst_ratio_error = 0;
+  Vec3 previous_v1 = v1;
+  for (int step = 0; step < 100000; ++step) {
+    sys.advance(1);
+    const auto& p = sys.particles();
+    max_overlap = std::max(max_overlap, r1 + r2 - (p.position[1] - p.position[0]).norm());
+    impulse_path += m1 * (p.velocity[0] - previous_v1).norm();  // >= the sum of |F| dt on sphere 1
+    previous_v1 = p.velocity[0];
+    const Vec3 a = p.inertia[0] * p.angular_velocity[0] / r1, b = p.inertia[1] * p.angular_velocity[1] / r2;
+    worst_ratio_error = std::max(worst_ratio_error, (a - b).norm());
+    if (sys.contact_count() > 0) touched = true;
+    if (touched && sys.contact_count() == 0) break;
+  }
+  ASSERT_TRUE(touched);
+  ASSERT_GT(max_overlap, 0.0);
+  const auto& p = sys.particles();
+  const double spin = (p.inertia[0] * p.angular_velocity[0] / r1).norm();  // the tangential impulse |n x J_t|
+  // Friction acted: the spin impulse is a sizeable part of the momentum exchanged (16 % of the
+  // impulse path here; the floor asserted is 1 %).
+  ASSERT_GT(spin, 0.01 * impulse_path);
+  // The same n x F_t dt enters both spins at every step: equal to round-off (1e-12 of the impulse).
+  EXPECT_LT(worst_ratio_error, 1e-12 * impulse_path);
+  // |Delta L| <= sum of delta |F_t| dt <= max overlap x the impulse path of sphere 1, plus round-off.
+  EXPECT_LT((angular_momentum() - l0).norm(), max_overlap * impulse_path + 1e-12 * l0.norm());
+  // For scale: a spin torque of the wrong sign would change L by about 2 (r1 + r2) spin.
+  EXPECT_LT(max_overlap * impulse_path, 0.1 * 2 * (r1 + r2) * spin);
+}
+
+// The contact point moves with the spin of each sphere times its own radius: spinning the larger
+// sphere of a pressed pair slips the contact by r_1 w, spinning the smaller one by r_2 w. While the
+// tangential spring is below the Coulomb limit its force grows with that slip, so the sideways
+// momentum either spin gives the pair in the first steps is in the ratio r_1 / r_2 (the spring's
+// first increments are slip x dt; nothing else differs between the two runs to first order).
+// The test above does not see this: there both spheres start without spin.
+TEST(DemTangentialContact, SpinOfEitherSphereSlipsTheContactByItsOwnRadius) {
+  const double k = 1e3, mu = 0.5;
+  const double r1 = 1e-3, r2 = 0.5e-3, rho = 2500;
+  const double m1 = sphere_mass(r1, rho), m2 = sphere_mass(r2, rho);
+  const double reduced = m1 * m2 / (m1 + m2);
+  const double overlap = 1e-6;  // pressed: mu k overlap = 5e-4 N, far above the spring's force below
+  auto sideways_momentum = [&](int spinning) {
+    DemSetup s = base_setup(k, 0.5, mu, kPi * DemSystem::contact_time_scale(reduced, k) / 50);
+    DemSystem sys(s);
+    ParticleInit a = make_particle(1, r1, rho, Vec3(0.5, 0.5, 0.5));
+    ParticleInit b = make_particle(2, r2, rho, Vec3(0.5 + r1 + r2 - overlap, 0.5, 0.5));
+    (spinning == 0 ? a : b).angular_velocity = Vec3(0, 0, 10);  // rad/s about z: slip along y
+    sys.add_particle(a);
+    sys.add_particle(b);
+    sys.advance(3);
+    return m2 * sys.particles().velocity[1].y();
+  };
+  const double p1 = sideways_momentum(0), p2 = sideways_momentum(1);
+  ASSERT_NE(p2, 0.0);
+  // The spring force is well inside the Coulomb limit (10 rad/s x 1e-3 m x 3 steps of 3e-6 s x
+  // k_T = 286 N/m: 3e-5 N). The ratio is r_1 / r_2 = 2 up to the spins' own change, which feeds
+  // back into the slip only at second order over three steps: measured 1.3e-12 off; 1e-6 leaves
+  // room for another compiler's round-off. Radii swapped in the contact velocity give 1/2.
+  EXPECT_NEAR(p1 / p2, r1 / r2, 1e-6 * r1 / r2);
+}
+
 TEST(DemNormalContact, FixedParticleStaysAndActsAsObstacle) {
   const double k = 1e3, e = 0.5, r = 1e-3, rho = 2500, v0 = 0.1;
   const double m = sphere_mass(r, rho);
