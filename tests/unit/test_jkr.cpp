@@ -372,6 +372,34 @@ TEST(JkrSystem, DisplacementPullBreaksAtMinusCriticalOverlap) {
   EXPECT_NEAR(max_tension, sc.pull_off_force, 1e-6 * sc.pull_off_force);
 }
 
+TEST(JkrSystem, WallDisplacementPullBreaksAtMinusCriticalOverlapOfTheSphere) {
+  // As above against an adhesive wall: a sphere on a plane has R* = R (not the pair's R/2), so
+  // it holds down to -delta_C(R) and its tension peaks at F_C(R) = 3 pi gamma R. With the pair's
+  // R* these would be 2^(-1/3) and 1/2 of that.
+  const jkr::Scales sc = jkr::scales(kRadius, kEStar, kGamma);
+  DemSetup s = jkr_setup(0.5, 0.3, 1e-9);
+  s.walls = {floor_wall()};
+  DemSystem sys(s);
+  const double delta0 = jkr::overlap_ratio(1.0) * sc.critical_overlap;
+  sys.add_particle(particle(1, Vec3(1e-4, 1e-4, kRadius - delta0)));
+  const double increment = 1e-4 * sc.critical_overlap;
+  double max_tension = 0, last_overlap = 0;
+  for (int step = 0; step < 100000; ++step) {
+    sys.mutable_particles().position[0].z() += increment;
+    sys.advance(0);
+    if (sys.contact_count() == 0) break;
+    last_overlap = kRadius - sys.particles().position[0].z();
+    max_tension = std::max(max_tension, -sys.particles().contact_force[0].z());
+  }
+  ASSERT_EQ(sys.contact_count(), 0u);
+  // Within one increment of -delta_C (and a rounding of the coordinate near 1e-5 m, 1e-21 m).
+  EXPECT_LE(-last_overlap, sc.critical_overlap * (1 + 1e-12));
+  EXPECT_GT(-last_overlap, sc.critical_overlap - 1.01 * increment);
+  // Peak tension sampled every 1e-4 delta_C near a smooth maximum: 1e-6 relative, as above.
+  EXPECT_NEAR(max_tension, 3 * kPi * kGamma * kRadius, 1e-6 * sc.pull_off_force);
+  EXPECT_NEAR(sc.pull_off_force, 3 * kPi * kGamma * kRadius, 1e-12 * sc.pull_off_force);
+}
+
 // Head-on collision of a free pair at relative speed v0; returns the restitution (0 if they
 // stay bonded).
 double pair_restitution(double gamma, double e, double v0) {
