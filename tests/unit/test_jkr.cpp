@@ -241,6 +241,36 @@ TEST(JkrKernel, SlidingTwistingRollingLimits) {
               tol * kr * xi_crit);
 }
 
+TEST(JkrKernel, DashpotsAreTheNormalOneAndItsTwistingMoment) {
+  // physics.md section 4: eta_N = alpha(e) sqrt(2 m* k_N) with k_N = (4/3) E* a at the current
+  // contact radius (in tension too), eta_T = eta_N, eta_Q = eta_T a^2 / 2. With dt = 0 and a new
+  // history the springs stay at 0, so each load is its dashpot alone (beside F_ne for the normal).
+  const JkrContact model = jkr_model(2e7, 0.0, 0.5, 0.3);
+  const double r = 2.5e-6, gamma = 0.05, m = 3.7e-13;
+  const jkr::Scales sc = jkr::scales(r, 1e7, gamma);
+  for (const double d : {-0.5, 1.2114, 3.0}) {  // tension, about zero load, compression
+    const double s = jkr::solve_radius_root(d, 0.0);
+    const double a = s * s * sc.zero_load_radius;
+    const double eta = model.damping_alpha * std::sqrt(2 * m * (4.0 / 3.0) * 1e7 * a);
+    ContactKinematics c = at_rest(d * sc.critical_overlap, r, gamma, m);
+    // Slow enough that the sliding and twisting dashpots stay below their Coulomb limits.
+    const double vn = -1e-4, vt = 1e-5, w = 1.0;
+    c.normal_velocity = vn;
+    c.relative_velocity = Vec3(vt, 0, vn);
+    c.relative_angular_velocity = Vec3(0, 0, w);
+    ContactHistory h;
+    const dem::ContactLoad load = model(c, 0.0, h);
+    const double fne = sc.pull_off_force * jkr::force_ratio(s);
+    ASSERT_LT(eta * vt, 0.3 * std::abs(fne + 2 * sc.pull_off_force)) << "the test left the sliding regime";
+    // Each against its closed form: round-off of the same products, 1e-12 relative.
+    EXPECT_NEAR(load.normal_force.z(), fne - eta * vn, 1e-12 * sc.pull_off_force) << "delta/delta_C = " << d;
+    EXPECT_NEAR(load.tangential_force.x(), -eta * vt, 1e-12 * eta * vt) << "delta/delta_C = " << d;
+    EXPECT_NEAR(load.tangential_force.y(), 0.0, 1e-12 * eta * vt);
+    EXPECT_NEAR(load.resistance_torque.z(), -0.5 * eta * a * a * w, 1e-12 * eta * a * a * w)
+        << "delta/delta_C = " << d;
+  }
+}
+
 TEST(JkrKernel, RollingVelocityIsMarshalls) {
   // v_R = -R* (omega_i - omega_j) x n: for n = e_z and omega_i - omega_j = w e_y, xi_R grows as
   // -R* w dt e_x and the torque on i, k_R n x xi_R = -k_R R* w dt e_y, opposes the relative spin.
