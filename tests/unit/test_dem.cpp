@@ -327,6 +327,50 @@ TEST(DemTangentialContact, SpinOfEitherSphereSlipsTheContactByItsOwnRadius) {
   EXPECT_NEAR(p1 / p2, r1 / r2, 1e-6 * r1 / r2);
 }
 
+// Frame indifference of the tangential spring: a pressed pair whose spring is loaded, then turned
+// as one rigid body about the line of centres (both spheres spinning at W about n, which moves
+// no point of the contact), carries its tangential force along: after a quarter turn the force
+// is the first one turned by 90 degrees about the spin axis. The spring is turned each step by
+// the contact frame's rotation, the mean spin of the two spheres about n (a factor 1 instead of
+// 1/2 turns it twice as far, the opposite sign the other way).
+TEST(DemTangentialContact, SpringTurnsWithAPairSpinningAboutItsNormal) {
+  const double k = 1e3, r = 1e-3, overlap = 1e-5;
+  // Restitution 1: no dashpots (with the heavy sphere below the reduced mass is 4e4 kg, and a
+  // dashpot would hold the spring at the Coulomb limit).
+  DemSetup s = base_setup(k, 1.0, 0.5, 1e-6);
+  DemSystem sys(s);
+  // Two held particles do not interact, so sphere 1 is free but heavy (4e4 kg): over the test
+  // the loads (1e-2 N normal, 3e-6 N tangential) move it by 1e-10 m and change its spin by parts
+  // in 1e10, and its contact moves by 1e-13 m against the spring's 1e-8 m.
+  ParticleInit a = make_particle(1, r, 1e13, Vec3(0.5, 0.5, 0.5));
+  ParticleInit b = make_particle(2, r, 2500, Vec3(0.5 + 2 * r - overlap, 0.5, 0.5), Vec3(0, 1e-3, 0));
+  b.motion = Motion::kPrescribed;  // held to its given motion
+  sys.add_particle(a);
+  sys.add_particle(b);
+  sys.advance(10);  // sphere 2 slides 1e-8 m along y: k_T xi = 2.9e-6 N, below mu k delta = 5e-3 N
+  ASSERT_EQ(sys.contact_count(), 1u);
+  auto& p = sys.mutable_particles();
+  const Vec3 n = (p.position[0] - p.position[1]).normalized();
+  const double w = 100.0;  // rad/s
+  p.velocity[1] = Vec3::Zero();
+  p.angular_velocity[0] = p.angular_velocity[1] = w * n;
+  sys.advance(0);
+  auto tangential = [&] {
+    const Vec3 f = sys.particles().contact_force[0];
+    return Vec3(f - f.dot(n) * n);
+  };
+  const Vec3 before = tangential();
+  ASSERT_GT(before.norm(), 0.0);
+  const int steps = 15708;  // w steps dt = 1.5708: a quarter turn
+  sys.advance(steps);
+  const double turn = w * steps * s.substep;
+  const Vec3 expected = std::cos(turn) * before + std::sin(turn) * n.cross(before);
+  // The turn is applied exactly each step (cos and sin); what sphere 1's motion adds to the
+  // spring is 1e-5 of it at most (above; measured 3e-6): 1e-4 relative. The wrong turns are off
+  // by 1.4 |F_t|.
+  EXPECT_NEAR((tangential() - expected).norm(), 0.0, 1e-4 * before.norm());
+}
+
 TEST(DemNormalContact, FixedParticleStaysAndActsAsObstacle) {
   const double k = 1e3, e = 0.5, r = 1e-3, rho = 2500, v0 = 0.1;
   const double m = sphere_mass(r, rho);
