@@ -639,6 +639,22 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
   // Starting speeds beyond the limits would stop the run at its first check (exit 4): refuse them
   // here, before any server starts (the checks compare with > as these do).
   if (r.has_fluid) {
+    // A force along a walled axis is held by the walls: at rest, grad p = F with p = c_s^2 rho in
+    // lattice units, so rho spans 3 |F*| n across the n cells, +-1.5 |F*| n about rho0 (the mass,
+    // and so the mean, is kept). Beyond max_density_deviation the density check stops the run.
+    for (int a = 0; a < 3; ++a) {
+      if (r.periodic[a] || r.fluid.body_force[a] == 0) continue;
+      const int n = a == 0 ? r.fluid.nx : a == 1 ? r.fluid.ny : r.fluid.nz;
+      const double deviation = 1.5 * std::abs(r.fluid.body_force[a]) * n;
+      const std::string what = "along the walled " + std::string(kAxis[a]) +
+                               " axis is held by a hydrostatic density gradient of +-" + num(deviation) +
+                               " about rho0 (1.5 |G*| n)";
+      if (deviation > r.max_density_deviation)
+        root.child("fluid").fail("pressure_gradient", what + ", above the stability limit max_density_deviation = " +
+                                                          num(r.max_density_deviation));
+      if (deviation > 0.01)
+        r.warnings.push_back("the pressure gradient " + what + ": compressibility errors of that order");
+    }
     const auto& u = r.fluid.initial_velocity;
     const double u_lat = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     if (u_lat > r.max_lattice_speed)
