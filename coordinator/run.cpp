@@ -55,15 +55,31 @@ class Unstable : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// Refuses an output directory the run could not write (before any server starts, creating
+// nothing): the path must be a directory or not exist yet, and its nearest existing ancestor a
+// directory this process may write in.
+void check_output_dir(const std::filesystem::path& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::path probe = fs::absolute(dir, ec);
+  if (ec) throw InputError("--out " + dir.string() + ": " + ec.message());
+  while (!fs::exists(probe, ec) && probe.has_parent_path() && probe != probe.parent_path()) probe = probe.parent_path();
+  if (!fs::is_directory(probe, ec))
+    throw InputError("--out " + dir.string() + ": " + probe.string() + " exists and is not a directory");
+  if (::access(probe.c_str(), W_OK | X_OK) != 0)
+    throw InputError("--out " + dir.string() + ": cannot write in " + probe.string() + ": " + std::strerror(errno));
+}
+
 // Writes `bytes` to `path` so that a crash at any moment leaves either the old file or the new one:
 // the bytes go to path.tmp, are flushed to the disk, and the temporary file is renamed over path
-// (rename is atomic), then the directory entry is flushed too. LBMDEM_TEST_CHECKPOINT_STALL_MS (a
-// test hook) pauses half-way through the write, so that a test can kill the process there.
-void write_atomically(const std::filesystem::path& path, const std::string& bytes) {
+// (rename is atomic), then the directory entry is flushed too. With `stall_hook` (checkpoints),
+// LBMDEM_TEST_CHECKPOINT_STALL_MS (a test hook) pauses half-way through the write, so that a test
+// can kill the process there.
+void write_atomically(const std::filesystem::path& path, const std::string& bytes, bool stall_hook = false) {
   const std::filesystem::path tmp = path.string() + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) throw OutputError(tmp.string() + ": cannot create: " + std::strerror(errno));
-  const char* stall = std::getenv("LBMDEM_TEST_CHECKPOINT_STALL_MS");
+  const char* stall = stall_hook ? std::getenv("LBMDEM_TEST_CHECKPOINT_STALL_MS") : nullptr;
   std::size_t done = 0;
   bool stalled = false;
   while (done < bytes.size()) {
@@ -999,7 +1015,7 @@ void CouplingRun::write_summary(const std::string& status, const std::string& me
   po.always_print_primitive_fields = true;
   po.preserve_proto_field_names = true;
   (void)google::protobuf::util::MessageToJsonString(sum, &json, po);
-  std::ofstream(opt_.out_dir / "summary.json") << json;
+  write_atomically(opt_.out_dir / "summary.json", json);  // a reader never sees half a summary
 }
 
 // Memory of the run's processes, logged at the first report and at the end, so that a long run
@@ -1057,7 +1073,7 @@ void CouplingRun::write_checkpoint() {
   if (s_.has_particles) fetch(dem_, c.mutable_dem());
   std::string bytes;
   if (!c.SerializeToString(&bytes)) throw OutputError("checkpoint at step " + std::to_string(step_) + " exceeds 2 GiB");
-  write_atomically(checkpoint_path(opt_.out_dir), bytes);
+  write_atomically(checkpoint_path(opt_.out_dir), bytes, /*stall_hook=*/true);
   output_seconds_ += seconds_since(t0);
   output_cpu_ += calling_thread_cpu_seconds() - cpu0;
   output_messaging_ += messaging_cpu_seconds(run_processes_) - messaging0;
@@ -1145,6 +1161,7 @@ int CouplingRun::execute() {
   sigaction(SIGTERM, &sa, &old_term);
   g_signal = 0;
   try {
+    check_output_dir(opt_.out_dir);  // before any server starts: an unusable --out is bad input
     constexpr double kCheckpointLimit = 2.0 * 1024 * 1024 * 1024 - 64.0 * 1024 * 1024;  // protobuf's 2 GiB
     if (opt_.checkpoint_every > 0 && s_.has_fluid && double(s_.fluid.cells()) * 19 * 8 > kCheckpointLimit)
       throw InputError(s_.file + ": a checkpoint of " + std::to_string(s_.fluid.cells()) +
@@ -1156,7 +1173,11 @@ int CouplingRun::execute() {
     if (s_.has_particles) handshake(dem_, "dem");
     choose_coupling_path();
     // Output only once both servers have accepted the scene.
-    std::filesystem::create_directories(opt_.out_dir);
+    {
+      std::error_code ec;
+      std::filesystem::create_directories(opt_.out_dir, ec);
+      if (ec) throw OutputError(opt_.out_dir.string() + ": cannot create the output directory: " + ec.message());
+    }
     RunAttributes attr;
     attr.dt = s_.dt;
     attr.dem_substeps = s_.dem_substeps;
@@ -1205,7 +1226,7 @@ int CouplingRun::execute() {
   } catch (const OutputError& e) {
     status = "output_failed";
     message = e.what();
-    code = kExitBadInput;
+    code = kExitOutputFailed;
   }
   if (code != kExitDone) {
     if (loop_cpu_start_ >= 0) {  // ended inside the loop: its coupling CPU up to here
@@ -1222,12 +1243,21 @@ int CouplingRun::execute() {
     }
     end_servers();
   }
+  // Each part on its own: a run.h5 that cannot be closed (a full disk) must not cost the summary.
   try {
     if (writer_) writer_->close();
+  } catch (const std::exception& e) {
+    log_ << "coordinator: could not close run.h5: " << e.what() << "\n";
+  }
+  try {
     series_.close();
+  } catch (const std::exception& e) {
+    log_ << "coordinator: could not close series.csv: " << e.what() << "\n";
+  }
+  try {
     if (writer_) write_summary(status, message);
   } catch (const std::exception& e) {
-    log_ << "coordinator: could not finish the output: " << e.what() << "\n";
+    log_ << "coordinator: could not write summary.json: " << e.what() << "\n";
   }
   if (code == kExitDone) log_ << "coordinator: done, " << step_ << " steps in " << seconds_since(t_start_) << " s; output in "
                              << opt_.out_dir.string() << "\n";

@@ -19,6 +19,7 @@ enum ExitCode : int {
   kExitBadInput = 2,
   kExitServerFailed = 3,
   kExitUnstable = 4,
+  kExitOutputFailed = 5,  // the output could not be written (disk full, permissions) during the run
   kExitInterrupted = 130,
 };
 

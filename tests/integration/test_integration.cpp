@@ -570,7 +570,11 @@ particles {
     std::ostringstream log;
     EXPECT_EQ(coord::run_scene(scene, opt, log), 4) << log.str();
     EXPECT_NE(log.str().find(c.expect), std::string::npos) << log.str();
-    EXPECT_NE(slurp(opt.out_dir / "summary.json").find("\"unstable\""), std::string::npos);
+    const std::string summary = slurp(opt.out_dir / "summary.json");
+    EXPECT_NE(summary.find("\"unstable\""), std::string::npos);
+    // No end-of-run agglomerates for a run that did not finish (not a count of 0).
+    EXPECT_EQ(summary.find("\"agglomerate_count\""), std::string::npos) << summary;
+    EXPECT_EQ(summary.find("\"single_particles\""), std::string::npos) << summary;
   }
 }
 
@@ -688,6 +692,7 @@ TEST(DirectPath, WritesTheHubsFramesBitForBitWithOneRequestPerEvent) {
     }
   }
   EXPECT_NE(slurp(hub / "summary.json").find("\"coupling\": \"hub\""), std::string::npos);
+  EXPECT_NE(slurp(hub / "summary.json").find("\"agglomerate_count\""), std::string::npos);  // a finished run has them
   EXPECT_NE(slurp(direct / "summary.json").find("\"coupling\": \"direct\""), std::string::npos);
   EXPECT_EQ(summary_int(hub, "coupled_requests"), 120);
   EXPECT_EQ(summary_int(stepwise, "coupled_requests"), 120);

@@ -52,4 +52,29 @@ TEST(BadScenes, EachIsRefusedWithExit2NamingFileLineAndField) {
   EXPECT_GE(count, 40);
 }
 
+// An --out that cannot be a directory is bad input found before any server starts: exit 2 with
+// a message, no crash (it was an uncaught filesystem_error), nothing created.
+TEST(BadScenes, UnwritableOutputDirectoryIsRefusedBeforeAnyServerStarts) {
+  const fs::path file = fs::temp_directory_path() / "lbmdem_out_is_a_file";
+  std::ofstream(file) << "not a directory\n";
+  const std::string coordinator = std::string(LBMDEM_BINARY_DIR) + "/coordinator";
+  for (const fs::path& out : {file, file / "sub"}) {
+    const std::string cmd = coordinator + " run --out '" + out.string() + "' 2>&1";
+    FILE* pipe = popen(cmd.c_str(), "r");
+    ASSERT_NE(pipe, nullptr);
+    std::string output;
+    std::array<char, 4096> buf;
+    while (std::size_t k = fread(buf.data(), 1, buf.size(), pipe)) output.append(buf.data(), k);
+    const int status = pclose(pipe);
+    ASSERT_TRUE(WIFEXITED(status)) << output;
+    EXPECT_EQ(WEXITSTATUS(status), 2) << output;
+    EXPECT_NE(output.find("--out " + out.string() + ": " + file.string() + " exists and is not a directory"),
+              std::string::npos)
+        << output;
+    EXPECT_EQ(output.find("started"), std::string::npos) << "a server was started: " << output;
+  }
+  EXPECT_TRUE(fs::is_regular_file(file));
+  fs::remove(file);
+}
+
 }  // namespace
