@@ -90,6 +90,7 @@ void write_atomically(const std::filesystem::path& path, const std::string& byte
     if (w <= 0) {
       const std::string why = std::strerror(errno);
       ::close(fd);
+      ::unlink(tmp.c_str());
       throw OutputError(tmp.string() + ": write failed: " + why);
     }
     done += std::size_t(w);
@@ -98,9 +99,16 @@ void write_atomically(const std::filesystem::path& path, const std::string& byte
       ::usleep(useconds_t(std::atol(stall)) * 1000);
     }
   }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) throw OutputError(tmp.string() + ": cannot flush to disk: " + std::strerror(errno));
-  if (::rename(tmp.c_str(), path.c_str()) != 0)
-    throw OutputError(path.string() + ": cannot replace with " + tmp.string() + ": " + std::strerror(errno));
+  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+    const std::string why = std::strerror(errno);
+    ::unlink(tmp.c_str());
+    throw OutputError(tmp.string() + ": cannot flush to disk: " + why);
+  }
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
+    ::unlink(tmp.c_str());
+    throw OutputError(path.string() + ": cannot replace with " + tmp.string() + ": " + why);
+  }
   const int dir = ::open(path.parent_path().empty() ? "." : path.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dir >= 0) {
     ::fsync(dir);
@@ -249,6 +257,7 @@ class CouplingRun {
   Server fluid_, dem_;
   std::int64_t step_ = 0;
   std::unique_ptr<RunWriter> writer_;
+  bool output_began_ = false;  // the servers accepted the scene and the output was started
   std::ofstream series_;
   pb::ParticleStates states_;  // SI, latest from the DEM server
   pb::HydroLoads loads_;       // SI, latest from the fluid server
@@ -700,6 +709,7 @@ void CouplingRun::report(std::int64_t step) {
           << ',' << pz << ',' << pvx << ',' << pvy << ',' << pvz << ',' << dem_health_.kinetic_energy() << ',' << dem_health_.max_overlap_ratio() << ','
           << agglomerate_count << ',' << largest << ',' << wall << ',' << mlups << '\n';
   series_.flush();
+  if (!series_) throw OutputError((opt_.out_dir / "series.csv").string() + ": write failed");
   if (!opt_.progress) return;
   const double eta = step > 0 ? wall / step * (s_.steps - step) : NAN;
   std::ostringstream line;
@@ -1172,12 +1182,7 @@ int CouplingRun::execute() {
     if (s_.has_fluid) handshake(fluid_, "fluid");
     if (s_.has_particles) handshake(dem_, "dem");
     choose_coupling_path();
-    // Output only once both servers have accepted the scene.
-    {
-      std::error_code ec;
-      std::filesystem::create_directories(opt_.out_dir, ec);
-      if (ec) throw OutputError(opt_.out_dir.string() + ": cannot create the output directory: " + ec.message());
-    }
+    // Output only once both servers have accepted the scene (RunWriter creates the directory).
     RunAttributes attr;
     attr.dt = s_.dt;
     attr.dem_substeps = s_.dem_substeps;
@@ -1191,11 +1196,18 @@ int CouplingRun::execute() {
       attr.nz = s_.fluid.nz;
     }
     const std::int64_t resume_step = opt_.resume ? opt_.resume->checkpoint.coordinator().step() : -1;
+    output_began_ = true;
     if (opt_.resume) {
       writer_ = std::make_unique<RunWriter>(opt_.out_dir, attr, resume_step);
       for (const auto& note : writer_->notes()) log_ << "coordinator: warning: " << note << "\n";
     } else {
       writer_ = std::make_unique<RunWriter>(opt_.out_dir, attr);
+    }
+    {
+      // A summary left by an earlier run in this directory would describe that run until this
+      // one writes its own: remove it now.
+      std::error_code ec;
+      std::filesystem::remove(opt_.out_dir / "summary.json", ec);
     }
     open_series(resume_step);
     setup_servers();
@@ -1244,20 +1256,29 @@ int CouplingRun::execute() {
     end_servers();
   }
   // Each part on its own: a run.h5 that cannot be closed (a full disk) must not cost the summary.
+  // A run that got this far but cannot finish its output did not succeed: exit 5.
+  auto output_failed = [&](const std::string& what) {
+    log_ << "coordinator: " << what << "\n";
+    if (code != kExitDone) return;
+    status = "output_failed";
+    message = what;
+    code = kExitOutputFailed;
+  };
   try {
     if (writer_) writer_->close();
   } catch (const std::exception& e) {
-    log_ << "coordinator: could not close run.h5: " << e.what() << "\n";
+    output_failed(std::string("could not close run.h5: ") + e.what());
   }
-  try {
+  if (series_.is_open()) {
     series_.close();
-  } catch (const std::exception& e) {
-    log_ << "coordinator: could not close series.csv: " << e.what() << "\n";
+    if (series_.fail()) output_failed((opt_.out_dir / "series.csv").string() + ": could not be closed");
   }
   try {
-    if (writer_) write_summary(status, message);
+    // Also when the output failed as it began (RunWriter not built), if its directory is there.
+    if (output_began_ && std::filesystem::is_directory(opt_.out_dir)) write_summary(status, message);
   } catch (const std::exception& e) {
     log_ << "coordinator: could not write summary.json: " << e.what() << "\n";
+    if (code == kExitDone) code = kExitOutputFailed;
   }
   if (code == kExitDone) log_ << "coordinator: done, " << step_ << " steps in " << seconds_since(t_start_) << " s; output in "
                              << opt_.out_dir.string() << "\n";

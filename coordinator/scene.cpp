@@ -640,17 +640,21 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
   // here, before any server starts (the checks compare with > as these do).
   if (r.has_fluid) {
     // A force along a walled axis is held by the walls: at rest, grad p = F with p = c_s^2 rho in
-    // lattice units, so rho spans 3 |F*| n across the n cells, +-1.5 |F*| n about rho0 (the mass,
-    // and so the mean, is kept). Beyond max_density_deviation the density check stops the run.
+    // lattice units, so rho spans 3 |F*| (n - 1) across the n cell centres, +-1.5 |F*| (n - 1)
+    // about rho0 (the mass, and so the mean, is kept; test Walls.ForceIntoAWallIs...). From the
+    // uniform start the sound waves first swing to about twice that (the same test): beyond
+    // max_density_deviation the density check would stop the run.
     for (int a = 0; a < 3; ++a) {
       if (r.periodic[a] || r.fluid.body_force[a] == 0) continue;
       const int n = a == 0 ? r.fluid.nx : a == 1 ? r.fluid.ny : r.fluid.nz;
-      const double deviation = 1.5 * std::abs(r.fluid.body_force[a]) * n;
+      const double deviation = 1.5 * std::abs(r.fluid.body_force[a]) * (n - 1);
       const std::string what = "along the walled " + std::string(kAxis[a]) +
                                " axis is held by a hydrostatic density gradient of +-" + num(deviation) +
-                               " about rho0 (1.5 |G*| n)";
-      if (deviation > r.max_density_deviation)
-        root.child("fluid").fail("pressure_gradient", what + ", above the stability limit max_density_deviation = " +
+                               " about rho0 at rest (1.5 |G*| (n - 1))";
+      if (2 * deviation > r.max_density_deviation)
+        root.child("fluid").fail("pressure_gradient", what + "; from the uniform start the sound waves swing to "
+                                                          "about twice that, above the stability limit "
+                                                          "max_density_deviation = " +
                                                           num(r.max_density_deviation));
       if (deviation > 0.01)
         r.warnings.push_back("the pressure gradient " + what + ": compressibility errors of that order");

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "coupling.pb.h"
+#include "dem_step.hpp"
 #include "scene.pb.h"
 
 namespace coord {
@@ -42,9 +43,9 @@ struct FluidLattice {
 
 // Range of a server timeout (time.server_timeout, --timeout) [s]: the waits are counted in whole
 // milliseconds, so below 1 ms a wait would be none; beyond 1e6 s (11.6 days) a wait is a mistake.
-// The same as the direct path's limits (kDemLinkShortestTimeout, kDemLinkLongestWait).
-inline constexpr double kShortestServerTimeout = 1e-3;
-inline constexpr double kLongestServerTimeout = 1e6;
+// The direct path's limits (common/dem_step.hpp).
+inline constexpr double kShortestServerTimeout = lbmdem::kDemLinkShortestTimeout;
+inline constexpr double kLongestServerTimeout = lbmdem::kDemLinkLongestWait;
 
 struct ResolvedScene {
   std::string file;  // path or "<embedded default>"

@@ -3,6 +3,7 @@
 // names the file and contains TEXT (the line and the field), start no server and not crash.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <array>
 #include <cstdio>
@@ -55,11 +56,18 @@ TEST(BadScenes, EachIsRefusedWithExit2NamingFileLineAndField) {
 // An --out that cannot be a directory is bad input found before any server starts: exit 2 with
 // a message, no crash (it was an uncaught filesystem_error), nothing created.
 TEST(BadScenes, UnwritableOutputDirectoryIsRefusedBeforeAnyServerStarts) {
-  const fs::path file = fs::temp_directory_path() / "lbmdem_out_is_a_file";
+  const std::string tag = std::to_string(getpid());
+  const fs::path file = fs::temp_directory_path() / ("lbmdem_out_is_a_file_" + tag);
   std::ofstream(file) << "not a directory\n";
+  // A scene of a few DEM steps: should the check let the run through, it ends at once.
+  const fs::path scene = fs::temp_directory_path() / ("lbmdem_out_scene_" + tag + ".pbtxt");
+  std::ofstream(scene) << "domain { size { x: 1e-3 y: 1e-3 z: 1e-3 } }\ntime { steps: 2 dt: 1e-4 }\n"
+                          "particles { normal_stiffness: 10 particle { radius: 1e-4 density: 2500 "
+                          "position { x: 5e-4 y: 5e-4 z: 5e-4 } } }\n";
   const std::string coordinator = std::string(LBMDEM_BINARY_DIR) + "/coordinator";
   for (const fs::path& out : {file, file / "sub"}) {
-    const std::string cmd = coordinator + " run --out '" + out.string() + "' 2>&1";
+    const std::string cmd =
+        coordinator + " run '" + scene.string() + "' --timeout 5 --out '" + out.string() + "' 2>&1";
     FILE* pipe = popen(cmd.c_str(), "r");
     ASSERT_NE(pipe, nullptr);
     std::string output;
@@ -75,6 +83,7 @@ TEST(BadScenes, UnwritableOutputDirectoryIsRefusedBeforeAnyServerStarts) {
   }
   EXPECT_TRUE(fs::is_regular_file(file));
   fs::remove(file);
+  fs::remove(scene);
 }
 
 }  // namespace

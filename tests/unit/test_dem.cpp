@@ -296,17 +296,17 @@ TEST(DemTangentialContact, ObliqueUnequalPairSpinsByItsLeverArmsAndKeepsAngularM
 }
 
 // The contact point moves with the spin of each sphere times its own radius: spinning the larger
-// sphere of a pressed pair slips the contact by r_1 w, spinning the smaller one by r_2 w. While the
-// tangential spring is below the Coulomb limit its force grows with that slip, so the sideways
-// momentum either spin gives the pair in the first steps is in the ratio r_1 / r_2 (the spring's
-// first increments are slip x dt; nothing else differs between the two runs to first order).
-// The test above does not see this: there both spheres start without spin.
+// sphere of a pressed pair slips the contact by r_1 w, spinning the smaller one by r_2 w. Below the
+// Coulomb limit the tangential force is the dashpot's eta_T v_t plus the spring's k_T sum v_t dt,
+// both proportional to that slip, so the sideways momentum either spin gives the pair in the
+// first steps is in the ratio r_1 / r_2 (nothing else differs between the two runs to first
+// order). The test above does not see this: there both spheres start without spin.
 TEST(DemTangentialContact, SpinOfEitherSphereSlipsTheContactByItsOwnRadius) {
   const double k = 1e3, mu = 0.5;
   const double r1 = 1e-3, r2 = 0.5e-3, rho = 2500;
   const double m1 = sphere_mass(r1, rho), m2 = sphere_mass(r2, rho);
   const double reduced = m1 * m2 / (m1 + m2);
-  const double overlap = 1e-6;  // pressed: mu k overlap = 5e-4 N, far above the spring's force below
+  const double overlap = 1e-6;  // pressed: the Coulomb limit mu k overlap is 5e-4 N
   auto sideways_momentum = [&](int spinning) {
     DemSetup s = base_setup(k, 0.5, mu, kPi * DemSystem::contact_time_scale(reduced, k) / 50);
     DemSystem sys(s);
@@ -320,10 +320,12 @@ TEST(DemTangentialContact, SpinOfEitherSphereSlipsTheContactByItsOwnRadius) {
   };
   const double p1 = sideways_momentum(0), p2 = sideways_momentum(1);
   ASSERT_NE(p2, 0.0);
-  // The spring force is well inside the Coulomb limit (10 rad/s x 1e-3 m x 3 steps of 3e-6 s x
-  // k_T = 286 N/m: 3e-5 N). The ratio is r_1 / r_2 = 2 up to the spins' own change, which feeds
-  // back into the slip only at second order over three steps: measured 1.3e-12 off; 1e-6 leaves
-  // room for another compiler's round-off. Radii swapped in the contact velocity give 1/2.
+  // Inside the Coulomb limit: at the larger slip, 10 rad/s x 1e-3 m = 1e-2 m/s, the dashpot gives
+  // eta_T v_t = 1.5-2e-4 N (eta_T = eta_N, 0.015-0.02 N s/m at e = 0.5) and the spring after three
+  // steps of 2.1e-6 s k_T x 6.4e-8 m = 1.8e-5 N. The ratio is r_1 / r_2 = 2 up to the spins' own
+  // change, which feeds back into the slip only at second order over three steps: measured
+  // 1.3e-12 off; 1e-6 leaves room for another compiler's round-off. Radii swapped in the contact
+  // velocity give 1/2.
   EXPECT_NEAR(p1 / p2, r1 / r2, 1e-6 * r1 / r2);
 }
 

@@ -445,8 +445,22 @@ TEST(Walls, ForceIntoAWallIsHeldByAHydrostaticDensityGradient) {
   s.tau = 0.8;
   s.body_force = {0, 0, force};
   auto solver = make_fluid_solver(s, Precision::kDouble);
-  // Sound waves, started by switching the force on, bounce between the walls and decay.
-  solver->advance(50000);
+  // Sound waves, started by switching the force on, bounce between the walls and decay. In the
+  // first of them the density swings past the resting profile: the largest deviation from rho0
+  // over the first 400 steps (7 crossings of the box at c_s), against the resting one.
+  const double resting = 1.5 * force * (nz - 1);
+  double swing = 0;
+  for (int k = 0; k < 400; ++k) {
+    solver->advance(1);
+    const Health h = solver->health();
+    swing = std::max({swing, h.max_density - 1.0, 1.0 - h.min_density});
+  }
+  // A wave started from rest swings to twice its resting offset when undamped; the viscosity
+  // takes some of it (measured 1.86 here). The scene check takes 2 (scene.cpp), so it must not
+  // be exceeded; 1.5 asserts that the swing is really there.
+  EXPECT_LE(swing, 2.0 * resting);
+  EXPECT_GE(swing, 1.5 * resting);
+  solver->advance(50000 - 400);
   const Fields f = solver->fields();
   const std::int64_t layer = 4 * 4;
   double max_speed = 0, max_error = 0;

@@ -99,17 +99,18 @@ TEST(Scene, ForceAlongAWalledAxisDrivesNoThroughFlow) {
   EXPECT_EQ(s.fluid.expected_max_velocity, 0.0);
   EXPECT_NE(s.fluid.flow_estimate.find("no through-flow"), std::string::npos) << s.fluid.flow_estimate;
   for (const auto& w : s.warnings) EXPECT_EQ(w.find("accelerates without bound"), std::string::npos) << w;
-  // Held by the walls: rho spans 3 |G*| ny, +-1.5 |G*| ny about rho0. G* = G dt^2 / (rho0 dx)
-  // = 2.5e-4 here (G = 1e8 Pa/m): +-0.01125, a warning; at 1e10 Pa/m +-1.125, refused (the
-  // density check would stop the run at its limit 0.5).
+  // Held by the walls: rho spans 3 |G*| (ny - 1), +-1.5 |G*| (ny - 1) about rho0 at rest, and the
+  // first sound waves swing to twice that. G* = G dt^2 / (rho0 dx) = 2.5e-4 here (G = 1e8 Pa/m):
+  // +-0.010875, a warning; at 1e10 Pa/m +-1.0875, refused (the density check would stop the run
+  // at its limit 0.5).
   const auto held = coord::parse_scene(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e8 }"),
                                        "d.pbtxt");
   bool warned = false;
-  for (const auto& w : held.warnings) warned = warned || w.find("hydrostatic density gradient of +-0.01125") != std::string::npos;
+  for (const auto& w : held.warnings) warned = warned || w.find("hydrostatic density gradient of +-0.010875") != std::string::npos;
   EXPECT_TRUE(warned);
   EXPECT_NE(refusal(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e10 }"))
                 .find("s.pbtxt:11: fluid.pressure_gradient: along the walled y axis is held by a hydrostatic density "
-                      "gradient of +-1.125"),
+                      "gradient of +-1.0875"),
             std::string::npos)
       << refusal(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e10 }"));
   // The same force with y periodic too: a plane channel between the z walls, as before.
