@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <utility>
 
 namespace {
 
@@ -21,6 +22,16 @@ std::string expectation(const fs::path& file) {
   while (std::getline(in, line))
     if (line.rfind("# expect: ", 0) == 0) last = line.substr(10);
   return last;
+}
+
+// Runs `cmd` through the shell with stderr joined to stdout: its output and pclose's status.
+std::pair<std::string, int> run_command(const std::string& cmd) {
+  FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
+  if (!pipe) return {"popen failed", -1};
+  std::string output;
+  std::array<char, 4096> buf;
+  while (std::size_t k = fread(buf.data(), 1, buf.size(), pipe)) output.append(buf.data(), k);
+  return {output, pclose(pipe)};
 }
 
 TEST(BadScenes, EachIsRefusedWithExit2NamingFileLineAndField) {
@@ -35,13 +46,8 @@ TEST(BadScenes, EachIsRefusedWithExit2NamingFileLineAndField) {
     const fs::path out = fs::temp_directory_path() / ("lbmdem_bad_" + entry.path().stem().string());
     fs::remove_all(out);
     // `run`, not `check`: a refused scene must not start a server or create output.
-    const std::string cmd = coordinator + " run '" + entry.path().string() + "' --out '" + out.string() + "' 2>&1";
-    FILE* pipe = popen(cmd.c_str(), "r");
-    ASSERT_NE(pipe, nullptr);
-    std::string output;
-    std::array<char, 4096> buf;
-    while (std::size_t k = fread(buf.data(), 1, buf.size(), pipe)) output.append(buf.data(), k);
-    const int status = pclose(pipe);
+    const auto [output, status] =
+        run_command(coordinator + " run '" + entry.path().string() + "' --out '" + out.string() + "'");
     ASSERT_TRUE(WIFEXITED(status)) << entry.path() << " crashed:\n" << output;
     EXPECT_EQ(WEXITSTATUS(status), 2) << entry.path() << ":\n" << output;
     EXPECT_NE(output.find(entry.path().string()), std::string::npos) << "file not named: " << output;
@@ -66,14 +72,8 @@ TEST(BadScenes, UnwritableOutputDirectoryIsRefusedBeforeAnyServerStarts) {
                           "position { x: 5e-4 y: 5e-4 z: 5e-4 } } }\n";
   const std::string coordinator = std::string(LBMDEM_BINARY_DIR) + "/coordinator";
   for (const fs::path& out : {file, file / "sub"}) {
-    const std::string cmd =
-        coordinator + " run '" + scene.string() + "' --timeout 5 --out '" + out.string() + "' 2>&1";
-    FILE* pipe = popen(cmd.c_str(), "r");
-    ASSERT_NE(pipe, nullptr);
-    std::string output;
-    std::array<char, 4096> buf;
-    while (std::size_t k = fread(buf.data(), 1, buf.size(), pipe)) output.append(buf.data(), k);
-    const int status = pclose(pipe);
+    const auto [output, status] =
+        run_command(coordinator + " run '" + scene.string() + "' --timeout 5 --out '" + out.string() + "'");
     ASSERT_TRUE(WIFEXITED(status)) << output;
     EXPECT_EQ(WEXITSTATUS(status), 2) << output;
     EXPECT_NE(output.find("--out " + out.string() + ": " + file.string() + " exists and is not a directory"),
