@@ -636,8 +636,8 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
     r.max_particle_speed = limit("max_particle_speed", st.has_max_particle_speed(), st.max_particle_speed(),
                                  r.has_fluid ? 0.5 * r.fluid.dx / r.dt : 0.0, 0, 1e300, false);
   }
-  // Starting speeds beyond the limits would stop the run at its first check (exit 4): refuse them
-  // here, before any server starts (the checks compare with > as these do).
+  // Set-ups the stability checks would stop at once (exit 4) are refused here, before any server
+  // starts (the checks compare with > as these do).
   if (r.has_fluid) {
     // A force along a walled axis is held by the walls: at rest, grad p = F with p = c_s^2 rho in
     // lattice units, so rho spans 3 |F*| (n - 1) across the n cell centres, +-1.5 |F*| (n - 1)
@@ -659,6 +659,7 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
       if (deviation > 0.01)
         r.warnings.push_back("the pressure gradient " + what + ": compressibility errors of that order");
     }
+    // A starting velocity beyond the speed limits.
     const auto& u = r.fluid.initial_velocity;
     const double u_lat = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     if (u_lat > r.max_lattice_speed)
@@ -707,10 +708,8 @@ ResolvedScene load_scene_file(const std::string& path) {
 }
 
 double fluid_memory_estimate(const FluidLattice& f) {
-  const double bytes = f.precision == "float" ? 4 : 8;
-  // One population set (the in-place AA pattern) plus the solid flags and boundary tables, about
-  // 2 B per cell: the solver's own check (make_fluid_solver, lattice.cpp).
-  return double(f.cells()) * (19 * bytes + 2);
+  return double(f.cells()) *
+         fluid::lattice_bytes_per_cell(f.precision == "float" ? fluid::Precision::kFloat : fluid::Precision::kDouble);
 }
 
 void print_check(const ResolvedScene& r, std::ostream& out) {

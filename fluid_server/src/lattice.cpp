@@ -602,10 +602,9 @@ template class LatticeSolver<double>;
 
 std::unique_ptr<FluidSolver> make_fluid_solver(const FluidSetup& setup, Precision precision) {
   validate_physics(setup);
-  // Refuse a lattice this machine cannot hold before allocating any of it: one population set
-  // plus the solid flags and boundary tables (about 2 B per cell).
+  // Refuse a lattice this machine cannot hold before allocating any of it.
   const double cells = double(setup.nx) * setup.ny * setup.nz;
-  const double need = cells * (D3Q19::kQ * (precision == Precision::kFloat ? 4.0 : 8.0) + 2.0);
+  const double need = cells * lattice_bytes_per_cell(precision);
   const double have = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
   if (have > 0 && need > have)
     throw std::invalid_argument("FluidSetup: a " + std::to_string(setup.nx) + "x" + std::to_string(setup.ny) + "x" +

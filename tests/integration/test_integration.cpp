@@ -76,30 +76,6 @@ TEST(Integration, DuctFlowOverInproc) {
   EXPECT_NE(summary.find("\"steps\": \"400\""), std::string::npos) << summary;
 }
 
-// Output that cannot be written once the run has started exits 5 ("output_failed"), not 2 (bad
-// input) or 0: here run.xdmf.tmp, where each frame's XDMF is written, is a directory, so the
-// first frame fails; and summary.json.tmp, so the finished run cannot leave its summary.
-TEST(Integration, OutputThatCannotBeWrittenExitsWith5) {
-  const auto scene = coord::parse_scene(kDemBox, "dem.pbtxt");
-  for (const char* blocked : {"run.xdmf.tmp", "summary.json.tmp"}) {
-    coord::RunOptions opt;
-    opt.transport = coord::Transport::kInproc;
-    opt.out_dir = out_dir(std::string("blocked_") + blocked);
-    opt.progress = false;
-    fs::create_directories(opt.out_dir / blocked / "x");  // a non-empty directory: no rename over it
-    std::ostringstream log;
-    EXPECT_EQ(coord::run_scene(scene, opt, log), coord::kExitOutputFailed) << blocked << "\n" << log.str();
-    if (std::string(blocked) == "run.xdmf.tmp") {
-      const std::string summary = slurp(opt.out_dir / "summary.json");
-      EXPECT_NE(summary.find("\"status\": \"output_failed\""), std::string::npos) << summary;
-      EXPECT_NE(summary.find("run.xdmf.tmp"), std::string::npos) << summary;
-    } else {
-      EXPECT_NE(log.str().find("could not write summary.json"), std::string::npos) << log.str();
-      EXPECT_FALSE(fs::exists(opt.out_dir / "summary.json"));
-    }
-  }
-}
-
 TEST(Integration, DemOnlySceneStartsNoFluidServer) {
   const auto scene = coord::parse_scene(kDemBox, "dem.pbtxt");
   coord::RunOptions opt;
@@ -669,6 +645,27 @@ int run_inproc(const std::string& text, coord::CouplingPath path, const fs::path
   opt.checkpoint_every = checkpoint_every;
   opt.direct_batch_seconds = batch_seconds;
   return run_text(text, path, dir, opt, log_out);
+}
+
+// Output that cannot be written once the run has started exits 5 ("output_failed"), not 2 (bad
+// input) or 0: here run.xdmf.tmp, where each frame's XDMF is written, is a directory, so the
+// first frame fails; and summary.json.tmp, so the finished run cannot leave its summary.
+TEST(Integration, OutputThatCannotBeWrittenExitsWith5) {
+  for (const char* blocked : {"run.xdmf.tmp", "summary.json.tmp"}) {
+    const fs::path dir = out_dir(std::string("blocked_") + blocked);
+    fs::create_directories(dir / blocked / "x");  // a non-empty directory: no rename over it
+    std::string log;
+    EXPECT_EQ(run_inproc(kDemBox, coord::CouplingPath::kAuto, dir, &log), coord::kExitOutputFailed)
+        << blocked << "\n" << log;
+    if (std::string(blocked) == "run.xdmf.tmp") {
+      const std::string summary = slurp(dir / "summary.json");
+      EXPECT_NE(summary.find("\"status\": \"output_failed\""), std::string::npos) << summary;
+      EXPECT_NE(summary.find("run.xdmf.tmp"), std::string::npos) << summary;
+    } else {
+      EXPECT_NE(log.find("could not write summary.json"), std::string::npos) << log;
+      EXPECT_FALSE(fs::exists(dir / "summary.json"));
+    }
+  }
 }
 
 // An integer field of summary.json ("key": "123"), or -1.

@@ -435,7 +435,8 @@ TEST(Walls, SolidLayersActLikeDomainWalls) {
 TEST(Walls, ForceIntoAWallIsHeldByAHydrostaticDensityGradient) {
   // Body force F along z between walls (x, y periodic): at rest grad p = F with p = rho / 3, so
   // rho(z) = 1 + 3 F (z - z_mean) (the mass, and so the mean density, is kept) and u = 0. The
-  // coordinator's check of such scenes relies on this (1.5 |F| n about rho0, scene.cpp).
+  // coordinator's check of such scenes relies on this and on the first swing asserted below
+  // (scene.cpp).
   const int nz = 32;
   const double force = 1e-4;
   FluidSetup s;

@@ -2,6 +2,7 @@
 // paper's Table 4; every refusal names the file, the line and the field.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "scene.hpp"
@@ -99,20 +100,14 @@ TEST(Scene, ForceAlongAWalledAxisDrivesNoThroughFlow) {
   EXPECT_EQ(s.fluid.expected_max_velocity, 0.0);
   EXPECT_NE(s.fluid.flow_estimate.find("no through-flow"), std::string::npos) << s.fluid.flow_estimate;
   for (const auto& w : s.warnings) EXPECT_EQ(w.find("accelerates without bound"), std::string::npos) << w;
-  // Held by the walls: rho spans 3 |G*| (ny - 1), +-1.5 |G*| (ny - 1) about rho0 at rest, and the
-  // first sound waves swing to twice that. G* = G dt^2 / (rho0 dx) = 2.5e-4 here (G = 1e8 Pa/m):
-  // +-0.010875, a warning; at 1e10 Pa/m +-1.0875, refused (the density check would stop the run
-  // at its limit 0.5).
+  // Held by the walls: rho spans 3 |G*| (ny - 1), +-1.5 |G*| (ny - 1) about rho0 at rest.
+  // G* = G dt^2 / (rho0 dx) = 2.5e-4 here (G = 1e8 Pa/m): +-0.010875, a warning (the refusal is
+  // in RefusesBadInputNamingFileLineAndField).
   const auto held = coord::parse_scene(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e8 }"),
                                        "d.pbtxt");
-  bool warned = false;
-  for (const auto& w : held.warnings) warned = warned || w.find("hydrostatic density gradient of +-0.010875") != std::string::npos;
-  EXPECT_TRUE(warned);
-  EXPECT_NE(refusal(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e10 }"))
-                .find("s.pbtxt:11: fluid.pressure_gradient: along the walled y axis is held by a hydrostatic density "
-                      "gradient of +-1.0875"),
-            std::string::npos)
-      << refusal(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e10 }"));
+  EXPECT_TRUE(std::any_of(held.warnings.begin(), held.warnings.end(), [](const std::string& w) {
+    return w.find("hydrostatic density gradient of +-0.010875") != std::string::npos;
+  }));
   // The same force with y periodic too: a plane channel between the z walls, as before.
   const auto p = coord::parse_scene(replace(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e7 }"),
                                             "periodic_x: true", "periodic_x: true periodic_y: true"),
@@ -173,6 +168,11 @@ TEST(Scene, RefusesBadInputNamingFileLineAndField) {
        std::string(kDuct) + "particles { normal_stiffness: 1e-3 particle { radius: 2.5e-6 density: 2500 "
                             "position { x: 50e-6 y: 15e-6 z: 15e-6 } velocity { x: 11 } } }\n",
        "s.pbtxt:14: particles.particle[0].velocity: is 11 m/s, above the stability limit max_particle_speed = 10"},
+      // A force along the walled y axis: G* = 0.025 at 1e10 Pa/m, +-1.0875 at rest, and the first
+      // sound waves swing to twice that, past the density limit 0.5 (test_scene's warning case).
+      {"force held by walls", replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e10 }"),
+       "s.pbtxt:11: fluid.pressure_gradient: along the walled y axis is held by a hydrostatic density gradient "
+       "of +-1.0875"},
       // Enum numbers without a name (text format takes numbers; proto3 keeps unknown ones).
       {"precision number", replace(kDuct, "tau: 0.65", "tau: 0.65 precision: 7"),
        "s.pbtxt:10: fluid.precision: has no value 7"},

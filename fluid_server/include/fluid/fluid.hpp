@@ -212,6 +212,13 @@ inline constexpr int kMaxParticlesPerCell = 4;
 // Populations per cell of the D3Q19 lattice (the layout of populations()).
 inline constexpr int kPopulationsPerCell = 19;
 
+// Bytes a solver needs per lattice cell before particles: one set of populations (the in-place
+// AA pattern) plus the solid flags and boundary tables, about 2 B. make_fluid_solver refuses a
+// lattice the machine cannot hold by it; the coordinator's scene check estimates with it.
+inline constexpr double lattice_bytes_per_cell(Precision precision) {
+  return kPopulationsPerCell * (precision == Precision::kFloat ? 4.0 : 8.0) + 2.0;
+}
+
 // Throws std::invalid_argument for a bad setup (tau <= 1/2, empty lattice, mask of wrong size).
 std::unique_ptr<FluidSolver> make_fluid_solver(const FluidSetup& setup, Precision precision);
 
