@@ -44,7 +44,8 @@ target_link_libraries(lbmdem_proto PUBLIC protobuf::libprotobuf)
 target_compile_options(lbmdem_proto PRIVATE -Wno-unused-parameter)
 
 # ---- shared transport (ZeroMQ envelopes) ---------------------------------------------------------
-add_library(lbmdem_transport STATIC common/transport.cpp common/units.cpp common/dem_step.cpp)
+file(GLOB COMMON_SRCS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/common/*.cpp)
+add_library(lbmdem_transport STATIC ${COMMON_SRCS})
 target_include_directories(lbmdem_transport PUBLIC ${CMAKE_SOURCE_DIR}/common)
 target_link_libraries(lbmdem_transport PUBLIC lbmdem_proto cppzmq Threads::Threads)
 target_compile_definitions(lbmdem_transport PUBLIC LBMDEM_VERSION="${PROJECT_VERSION}")
@@ -102,9 +103,12 @@ const std::string& embedded_map_csv() {
 # Exact reference solutions used by the coordinator's summaries and by the tests.
 add_library(lbmdem_analysis STATIC coordinator/duct.cpp coordinator/agglomerates.cpp)
 target_include_directories(lbmdem_analysis PUBLIC coordinator)
+# Every coordinator/*.cpp but main.cpp and the analysis library's.
+file(GLOB COORDINATOR_SRCS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/coordinator/*.cpp)
+list(REMOVE_ITEM COORDINATOR_SRCS ${CMAKE_SOURCE_DIR}/coordinator/main.cpp ${CMAKE_SOURCE_DIR}/coordinator/duct.cpp
+     ${CMAKE_SOURCE_DIR}/coordinator/agglomerates.cpp)
 add_library(coordinator_lib STATIC
-  coordinator/scene.cpp coordinator/output.cpp coordinator/run.cpp coordinator/launch.cpp
-  coordinator/stability.cpp coordinator/cpu_time.cpp ${CMAKE_BINARY_DIR}/default_scene.cpp ${CMAKE_BINARY_DIR}/stability_map_csv.cpp)
+  ${COORDINATOR_SRCS} ${CMAKE_BINARY_DIR}/default_scene.cpp ${CMAKE_BINARY_DIR}/stability_map_csv.cpp)
 target_include_directories(coordinator_lib PUBLIC coordinator ${HDF5_INCLUDE_DIRS})
 target_link_libraries(coordinator_lib PUBLIC lbmdem_transport fluid_service dem_service lbmdem_analysis
                       ${HDF5_C_LIBRARIES})
