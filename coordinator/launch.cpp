@@ -8,11 +8,15 @@
 #include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/stat.h>
 #include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cctype>
+#include <cerrno>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -218,11 +222,49 @@ std::string loopback_tcp_endpoint() {
   return "tcp://127.0.0.1:" + std::to_string(ntohs(addr.sin_port));
 }
 
-std::string private_ipc_endpoint(const std::string& tag) {
-  static std::atomic<int> counter{0};
+namespace {
+
+std::string socket_root() {
   const char* tmp = std::getenv("TMPDIR");
-  std::string dir = tmp && *tmp ? tmp : "/tmp";
-  return "ipc://" + dir + "/lbmdem-" + std::to_string(getpid()) + "-" + std::to_string(counter++) + "-" + tag;
+  return tmp && *tmp ? tmp : "/tmp";
+}
+
+// lbmdem-<pid>-... of a process that has ended: the socket directory of a coordinator killed by
+// SIGKILL (or a socket file of the versions that put them straight into the root).
+void remove_orphaned_socket_dirs(const std::string& root) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(root, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("lbmdem-", 0) != 0) continue;
+    char* end = nullptr;
+    const long pid = std::strtol(name.c_str() + 7, &end, 10);
+    if (pid <= 0 || !end || *end != '-' || !std::isdigit(static_cast<unsigned char>(end[1]))) continue;
+    if (::kill(pid_t(pid), 0) == 0 || errno != ESRCH) continue;  // still running (or not ours to judge)
+    std::error_code ignored;
+    if (entry.is_directory(ignored) || entry.is_socket(ignored)) fs::remove_all(entry.path(), ignored);
+  }
+}
+
+}  // namespace
+
+SocketDir::~SocketDir() {
+  if (path_.empty()) return;
+  std::error_code ec;
+  std::filesystem::remove_all(path_, ec);
+}
+
+std::string SocketDir::endpoint(const std::string& tag) {
+  if (path_.empty()) {
+    static std::atomic<int> counter{0};
+    const std::string root = socket_root();
+    remove_orphaned_socket_dirs(root);
+    const std::string dir = root + "/lbmdem-" + std::to_string(getpid()) + "-" + std::to_string(counter++);
+    if (::mkdir(dir.c_str(), 0700) != 0)
+      throw std::runtime_error("cannot make the socket directory " + dir + ": " + std::strerror(errno));
+    path_ = dir;
+  }
+  return "ipc://" + path_ + "/" + tag;
 }
 
 }  // namespace coord

@@ -96,8 +96,23 @@ bool set_time_slice(std::uint64_t ns);
 // ZeroMQ I/O threads, the inproc DEM server; the inproc fluid server resets its own).
 void prepare_coordinator_process(char** argv);
 
-// A fresh private ipc:// endpoint.
-std::string private_ipc_endpoint(const std::string& tag);
+// A run's private directory for its ipc:// sockets: $TMPDIR (or /tmp)/lbmdem-<pid>-<n>, made on
+// the first endpoint() and removed with its contents when the object goes, however the run
+// ended. Directories left by coordinators that no longer run (killed by SIGKILL) are removed
+// when a new one is made.
+class SocketDir {
+ public:
+  SocketDir() = default;
+  ~SocketDir();
+  SocketDir(const SocketDir&) = delete;
+  SocketDir& operator=(const SocketDir&) = delete;
+  // ipc://<dir>/<tag>; throws std::runtime_error when the directory cannot be made.
+  std::string endpoint(const std::string& tag);
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;  // empty until the first endpoint()
+};
 
 // A tcp:// endpoint on the loopback interface at a port the kernel reports free (bound to port
 // 0 and released; another process could take it in between, then the server's bind fails and

@@ -31,11 +31,11 @@ enum class Transport { kIpc, kInproc, kTcp };
 // coordinator, four messages per step (DESIGN.md section 3). kDirect: the coordinator sends the
 // fluid server the steps up to its next event (output, report, checkpoint, check) and the fluid
 // server exchanges loads and states with the DEM server itself, two messages per step, with the
-// same checks and the same bits (docs: README "Coupling paths"). kAuto: direct where the fluid
+// same checks and the same bits (docs/coupling-paths.md). kAuto: direct where the fluid
 // server offers it (capability dem_client) and can reach the DEM server's endpoint, else hub.
 enum class CouplingPath { kAuto, kHub, kDirect };
 
-struct ResumePoint;  // a checkpoint read back (run.cpp)
+struct ResumePoint;  // a checkpoint read back (checkpoint.hpp)
 
 struct RunOptions {
   std::filesystem::path out_dir = "out";

@@ -5,7 +5,8 @@
 
 run.h5: every dataset and attribute must be identical (same shape, same bytes).
 series.csv: every column but wall_seconds and mlups must be identical as text.
-summary.json: every field but the timing fields must be identical.
+summary.json: every field but the timing fields (and coupled_requests, which follows the
+direct path's wall-clock batches) must be identical.
 Exit 0 when identical, 1 with the differences listed otherwise.
 """
 import json
@@ -18,7 +19,9 @@ SERIES_TIMING = {"wall_seconds", "mlups"}
 SUMMARY_TIMING = {"wall_seconds", "mlups", "fluid_seconds", "dem_seconds", "output_seconds",
                   "coupling_seconds", "dem_overlapped_seconds", "coordinator_cpu_seconds",
                   "messaging_cpu_seconds", "link_codec_seconds", "fluid_wait_overhead_seconds",
-                  "dem_wait_overhead_seconds"}
+                  "dem_wait_overhead_seconds",
+                  # on the direct path the fluid server answers after a wall-clock batch time
+                  "coupled_requests"}
 
 
 def h5_items(path):

@@ -32,8 +32,9 @@ particles {
 time { steps: 60 }
 output { field_interval: 30 particle_interval: 10 report_interval: 10 }
 SCENE
+python=/usr/bin/python3; [ -x "$python" ] || python=python3  # Debian's, with python3-zmq and python3-protobuf
 for path in hub direct; do
   "$co" run "$py" --out "$out/python_$path" --coupling "$path" --timeout 30 --quiet \
-    --dem-command "python3 $here/examples/python_dem/dem_server.py --bind {endpoint} --proto-dir $build/python"
+    --dem-command "$python $here/examples/python_dem/dem_server.py --bind {endpoint} --proto-dir $build/python"
 done
 echo "reference runs in $out"

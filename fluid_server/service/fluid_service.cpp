@@ -8,7 +8,7 @@
 #include <stdexcept>
 
 #include "checkpoint.pb.h"
-#include "dem_step.hpp"
+#include "coupling_step.hpp"
 #include "units.hpp"
 
 namespace fluid_service {
@@ -202,19 +202,16 @@ void FluidService::fill_loads(const pb::ParticleStates& ps, pb::HydroLoads* l) c
     }
 }
 
-// The direct path: `steps` coupling steps of DESIGN.md section 3, each one
-//   states (lattice) -> coverage, IMB collision, loads -> loads (SI) to the DEM ->
-//   the sweep, while the DEM advances -> the DEM's states (SI) -> lattice units,
-// the same work and the same bits as the coordinator's loop over its hub, with two messages per
-// step instead of four. The coordinator's per-step refusals are checked here only to stop
-// early: it is sent the DEM's last reply and refuses it itself, with its own messages.
-pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
-  using Clock = std::chrono::steady_clock;
-  const auto t_request = Clock::now();
-  const auto& adv = request.advance();
-  const auto& link = adv.dem_link();
-  if (!ctx_) throw std::invalid_argument("this fluid service has no ZeroMQ context for a DEM link");
-  if (adv.particles().id_size() == 0) throw std::invalid_argument("a DEM link needs particles");
+namespace {
+
+// A DemLink's units and limits (coupling.proto), refused when incomplete or out of range.
+struct LinkSettings {
+  lbmdem::LatticeUnits units;
+  lbmdem::DemLimits limits;
+  std::chrono::milliseconds timeout{0};
+};
+
+LinkSettings read_link(const pb::DemLink& link) {
   auto in = [](double v, double lo) { return std::isfinite(v) && v >= lo && v <= lbmdem::kDemLinkLongestWait; };
   if (link.endpoint().empty() || !(link.dx() > 0) || !(link.dt() > 0) || !(link.rho0() > 0) ||
       link.origin_size() != 3 || link.substeps() < 1 || !in(link.timeout_seconds(), lbmdem::kDemLinkShortestTimeout) ||
@@ -222,40 +219,98 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
     throw std::invalid_argument(
         "incomplete DEM link (endpoint, dx, dt, rho0 > 0, origin[3], substeps >= 1, timeout 1 ms to 1e6 s, "
         "batch 0 to 1e6 s)");
+  LinkSettings s;
+  s.units.dx = link.dx();
+  s.units.dt = link.dt();
+  s.units.rho0 = link.rho0();
+  for (int a = 0; a < 3; ++a) s.units.origin[a] = link.origin(a);
+  s.limits.substeps = link.substeps();
+  s.limits.max_overlap_ratio = link.max_overlap_ratio();
+  s.limits.max_particle_speed = link.max_particle_speed();
+  s.timeout = std::chrono::milliseconds(std::max<long>(1, long(1000 * link.timeout_seconds())));
+  return s;
+}
+
+}  // namespace
+
+// The direct path's halves of a coupling step (common/coupling_step.hpp): the fluid is this
+// service's solver, the DEM the server at the link's endpoint. Times where the step's work goes.
+class FluidService::DirectHalves final : public lbmdem::StepHalves {
+ public:
+  DirectHalves(FluidService& service, const lbmdem::LatticeUnits& units, pb::ParticleStates states)
+      : lattice(std::move(states)), s_(service), units_(units) {}
+
+  pb::HydroLoads fluid_loads(std::int64_t) override {
+    auto t = Clock::now();
+    s_.read_particles(lattice);
+    codec += seconds_since(t);
+    t = Clock::now();
+    s_.solver_->set_particles(s_.particles_);
+    s_.solver_->begin_step();
+    fluid_seconds += seconds_since(t);
+    t_codec_ = Clock::now();
+    pb::HydroLoads loads;
+    s_.fill_loads(lattice, &loads);
+    return lbmdem::loads_to_si(loads, units_);
+  }
+  void dem_send(const pb::Envelope& request) override { s_.dem_->send(request); }
+  void fluid_finish() override {
+    codec += seconds_since(t_codec_);  // the loads' codec and the send
+    const auto t = Clock::now();
+    s_.solver_->end_step();  // the sweep, while the DEM advances
+    sweep = seconds_since(t);
+    if (health_now) health = s_.solver_->health();
+    fluid_seconds += seconds_since(t);
+  }
+  pb::Envelope dem_receive() override {
+    const auto t = Clock::now();
+    try {
+      pb::Envelope reply = s_.dem_->receive();
+      wait += seconds_since(t);
+      return reply;
+    } catch (...) {
+      wait += seconds_since(t);
+      throw;
+    }
+  }
+
+  pb::ParticleStates lattice;  // the states at t_n, lattice units
+  bool health_now = false;     // take the fluid's health after this step's sweep
+  fluid::Health health{};
+  double fluid_seconds = 0, codec = 0, wait = 0, sweep = 0;
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  FluidService& s_;
+  const lbmdem::LatticeUnits units_;
+  Clock::time_point t_codec_;
+};
+
+// The direct path: `steps` coupling steps (lbmdem::coupling_step, the same step and the same
+// bits as the coordinator's hub), two messages per step instead of four. The per-step refusals
+// are judged here only to stop early: the coordinator is sent the DEM's last reply and refuses
+// it itself, with its own messages.
+pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
+  const auto t_request = std::chrono::steady_clock::now();
+  const auto& adv = request.advance();
+  const auto& link = adv.dem_link();
+  if (!ctx_) throw std::invalid_argument("this fluid service has no ZeroMQ context for a DEM link");
+  if (adv.particles().id_size() == 0) throw std::invalid_argument("a DEM link needs particles");
+  const LinkSettings settings = read_link(link);
   check_clock(request);
-  const auto timeout = std::chrono::milliseconds(std::max<long>(1, long(1000 * link.timeout_seconds())));
   pb::Envelope reply;
   auto* out = reply.mutable_advanced();
   auto* coupled = out->mutable_coupled();
-  const std::int64_t start = solver_->step_count();
-  if (!dem_ || dem_endpoint_ != link.endpoint()) {
-    dem_.reset();
-    try {
-      dem_ = std::make_unique<lbmdem::Client>(*ctx_, "dem_server", link.endpoint(), timeout);
-    } catch (const lbmdem::PeerError& e) {
-      coupled->set_fluid_failure("the DEM link: " + e.detail());
-      reply.set_step(start);
-      out->set_step(start);
-      return reply;
-    }
-    dem_endpoint_ = link.endpoint();
+  std::int64_t step = solver_->step_count();  // the last step completed by both
+  if (!connect_dem(link.endpoint(), settings.timeout, coupled)) {
+    reply.set_step(step);
+    out->set_step(step);
+    return reply;
   }
-  dem_->set_timeout(timeout);
-  lbmdem::LatticeUnits units;
-  units.dx = link.dx();
-  units.dt = link.dt();
-  units.rho0 = link.rho0();
-  for (int a = 0; a < 3; ++a) units.origin[a] = link.origin(a);
-  lbmdem::DemLimits limits;
-  limits.substeps = link.substeps();
-  limits.max_overlap_ratio = link.max_overlap_ratio();
-  limits.max_particle_speed = link.max_particle_speed();
-
   const int n = adv.particles().id_size();
-  pb::ParticleStates lattice = adv.particles();
+  DirectHalves halves(*this, settings.units, adv.particles());
   pb::Envelope dem_reply;  // the last reply received (the coordinator judges it itself)
-  fluid::Health h{};
-  double fluid_seconds = 0, codec = 0, wait = 0, dem_compute = 0, overlapped = 0, max_overlap = 0, max_speed = 0;
+  double dem_compute = 0, overlapped = 0, max_overlap = 0, max_speed = 0;
   // The replies before the last, all accepted: their maxima and the latest one's health.
   auto fold = [&](const pb::Envelope& accepted) {
     if (!accepted.has_advanced()) return;
@@ -264,70 +319,41 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
     max_speed = std::max(max_speed, lbmdem::max_particle_speed(a.particles()));
     *coupled->mutable_previous_health() = a.health();
   };
-  std::int64_t step = start;  // the last step completed by both
   for (std::int64_t k = 1; k <= adv.steps(); ++k) {
     const bool last = k == adv.steps();
-    bool pending = false;  // a DEM request sent and not yet answered
-    std::string failure;
+    halves.health_now = last && adv.health();
+    lbmdem::StepOutcome o;
     try {
-      auto t = Clock::now();
-      read_particles(lattice);
-      codec += seconds_since(t);
-      t = Clock::now();
-      solver_->set_particles(particles_);
-      solver_->begin_step();
-      fluid_seconds += seconds_since(t);
-      t = Clock::now();
-      pb::HydroLoads loads;
-      fill_loads(lattice, &loads);
-      pb::Envelope dem_request =
-          lbmdem::dem_advance_request(step + 1, link.substeps(), last && link.contacts_at_end(), lbmdem::loads_to_si(loads, units));
-      try {
-        dem_->send(dem_request);
-        pending = true;
-      } catch (const lbmdem::PeerError& e) {
-        failure = e.detail();
-      }
-      codec += seconds_since(t);
-      t = Clock::now();
-      solver_->end_step();  // the sweep, while the DEM advances
-      const double sweep = seconds_since(t);
-      if (last && adv.health()) h = solver_->health();
-      fluid_seconds += seconds_since(t);
-      *coupled->mutable_loads() = std::move(*dem_request.mutable_advance()->mutable_loads());
-      if (pending) {
-        t = Clock::now();
-        try {
-          pb::Envelope fresh = dem_->receive();
-          fold(dem_reply);
-          dem_reply = std::move(fresh);
-        } catch (const lbmdem::PeerError& e) {
-          failure = e.detail();
-        }
-        wait += seconds_since(t);
-        if (failure.empty()) {
-          // As on the hub: the DEM's compute counts as overlapped up to the sweep's length.
-          const double d = dem_reply.advanced().compute_seconds();
-          dem_compute += d;
-          overlapped += std::min(d, sweep);
-        }
-      }
+      o = lbmdem::coupling_step(halves, step + 1, n, settings.limits, last && link.contacts_at_end());
     } catch (const std::exception& e) {
       // The lattice may be part-way through step + 1; the coordinator ends the run.
       dem_.reset();
       coupled->set_fluid_failure(*e.what() ? e.what() : "unnamed error");
       break;
     }
+    *coupled->mutable_loads() = std::move(*o.dem_request.mutable_advance()->mutable_loads());
+    if (!o.dem_failure) {
+      fold(dem_reply);
+      dem_reply = std::move(o.dem_reply);
+      // As on the hub: the DEM's compute counts as overlapped up to the sweep's length.
+      const double d = dem_reply.advanced().compute_seconds();
+      dem_compute += d;
+      overlapped += std::min(d, halves.sweep);
+    }
     ++step;
-    if (!failure.empty()) {
+    if (o.dem_failure) {
       dem_.reset();  // its REQ socket may still wait for a reply that will not come
-      coupled->set_dem_failure(failure);
+      try {
+        std::rethrow_exception(o.dem_failure);
+      } catch (const lbmdem::PeerError& e) {
+        coupled->set_dem_failure(e.detail());
+      }
       break;
     }
-    const auto t = Clock::now();
-    const bool acceptable = lbmdem::judge_dem_reply(dem_reply, step, n, limits) == lbmdem::DemVerdict::kOk;
-    if (acceptable && !last) lattice = lbmdem::states_to_lattice(dem_reply.advanced().particles(), units);
-    codec += seconds_since(t);
+    const auto t = std::chrono::steady_clock::now();
+    const bool acceptable = o.verdict == lbmdem::DemVerdict::kOk;
+    if (acceptable && !last) halves.lattice = lbmdem::states_to_lattice(dem_reply.advanced().particles(), settings.units);
+    halves.codec += seconds_since(t);
     if (!acceptable || (!last && seconds_since(t_request) >= link.batch_seconds())) break;
   }
   if (dem_reply.has_advanced()) {
@@ -336,18 +362,36 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
   }
   coupled->set_dem_compute_seconds(dem_compute);
   coupled->set_dem_overlapped_seconds(overlapped);
-  coupled->set_dem_wait_seconds(wait);
-  coupled->set_codec_seconds(codec);
+  coupled->set_dem_wait_seconds(halves.wait);
+  coupled->set_codec_seconds(halves.codec);
   coupled->set_max_overlap_ratio(max_overlap);
   coupled->set_max_particle_speed(max_speed);
-  if (step == request.step() && adv.health()) fill_health(h, out->mutable_health());
+  if (step == request.step() && adv.health()) fill_health(halves.health, out->mutable_health());
   had_particles_ = true;
-  out->set_compute_seconds(fluid_seconds + deferred_seconds_);
+  out->set_compute_seconds(halves.fluid_seconds + deferred_seconds_);
   out->set_deferred_seconds(deferred_seconds_);
   deferred_seconds_ = 0;
   reply.set_step(step);
   out->set_step(step);
   return reply;
+}
+
+// The DEM link of the direct path, kept between requests; false (with the failure in `coupled`)
+// when it cannot be made.
+bool FluidService::connect_dem(const std::string& endpoint, std::chrono::milliseconds timeout,
+                               pb::CoupledSteps* coupled) {
+  if (!dem_ || dem_endpoint_ != endpoint) {
+    dem_.reset();
+    try {
+      dem_ = std::make_unique<lbmdem::Client>(*ctx_, "dem_server", endpoint, timeout);
+    } catch (const lbmdem::PeerError& e) {
+      coupled->set_fluid_failure("the DEM link: " + e.detail());
+      return false;
+    }
+    dem_endpoint_ = endpoint;
+  }
+  dem_->set_timeout(timeout);
+  return true;
 }
 
 // The populations as raw doubles (the machine is little-endian, as checkpoint.proto says).

@@ -4,6 +4,7 @@
 // the steps of that request: loads out, states back, with the coordinator's per-step checks.
 #pragma once
 
+#include <chrono>
 #include <memory>
 #include <string>
 
@@ -26,6 +27,8 @@ class FluidService {
   lbmdem::pb::Envelope on_setup(const lbmdem::pb::FluidSetup& setup);
   lbmdem::pb::Envelope on_advance(const lbmdem::pb::Envelope& request, lbmdem::ServeResult& result);
   lbmdem::pb::Envelope on_coupled_advance(const lbmdem::pb::Envelope& request);
+  bool connect_dem(const std::string& endpoint, std::chrono::milliseconds timeout, lbmdem::pb::CoupledSteps* coupled);
+  class DirectHalves;  // the direct path's halves of a coupling step
   void check_clock(const lbmdem::pb::Envelope& request) const;  // the advance's steps end at its step
   void read_particles(const lbmdem::pb::ParticleStates& ps);  // codec -> particles_
   void fill_loads(const lbmdem::pb::ParticleStates& ps, lbmdem::pb::HydroLoads* out) const;

@@ -539,6 +539,67 @@ TEST(Integration, CoordinatorKilledLeavesNoServer) {
   close(c.err_fd);
 }
 
+// The ipc:// sockets of a run live in a directory of its own under $TMPDIR, removed when the run
+// ends, whether it ends done, with a failed server or by a signal; one left by a coordinator killed
+// with -9 is removed by the next coordinator that makes one.
+TEST(Integration, RunsLeaveNoSocketFilesBehind) {
+  const fs::path dir = out_dir("sockets");
+  const fs::path tmp = dir / "tmp";
+  fs::create_directories(tmp);
+  auto leftovers = [&] {
+    std::vector<std::string> names;
+    for (const auto& e : fs::directory_iterator(tmp)) names.push_back(e.path().filename().string());
+    return names;
+  };
+  const std::vector<std::pair<std::string, std::string>> env = {{"TMPDIR", tmp.string()}};
+  const fs::path scene = dir / "scene.pbtxt";
+  std::ofstream(scene) << kFluidAndSphere;
+  double waited = 0;
+  for (const char* path : {"hub", "direct"}) {  // done
+    Proc c = start_coordinator({"run", scene.string(), "--out", (dir / path).string(), "--coupling", path}, env);
+    EXPECT_EQ(wait_exit(c, 60s, &waited), 0) << c.err;
+    EXPECT_TRUE(leftovers().empty()) << path << ": " << leftovers().front();
+    close(c.err_fd);
+  }
+  {  // the DEM server killed: exit 3
+    const fs::path long_scene = dir / "long.pbtxt";
+    std::ofstream(long_scene) << kLongFluidAndSphere;
+    Proc c = start_coordinator({"run", long_scene.string(), "--out", (dir / "killed").string(), "--timeout", "10"}, env);
+    const std::regex started("started dem_server \\(pid ([0-9]+)\\)");
+    std::smatch m;
+    const auto deadline = std::chrono::steady_clock::now() + 30s;
+    while (std::chrono::steady_clock::now() < deadline && !std::regex_search(c.err, m, started)) {
+      c.read_some();
+      std::this_thread::sleep_for(20ms);
+    }
+    ASSERT_TRUE(std::regex_search(c.err, m, started)) << c.err;
+    EXPECT_EQ(leftovers().size(), 1u);  // the run's socket directory, while it runs
+    ASSERT_EQ(kill(pid_t(std::stoi(m[1])), SIGKILL), 0);
+    EXPECT_EQ(wait_exit(c, 30s, &waited), 3) << c.err;
+    EXPECT_TRUE(leftovers().empty());
+    close(c.err_fd);
+  }
+  {  // the coordinator killed with -9 leaves its directory; the next run removes it
+    const fs::path long_fluid = dir / "long_fluid.pbtxt";
+    std::ofstream(long_fluid) << kLongFluid;
+    Proc c = start_coordinator({"run", long_fluid.string(), "--out", (dir / "sigkill").string()}, env);
+    const auto deadline = std::chrono::steady_clock::now() + 30s;
+    while (std::chrono::steady_clock::now() < deadline && c.err.find("step ") == std::string::npos) {
+      c.read_some();
+      std::this_thread::sleep_for(20ms);
+    }
+    ASSERT_EQ(kill(c.pid, SIGKILL), 0);
+    int status = 0;
+    waitpid(c.pid, &status, 0);
+    close(c.err_fd);
+    EXPECT_EQ(leftovers().size(), 1u);
+    Proc next = start_coordinator({"run", scene.string(), "--out", (dir / "after").string()}, env);
+    EXPECT_EQ(wait_exit(next, 60s, &waited), 0) << next.err;
+    EXPECT_TRUE(leftovers().empty());
+    close(next.err_fd);
+  }
+}
+
 // A flow that accelerates without bound (fully periodic, no walls) passes the speed of sound:
 // exit 4 naming the step and the cause, and no frame with non-finite values is written.
 // The particle checks: the limits of the scene's stability block stop the run with exit 4, naming

@@ -1,0 +1,32 @@
+// Checkpoints (proto/checkpoint.proto): the complete state at the end of a step, each server's
+// own bytes and the coordinator's part, written atomically to DIR/checkpoint.pb; and the way
+// back: `coordinator resume` reads it, the servers get their states after their set-up.
+#pragma once
+
+#include <iosfwd>
+
+#include "checkpoint.pb.h"
+#include "ledger.hpp"
+#include "run.hpp"
+#include "run_state.hpp"
+#include "servers.hpp"
+
+namespace coord {
+
+struct ResumePoint {
+  lbmdem::checkpoint::Checkpoint checkpoint;
+};
+
+// Refuses a run whose checkpoints could not be written (protobuf's 2 GiB), before any server
+// starts. Throws InputError.
+void check_checkpoint_size(const ResolvedScene& scene, const RunOptions& options);
+
+// Writes out_dir/checkpoint.pb at state.step (its time counts as output).
+void write_checkpoint(const ResolvedScene& scene, const RunOptions& options, const RunState& state,
+                      TimeLedger& ledger, ServerSet& servers, std::ostream& log);
+
+// Each server gets its state back (after its set-up), the run its own.
+void restore_checkpoint(const lbmdem::checkpoint::Checkpoint& c, const ResolvedScene& scene, RunState& state,
+                        TimeLedger& ledger, ServerSet& servers, std::ostream& log);
+
+}  // namespace coord

@@ -1,0 +1,235 @@
+#include "run_record.hpp"
+
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+namespace coord {
+
+namespace pb = lbmdem::pb;
+
+namespace {
+
+std::string hms(double s) {
+  if (!std::isfinite(s) || s < 0) return "--:--:--";
+  const long t = long(s + 0.5);
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%02ld:%02ld:%02ld", t / 3600, (t / 60) % 60, t % 60);
+  return buf;
+}
+
+}  // namespace
+
+void check_output_dir(const std::filesystem::path& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::path probe = fs::absolute(dir, ec);
+  if (ec) throw InputError("--out " + dir.string() + ": " + ec.message());
+  while (!fs::exists(probe, ec) && probe.has_parent_path() && probe != probe.parent_path()) probe = probe.parent_path();
+  if (!fs::is_directory(probe, ec))
+    throw InputError("--out " + dir.string() + ": " + probe.string() + " exists and is not a directory");
+  if (::access(probe.c_str(), W_OK | X_OK) != 0)
+    throw InputError("--out " + dir.string() + ": cannot write in " + probe.string() + ": " + std::strerror(errno));
+}
+
+std::vector<Agglomerate> run_agglomerates(const ResolvedScene& s_, const RunState& st) {
+  std::vector<std::int64_t> ids(st.states.id().begin(), st.states.id().end());
+  std::vector<double> pos(st.states.position().begin(), st.states.position().end());
+  auto groups = find_agglomerates(ids, pos, st.contact_pairs, s_.size, s_.periodic);
+  for (auto& g : groups)  // back into the box
+    for (int a = 0; a < 3; ++a)
+      if (s_.periodic[a]) g.centre[a] -= s_.size[a] * std::floor((g.centre[a] - s_.origin[a]) / s_.size[a]);
+  return groups;
+}
+
+RunRecord::RunRecord(const ResolvedScene& scene, const RunOptions& options, std::ostream& log, const RunState& state,
+                     TimeLedger& ledger, ServerSet& servers)
+    : s_(scene), opt_(options), log_(log), st_(state), ledger_(ledger), servers_(servers), tty_(isatty(2)) {}
+
+void RunRecord::begin(std::int64_t resume_step) {
+  RunAttributes attr;
+  attr.dt = s_.dt;
+  attr.dem_substeps = s_.dem_substeps;
+  attr.origin = s_.origin;
+  attr.scene_text = s_.text;
+  if (s_.has_fluid) {
+    attr.dx = s_.fluid.dx;
+    attr.rho0 = s_.fluid.rho0;
+    attr.nx = s_.fluid.nx;
+    attr.ny = s_.fluid.ny;
+    attr.nz = s_.fluid.nz;
+  }
+  began_ = true;
+  if (resume_step >= 0) {
+    writer_ = std::make_unique<RunWriter>(opt_.out_dir, attr, resume_step);
+    for (const auto& note : writer_->notes()) log_ << "coordinator: warning: " << note << "\n";
+  } else {
+    writer_ = std::make_unique<RunWriter>(opt_.out_dir, attr);
+  }
+  {
+    // A summary left by an earlier run in this directory would describe that run until this
+    // one writes its own: remove it now.
+    std::error_code ec;
+    std::filesystem::remove(opt_.out_dir / "summary.json", ec);
+  }
+  open_series(resume_step);
+}
+
+void RunRecord::write_fields(std::int64_t step) {
+  const auto timer = ledger_.output_section();
+  pb::Envelope env;
+  env.set_step(step);
+  env.mutable_snapshot_request()->set_fields(true);
+  const pb::Envelope reply = servers_.fluid.request(env);
+  const auto& snap = reply.snapshot();
+  const auto& f = s_.fluid;
+  const std::size_t cells = std::size_t(f.cells());
+  if (snap.step() != step || snap.density_size() != std::int64_t(cells) || snap.velocity_size() != std::int64_t(3 * cells))
+    throw lbmdem::PeerError(servers_.fluid.name, step, "snapshot of the wrong step or size");
+  FieldFrame frame;
+  frame.step = step;
+  frame.time = step * s_.dt;
+  frame.density.resize(cells);
+  frame.velocity.resize(3 * cells);
+  const double u_scale = f.dx / f.dt;
+  for (std::size_t i = 0; i < cells; ++i) {
+    const double rho = snap.density(int(i));
+    if (!std::isfinite(rho)) throw Unstable("non-finite density in the fluid snapshot at step " + std::to_string(step));
+    frame.density[i] = rho * f.rho0;
+  }
+  for (std::size_t i = 0; i < 3 * cells; ++i) {
+    const double u = snap.velocity(int(i));
+    if (!std::isfinite(u)) throw Unstable("non-finite velocity in the fluid snapshot at step " + std::to_string(step));
+    frame.velocity[i] = u * u_scale;
+  }
+  frame.solid_fraction.assign(snap.solid_fraction().begin(), snap.solid_fraction().end());
+  if (frame.solid_fraction.size() != cells) frame.solid_fraction.assign(cells, 0.0);
+  if (s_.duct_error_plane) {
+    const int i = *s_.duct_error_plane;
+    last_ux_plane_.assign(std::size_t(f.ny) * f.nz, 0.0);
+    for (int z = 0; z < f.nz; ++z)
+      for (int y = 0; y < f.ny; ++y)
+        last_ux_plane_[std::size_t(z) * f.ny + y] = frame.velocity[3 * ((std::size_t(z) * f.ny + y) * f.nx + i)];
+  }
+  writer_->write_fields(frame);
+}
+
+void RunRecord::write_particles(std::int64_t step) {
+  const auto timer = ledger_.output_section();
+  ParticleFrame frame;
+  frame.step = step;
+  frame.time = step * s_.dt;
+  const int n = st_.states.id_size();
+  frame.id.assign(st_.states.id().begin(), st_.states.id().end());
+  frame.radius.assign(st_.states.radius().begin(), st_.states.radius().end());
+  frame.position.assign(st_.states.position().begin(), st_.states.position().end());
+  frame.velocity.assign(st_.states.velocity().begin(), st_.states.velocity().end());
+  frame.angular_velocity.assign(st_.states.angular_velocity().begin(), st_.states.angular_velocity().end());
+  frame.angular_velocity.resize(3 * std::size_t(n), 0.0);
+  frame.velocity.resize(3 * std::size_t(n), 0.0);
+  frame.contact_force.assign(st_.states.contact_force().begin(), st_.states.contact_force().end());
+  frame.contact_force.resize(3 * std::size_t(n), 0.0);
+  frame.hydro_force.assign(st_.loads.force().begin(), st_.loads.force().end());
+  frame.hydro_force.resize(3 * std::size_t(n), 0.0);
+  frame.hydro_torque.assign(st_.loads.torque().begin(), st_.loads.torque().end());
+  frame.hydro_torque.resize(3 * std::size_t(n), 0.0);
+  writer_->write_particles(frame);
+}
+
+void RunRecord::report(std::int64_t step) {
+  const double wall = ledger_.wall_seconds();
+  const double mlups = s_.has_fluid && wall > 0 ? double(s_.fluid.cells()) * step / wall / 1e6 : 0;
+  const double u_scale = s_.has_fluid ? s_.fluid.dx / s_.fluid.dt : 0;
+  double ux = 0, uy = 0, uz = 0;
+  if (st_.have_fluid_health && st_.fluid_health.mean_velocity_size() == 3) {
+    ux = st_.fluid_health.mean_velocity(0) * u_scale;
+    uy = st_.fluid_health.mean_velocity(1) * u_scale;
+    uz = st_.fluid_health.mean_velocity(2) * u_scale;
+  }
+  const int n = st_.states.id_size();
+  std::int64_t agglomerate_count = 0, largest = n > 0 ? 1 : 0;
+  if (s_.has_particles) {
+    const auto groups = run_agglomerates(s_, st_);
+    for (const auto& g : groups) agglomerate_count += g.ids.size() > 1;
+    if (!groups.empty()) largest = std::int64_t(groups.front().ids.size());
+  }
+  double pvx = 0, pvy = 0, pvz = 0, px = 0, py = 0, pz = 0;
+  for (int i = 0; i < n; ++i) {
+    pvx += st_.states.velocity(3 * i) / n;
+    pvy += st_.states.velocity(3 * i + 1) / n;
+    pvz += st_.states.velocity(3 * i + 2) / n;
+    px += st_.states.position(3 * i) / n;
+    py += st_.states.position(3 * i + 1) / n;
+    pz += st_.states.position(3 * i + 2) / n;
+  }
+  series_ << step << ',' << step * s_.dt << ',' << ux << ',' << uy << ',' << uz << ','
+          << (st_.have_fluid_health ? st_.fluid_health.max_speed() * u_scale : 0.0) << ',' << n << ',' << px << ',' << py
+          << ',' << pz << ',' << pvx << ',' << pvy << ',' << pvz << ',' << st_.dem_health.kinetic_energy() << ',' << st_.dem_health.max_overlap_ratio() << ','
+          << agglomerate_count << ',' << largest << ',' << wall << ',' << mlups << '\n';
+  series_.flush();
+  if (!series_) throw OutputError((opt_.out_dir / "series.csv").string() + ": write failed");
+  if (!opt_.progress) return;
+  const double eta = step > 0 ? wall / step * (s_.steps - step) : NAN;
+  std::ostringstream line;
+  line << "step " << step << "/" << s_.steps << "  t = " << std::setprecision(4) << step * s_.dt << " s";
+  if (s_.has_fluid) line << "  " << std::setprecision(4) << mlups << " MLUPS  u_mean = " << ux << " m/s";
+  if (s_.has_particles) line << "  particles " << n;
+  line << "  ETA " << hms(eta);
+  if (tty_)
+    std::cerr << "\r" << line.str() << "\033[K" << std::flush;
+  else
+    std::cerr << line.str() << "\n";
+}
+
+void RunRecord::end_progress_line() {
+  if (tty_ && opt_.progress) std::cerr << "\n";
+}
+
+std::vector<std::string> RunRecord::close() {
+  std::vector<std::string> failed;
+  try {
+    if (writer_) writer_->close();
+  } catch (const std::exception& e) {
+    failed.push_back(std::string("could not close run.h5: ") + e.what());
+  }
+  if (series_.is_open()) {
+    series_.close();
+    if (series_.fail()) failed.push_back((opt_.out_dir / "series.csv").string() + ": could not be closed");
+  }
+  return failed;
+}
+
+// series.csv: new, or on resume the rows up to the checkpoint's step kept and the later ones
+// (which the resumed run writes again) dropped.
+void RunRecord::open_series(std::int64_t keep_through_step) {
+  const auto path = opt_.out_dir / "series.csv";
+  const char* header =
+      "step,time,mean_ux,mean_uy,mean_uz,max_fluid_speed,particles,mean_x,mean_y,mean_z,mean_vx,mean_vy,mean_vz,"
+      "kinetic_energy,max_overlap_ratio,agglomerates,largest_agglomerate,wall_seconds,mlups\n";
+  std::string kept = header;
+  if (keep_through_step >= 0) {
+    std::ifstream in(path);
+    std::string line;
+    bool first = true;
+    while (std::getline(in, line)) {
+      if (first) {
+        first = false;
+        continue;
+      }
+      char* end = nullptr;
+      const long long step = std::strtoll(line.c_str(), &end, 10);
+      if (end && *end == ',' && step <= keep_through_step) kept += line + "\n";
+    }
+  }
+  series_.open(path, std::ios::trunc);
+  if (!series_) throw OutputError(path.string() + ": cannot write");
+  series_ << kept;
+  series_ << std::setprecision(10);
+}
+
+}  // namespace coord
