@@ -165,116 +165,105 @@ void add_entry(CoveredCell& c, const CoverEntry& e, std::int64_t& dropped) {
 
 }  // namespace
 
-void build_coverage(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method,
-                    int sampling_points, double tau, Coverage& coverage, int threads) {
-  if (coverage.slot.empty() && !particles.empty()) coverage.slot.assign(static_cast<std::size_t>(g.cells), -1);
-  {  // the previous cells' slots, from the compact keys (the records are 336 B apart)
-    const std::int64_t nk = static_cast<std::int64_t>(coverage.keys.size());
-    const CoveredKey* keys = coverage.keys.data();
-    std::int32_t* slot = coverage.slot.data();
-#pragma omp parallel for schedule(static) num_threads(threads) if (nk >= 4096)
-    for (std::int64_t k = 0; k < nk; ++k) slot[keys[k].cell] = -1;
-  }
-  coverage.dropped_entries = 0;
-  const int n[3] = {g.nx, g.ny, g.nz};
-  // Without solid cells, a cell at least one cell away from every wall has no boundary link:
-  // its mask is 0 without the 18 neighbour lookups of link_mask.
-  const bool no_solids = g.fluid_cells == g.cells;
-  auto mask_of = [&](int x, int y, int z) {
-    const int c[3] = {x, y, z};
-    bool interior = no_solids;
-    for (int a = 0; a < 3 && interior; ++a)
-      if (!g.periodic[a] && (c[a] < 1 || c[a] > n[a] - 2)) interior = false;
-    return interior ? 0u : link_mask(g, x, y, z);
-  };
+namespace {
 
-  // Weights of one cell, Eq. 10 (see the header for the eps_t > 1 case); eps_total and count set.
-  const double t = tau - 0.5;
-  auto weigh = [t](CoveredCell& c) {
-    const double denominator = (1.0 - std::min(c.eps_total, 1.0)) + t;
-    double b = 0;
+constexpr std::int64_t kMinParticlesForThreads = 16;
+
+// The previous cells' slots back to -1, from the compact keys (the records are 336 B apart).
+void clear_slots(Coverage& coverage, int threads) {
+  const std::int64_t nk = static_cast<std::int64_t>(coverage.keys.size());
+  const CoveredKey* keys = coverage.keys.data();
+  std::int32_t* slot = coverage.slot.data();
+#pragma omp parallel for schedule(static) num_threads(threads) if (nk >= 4096)
+  for (std::int64_t k = 0; k < nk; ++k) slot[keys[k].cell] = -1;
+}
+
+// Weights of one cell, Eq. 10 (see the header for the eps_t > 1 case); eps_total and count set.
+// t = tau - 1/2.
+inline void weigh(CoveredCell& c, double t) {
+  const double denominator = (1.0 - std::min(c.eps_total, 1.0)) + t;
+  double b = 0;
+  for (int e = 0; e < c.count; ++e) {
+    CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
+    entry.weight = entry.eps * t / denominator;
+    b += entry.weight;
+  }
+  if (b > 1.0) {
+    const double scale = 1.0 / b;
+    b = 0;
     for (int e = 0; e < c.count; ++e) {
       CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
-      entry.weight = entry.eps * t / denominator;
+      entry.weight *= scale;
       b += entry.weight;
     }
-    if (b > 1.0) {
-      const double scale = 1.0 / b;
-      b = 0;
-      for (int e = 0; e < c.count; ++e) {
-        CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
-        entry.weight *= scale;
-        b += entry.weight;
-      }
-    }
-    c.weight = b;
-  };
-
-  // 1. Per particle (in parallel), the cells it covers (eps > 0), in the order of the loops
-  // below: z, y, x over the sphere's box, each row cut to the chord within `reach`.
-  const std::int64_t np = static_cast<std::int64_t>(particles.size());
-  std::vector<std::vector<CoverCandidate>>& found = coverage.scratch;
-  if (found.size() < particles.size()) found.resize(particles.size());
-  constexpr std::int64_t kMinParticlesForThreads = 16;
-#pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (np >= kMinParticlesForThreads)
-  for (std::int64_t pi = 0; pi < np; ++pi) {
-    const ParticleState& p = particles[static_cast<std::size_t>(pi)];
-    std::vector<CoverCandidate>& list = found[static_cast<std::size_t>(pi)];
-    list.clear();
-    const double offset = method == SolidFractionMethod::kLinear ? jones_williams_offset(p.radius) : 0.0;
-    // Beyond this distance from the centre the method gives eps = 0 (coverage_reach), so those
-    // cells are skipped before the square root.
-    const double reach = coverage_reach(method, p.radius);
-    const double reach2 = reach * reach;
-    // Cell range per axis (unwrapped indices): centres within R + 1 of the centre. On a periodic
-    // axis the index wraps (periodic images); a range wider than the axis is cut to the n cells
-    // centred on the particle, so every cell is seen once, from its nearest image.
-    int lo[3], hi[3];
-    for (int a = 0; a < 3; ++a) {
-      const double x = p.position[a];
-      lo[a] = static_cast<int>(std::floor(x - p.radius - 1.0));
-      hi[a] = static_cast<int>(std::floor(x + p.radius + 1.0));
-      if (g.periodic[a]) {
-        if (hi[a] - lo[a] + 1 > n[a]) {
-          lo[a] = static_cast<int>(std::ceil(x - 0.5 * n[a] - 0.5));
-          hi[a] = lo[a] + n[a] - 1;
-        }
-      } else {
-        lo[a] = std::max(lo[a], 0);
-        hi[a] = std::min(hi[a], n[a] - 1);
-      }
-    }
-    for (int k = lo[2]; k <= hi[2]; ++k)
-      for (int j = lo[1]; j <= hi[1]; ++j) {
-        const double ry = j + 0.5 - p.position[1], rz = k + 0.5 - p.position[2];
-        const double rest = reach2 - (ry * ry + rz * rz);
-        if (!(rest > 0)) continue;
-        const int y = wrap_near(j, n[1]), z = wrap_near(k, n[2]);
-        const std::int64_t row = static_cast<std::int64_t>(g.nx) * (y + static_cast<std::int64_t>(g.ny) * z);
-        // The chord, one cell wider on each side than r_x^2 < rest needs (the test below decides).
-        const double half = std::sqrt(rest);
-        const int i0 = std::max(lo[0], static_cast<int>(std::floor(p.position[0] - 0.5 - half)) - 1);
-        const int i1 = std::min(hi[0], static_cast<int>(std::ceil(p.position[0] - 0.5 + half)) + 1);
-        for (int i = i0; i <= i1; ++i) {
-          const std::array<double, 3> r{i + 0.5 - p.position[0], ry, rz};
-          const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-          if (!(r2 < reach2)) continue;
-          // The linear rule (the default) inline, the others through cell_solid_fraction.
-          const double eps = method == SolidFractionMethod::kLinear
-                                 ? linear_solid_fraction(std::sqrt(r2), p.radius, offset)
-                                 : cell_solid_fraction(method, r, p.radius, offset, sampling_points);
-          if (!(eps > 0)) continue;
-          const int x = wrap_near(i, n[0]);
-          const std::int64_t cell = row + x;
-          if (!no_solids && g.solid[static_cast<std::size_t>(cell)]) continue;
-          list.push_back(CoverCandidate{cell, eps, {i, j, k}});
-        }
-      }
   }
+  c.weight = b;
+}
 
-  // 2. Merge in particle order: the covered-cell order and each cell's entries are those of a
-  // serial build, whatever the thread count. Serial: a slot for each newly reached cell and each
-  // candidate's place (cell, entry) in it, a few bytes per candidate. Parallel: the entries.
+// 1. The cells particle p covers (eps > 0), in the order of the loops: z, y, x over the sphere's
+// box, each row cut to the chord within the method's reach.
+void find_cells(const Geometry& g, const ParticleState& p, SolidFractionMethod method, int sampling_points,
+                std::vector<CoverCandidate>& list) {
+  const int n[3] = {g.nx, g.ny, g.nz};
+  const bool no_solids = g.fluid_cells == g.cells;
+  list.clear();
+  const double offset = method == SolidFractionMethod::kLinear ? jones_williams_offset(p.radius) : 0.0;
+  // Beyond this distance from the centre the method gives eps = 0 (coverage_reach), so those
+  // cells are skipped before the square root.
+  const double reach = coverage_reach(method, p.radius);
+  const double reach2 = reach * reach;
+  // Cell range per axis (unwrapped indices): centres within R + 1 of the centre. On a periodic
+  // axis the index wraps (periodic images); a range wider than the axis is cut to the n cells
+  // centred on the particle, so every cell is seen once, from its nearest image.
+  int lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    const double x = p.position[a];
+    lo[a] = static_cast<int>(std::floor(x - p.radius - 1.0));
+    hi[a] = static_cast<int>(std::floor(x + p.radius + 1.0));
+    if (g.periodic[a]) {
+      if (hi[a] - lo[a] + 1 > n[a]) {
+        lo[a] = static_cast<int>(std::ceil(x - 0.5 * n[a] - 0.5));
+        hi[a] = lo[a] + n[a] - 1;
+      }
+    } else {
+      lo[a] = std::max(lo[a], 0);
+      hi[a] = std::min(hi[a], n[a] - 1);
+    }
+  }
+  for (int k = lo[2]; k <= hi[2]; ++k)
+    for (int j = lo[1]; j <= hi[1]; ++j) {
+      const double ry = j + 0.5 - p.position[1], rz = k + 0.5 - p.position[2];
+      const double rest = reach2 - (ry * ry + rz * rz);
+      if (!(rest > 0)) continue;
+      const int y = wrap_near(j, n[1]), z = wrap_near(k, n[2]);
+      const std::int64_t row = static_cast<std::int64_t>(g.nx) * (y + static_cast<std::int64_t>(g.ny) * z);
+      // The chord, one cell wider on each side than r_x^2 < rest needs (the test below decides).
+      const double half = std::sqrt(rest);
+      const int i0 = std::max(lo[0], static_cast<int>(std::floor(p.position[0] - 0.5 - half)) - 1);
+      const int i1 = std::min(hi[0], static_cast<int>(std::ceil(p.position[0] - 0.5 + half)) + 1);
+      for (int i = i0; i <= i1; ++i) {
+        const std::array<double, 3> r{i + 0.5 - p.position[0], ry, rz};
+        const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+        if (!(r2 < reach2)) continue;
+        // The linear rule (the default) inline, the others through cell_solid_fraction.
+        const double eps = method == SolidFractionMethod::kLinear
+                               ? linear_solid_fraction(std::sqrt(r2), p.radius, offset)
+                               : cell_solid_fraction(method, r, p.radius, offset, sampling_points);
+        if (!(eps > 0)) continue;
+        const int x = wrap_near(i, n[0]);
+        const std::int64_t cell = row + x;
+        if (!no_solids && g.solid[static_cast<std::size_t>(cell)]) continue;
+        list.push_back(CoverCandidate{cell, eps, {i, j, k}});
+      }
+    }
+}
+
+// 2. In particle order, serially: a slot for each newly reached cell and each candidate's place
+// (cell, entry) in it, a few bytes per candidate, so that the covered-cell order and each cell's
+// entries are those of a serial build whatever the thread count. True when some cell has more
+// than kMaxParticlesPerCell particles.
+bool assign_slots(std::int64_t np, Coverage& coverage) {
+  std::vector<std::vector<CoverCandidate>>& found = coverage.scratch;
   std::vector<std::int32_t>& count = coverage.entry_count;
   std::vector<std::int32_t>& shared = coverage.shared_cells;
   count.clear();
@@ -299,33 +288,28 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
       overfull = overfull || cand.rank >= kMaxParticlesPerCell;
     }
   }
-  const std::int64_t nc = static_cast<std::int64_t>(count.size());
-  coverage.cells.resize(static_cast<std::size_t>(nc));  // kept elements are overwritten below
-  coverage.keys.resize(static_cast<std::size_t>(nc));
-  CoveredCell* cells = coverage.cells.data();
-  CoveredKey* keys = coverage.keys.data();
-  // Entry of particle p for a candidate (offset from the image the loops used; u_s = v + w x r).
-  auto entry_of = [&](std::int64_t pi, const CoverCandidate& cand) {
-    const ParticleState& p = particles[static_cast<std::size_t>(pi)];
-    CoverEntry e;
-    e.particle = static_cast<std::int32_t>(pi);
-    e.eps = cand.eps;
-    for (int a = 0; a < 3; ++a) e.offset[static_cast<std::size_t>(a)] = cand.index[a] + 0.5 - p.position[a];
-    const auto& r = e.offset;
-    const auto& w = p.angular_velocity;
-    e.solid_velocity = {p.velocity[0] + w[1] * r[2] - w[2] * r[1], p.velocity[1] + w[2] * r[0] - w[0] * r[2],
-                        p.velocity[2] + w[0] * r[1] - w[1] * r[0]};
-    return e;
-  };
-  auto header = [&](CoveredCell& c, const CoverCandidate& cand) {
-    c.cell = cand.cell;
-    c.x = wrap_near(cand.index[0], n[0]);
-    c.y = wrap_near(cand.index[1], n[1]);
-    c.z = wrap_near(cand.index[2], n[2]);
-    c.link_mask = mask_of(c.x, c.y, c.z);
-    keys[cand.target] = CoveredKey{c.cell, c.x, c.y, c.z, c.link_mask};
-  };
-  if (!overfull) {
+  return overfull;
+}
+
+// 3. The covered cells' records from the candidates and their places (parallel, or serially
+// keeping the largest shares when a cell is overfull).
+class CellRecords {
+ public:
+  CellRecords(const Geometry& g, const std::vector<ParticleState>& particles, double tau, Coverage& coverage)
+      : g_(g), particles_(particles), t_(tau - 0.5), coverage_(coverage), n_{g.nx, g.ny, g.nz},
+        no_solids_(g.fluid_cells == g.cells) {
+    const std::size_t nc = coverage.entry_count.size();
+    coverage.cells.resize(nc);  // kept elements are overwritten below
+    coverage.keys.resize(nc);
+    cells_ = coverage.cells.data();
+    keys_ = coverage.keys.data();
+  }
+
+  void fill(std::int64_t np, int threads) {
+    const std::vector<std::vector<CoverCandidate>>& found = coverage_.scratch;
+    const std::vector<std::int32_t>& count = coverage_.entry_count;
+    CoveredCell* const cells = cells_;
+    const double t = t_;
 #pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (np >= kMinParticlesForThreads)
     for (std::int64_t pi = 0; pi < np; ++pi)
       for (const CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
@@ -336,11 +320,12 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
         c.count = count[static_cast<std::size_t>(cand.target)];
         if (c.count == 1) {  // most cells: complete here
           c.eps_total = cand.eps;
-          weigh(c);
+          weigh(c, t);
         }
       }
     // Cells of several particles, once all their entries are in: eps_t in particle order (as
     // add_entry sums it), then the weights.
+    const std::vector<std::int32_t>& shared = coverage_.shared_cells;
     const std::int64_t ns = static_cast<std::int64_t>(shared.size());
 #pragma omp parallel for schedule(static) num_threads(threads) if (ns >= 2048)
     for (std::int64_t k = 0; k < ns; ++k) {
@@ -348,22 +333,87 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
       double eps_total = 0;
       for (int e = 0; e < c.count; ++e) eps_total += c.entry[static_cast<std::size_t>(e)].eps;
       c.eps_total = eps_total;
-      weigh(c);
+      weigh(c, t);
     }
-  } else {
-    // More than kMaxParticlesPerCell particles in some cell (a DEM failure, rare): serially, in
-    // particle order, keeping the largest shares.
+  }
+
+  // More than kMaxParticlesPerCell particles in some cell (a DEM failure, rare): serially, in
+  // particle order, keeping the largest shares.
+  void fill_overfull(std::int64_t np) {
     for (std::int64_t pi = 0; pi < np; ++pi)
-      for (const CoverCandidate& cand : found[static_cast<std::size_t>(pi)]) {
-        CoveredCell& c = cells[cand.target];
+      for (const CoverCandidate& cand : coverage_.scratch[static_cast<std::size_t>(pi)]) {
+        CoveredCell& c = cells_[cand.target];
         if (cand.rank == 0) {
           c = CoveredCell{};
           header(c, cand);
         }
-        add_entry(c, entry_of(pi, cand), coverage.dropped_entries);
+        add_entry(c, entry_of(pi, cand), coverage_.dropped_entries);
       }
-    for (std::int64_t k = 0; k < nc; ++k) weigh(cells[k]);
+    const std::int64_t nc = static_cast<std::int64_t>(coverage_.cells.size());
+    for (std::int64_t k = 0; k < nc; ++k) weigh(cells_[k], t_);
   }
+
+ private:
+  // Without solid cells, a cell at least one cell away from every wall has no boundary link:
+  // its mask is 0 without the 18 neighbour lookups of link_mask.
+  std::uint32_t mask_of(int x, int y, int z) const {
+    const int c[3] = {x, y, z};
+    bool interior = no_solids_;
+    for (int a = 0; a < 3 && interior; ++a)
+      if (!g_.periodic[a] && (c[a] < 1 || c[a] > n_[a] - 2)) interior = false;
+    return interior ? 0u : link_mask(g_, x, y, z);
+  }
+  // Entry of particle p for a candidate (offset from the image the loops used; u_s = v + w x r).
+  CoverEntry entry_of(std::int64_t pi, const CoverCandidate& cand) const {
+    const ParticleState& p = particles_[static_cast<std::size_t>(pi)];
+    CoverEntry e;
+    e.particle = static_cast<std::int32_t>(pi);
+    e.eps = cand.eps;
+    for (int a = 0; a < 3; ++a) e.offset[static_cast<std::size_t>(a)] = cand.index[a] + 0.5 - p.position[a];
+    const auto& r = e.offset;
+    const auto& w = p.angular_velocity;
+    e.solid_velocity = {p.velocity[0] + w[1] * r[2] - w[2] * r[1], p.velocity[1] + w[2] * r[0] - w[0] * r[2],
+                        p.velocity[2] + w[0] * r[1] - w[1] * r[0]};
+    return e;
+  }
+  void header(CoveredCell& c, const CoverCandidate& cand) const {
+    c.cell = cand.cell;
+    c.x = wrap_near(cand.index[0], n_[0]);
+    c.y = wrap_near(cand.index[1], n_[1]);
+    c.z = wrap_near(cand.index[2], n_[2]);
+    c.link_mask = mask_of(c.x, c.y, c.z);
+    keys_[cand.target] = CoveredKey{c.cell, c.x, c.y, c.z, c.link_mask};
+  }
+
+  const Geometry& g_;
+  const std::vector<ParticleState>& particles_;
+  const double t_;
+  Coverage& coverage_;
+  const int n_[3];
+  const bool no_solids_;
+  CoveredCell* cells_ = nullptr;
+  CoveredKey* keys_ = nullptr;
+};
+
+}  // namespace
+
+void build_coverage(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method,
+                    int sampling_points, double tau, Coverage& coverage, int threads) {
+  if (coverage.slot.empty() && !particles.empty()) coverage.slot.assign(static_cast<std::size_t>(g.cells), -1);
+  clear_slots(coverage, threads);
+  coverage.dropped_entries = 0;
+  const std::int64_t np = static_cast<std::int64_t>(particles.size());
+  std::vector<std::vector<CoverCandidate>>& found = coverage.scratch;
+  if (found.size() < particles.size()) found.resize(particles.size());
+#pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (np >= kMinParticlesForThreads)
+  for (std::int64_t pi = 0; pi < np; ++pi)
+    find_cells(g, particles[static_cast<std::size_t>(pi)], method, sampling_points, found[static_cast<std::size_t>(pi)]);
+  const bool overfull = assign_slots(np, coverage);
+  CellRecords records(g, particles, tau, coverage);
+  if (!overfull)
+    records.fill(np, threads);
+  else
+    records.fill_overfull(np);
 }
 
 }  // namespace fluid
