@@ -54,6 +54,7 @@ pid_t fork_exec(const std::vector<std::string>& argv, std::uint64_t slice_ns) {
     set_time_slice(slice_ns);  // the coordinator's own short slice is not the fluid server's
     signal(SIGINT, SIG_DFL);
     signal(SIGTERM, SIG_DFL);
+    signal(SIGPIPE, SIG_DFL);
     sigset_t none;
     sigemptyset(&none);
     sigprocmask(SIG_SETMASK, &none, nullptr);
@@ -144,15 +145,30 @@ bool ChildProcess::wait_exit(std::chrono::milliseconds timeout) {
 }
 
 void ChildProcess::terminate(std::chrono::milliseconds grace) {
-  if (pid_ <= 0 || !ended().empty()) return;
-  kill(pid_, SIGTERM);
-  if (!wait_exit(grace)) {
-    kill(pid_, SIGKILL);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    reaped_ = true;
-    status_ = status;
+  if (pid_ <= 0) return;
+  if (ended().empty()) {
+    kill(-pid_, SIGTERM);  // its process group: what a wrapper command started too
+    if (!wait_exit(grace)) {
+      kill(-pid_, SIGKILL);
+      int status = 0;
+      waitpid(pid_, &status, 0);
+      reaped_ = true;
+      status_ = status;
+    }
   }
+  end_group();
+}
+
+void ChildProcess::end_group() {
+  if (pid_ <= 0 || group_ended_ || kill(-pid_, 0) != 0) {
+    group_ended_ = true;
+    return;
+  }
+  kill(-pid_, SIGTERM);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(1000);
+  while (kill(-pid_, 0) == 0 && std::chrono::steady_clock::now() < deadline) usleep(5000);
+  kill(-pid_, SIGKILL);  // what is left (a stopped process, one that ignores SIGTERM)
+  group_ended_ = true;
 }
 
 ServerThread::ServerThread(std::string name, std::function<void()> body) : name_(std::move(name)) {

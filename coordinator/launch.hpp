@@ -14,8 +14,9 @@
 
 namespace coord {
 
-// A child process started with fork/exec. The child gets PR_SET_PDEATHSIG (SIGTERM), so it ends
-// when the coordinator dies, even by kill -9.
+// A child process started with fork/exec, in a process group of its own. The child gets
+// PR_SET_PDEATHSIG (SIGTERM), so it ends when the coordinator dies, even by kill -9 (what a
+// wrapper command starts in turn does not; it is ended with the group when the run ends).
 class ChildProcess {
  public:
   // argv[0] is the program (a path); `shell` runs `command` through /bin/sh -c.
@@ -30,8 +31,12 @@ class ChildProcess {
   const std::string& name() const { return name_; }
   // Non-blocking: empty while running, else how it ended ("exited with code 1", "killed by signal 9").
   std::string ended();
-  // SIGTERM, wait up to `grace`, then SIGKILL; always reaps. Idempotent.
+  // SIGTERM to its process group, wait up to `grace`, then SIGKILL; always reaps; then
+  // end_group(). Idempotent.
   void terminate(std::chrono::milliseconds grace = std::chrono::milliseconds(2000));
+  // Ends what is left of its process group once it has exited itself (the processes a wrapper
+  // command such as `sh -c 'server ...; true'` started): SIGTERM, up to 1 s, then SIGKILL.
+  void end_group();
   // Waits up to `timeout` for a voluntary exit; true if it exited.
   bool wait_exit(std::chrono::milliseconds timeout);
 
@@ -40,6 +45,7 @@ class ChildProcess {
   std::string name_;
   pid_t pid_ = -1;
   bool reaped_ = false;
+  bool group_ended_ = false;
   int status_ = 0;
 };
 

@@ -8,6 +8,7 @@
 // Without SCENE the embedded default scene (scenes/default.pbtxt) is used.
 #include <CLI/CLI.hpp>
 
+#include <csignal>
 #include <cstdlib>
 #include <iostream>
 
@@ -28,6 +29,9 @@ int main(int argc, char** argv) {
   // Idle OpenMP threads must not spin (over inproc they share this process with the DEM server
   // and the coordinator), and the coordinator's short bursts get a short time slice (launch.hpp).
   coord::prepare_coordinator_process(argv);
+  // A closed stderr (`coordinator run ... 2>&1 | head`) must not end the run: the messages are
+  // lost, the output files are still written (the servers get the default back, launch.cpp).
+  signal(SIGPIPE, SIG_IGN);
   CLI::App app{"lbmdem coordinator: LBM-IMB-DEM coupling of fluid_server and dem_server"};
   app.require_subcommand(1);
   std::string scene_path;

@@ -5,6 +5,7 @@
 #include <hdf5.h>
 
 #include <algorithm>
+#include <cstring>
 #include <charconv>
 #include <cstdlib>
 #include <cstdio>
@@ -420,6 +421,28 @@ std::uint64_t dataset_rows(hid_t group, const char* name) {
 }
 
 }  // namespace
+
+RunFileIdentity read_run_identity(const fs::path& dir) {
+  RunFileIdentity id;
+  const fs::path h5 = dir / "run.h5";
+  std::error_code ec;
+  id.exists = fs::is_regular_file(h5, ec);
+  if (!id.exists) return id;
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  Handle file(H5Fopen(h5.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (file.get() < 0) return id;
+  Handle attr(H5Aopen(file.get(), "scene", H5P_DEFAULT), H5Aclose);
+  if (attr.get() < 0) return id;
+  Handle type(H5Aget_type(attr.get()), H5Tclose);
+  if (type.get() < 0 || H5Tget_class(type.get()) != H5T_STRING || H5Tis_variable_str(type.get()) > 0) return id;
+  const std::size_t size = H5Tget_size(type.get());
+  std::string text(size, '\0');
+  if (size == 0 || H5Aread(attr.get(), type.get(), text.data()) < 0) return id;
+  text.resize(std::strlen(text.c_str()));  // null-padded
+  id.readable = true;
+  id.scene_text = std::move(text);
+  return id;
+}
 
 RunWriter::RunWriter(const fs::path& dir, const RunAttributes& attributes, std::int64_t keep_through_step)
     : impl_(nullptr) {

@@ -50,6 +50,14 @@ class OutputError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// What an existing DIR/run.h5 says of the run that wrote it (for `resume`, read only).
+struct RunFileIdentity {
+  bool exists = false;    // there is a DIR/run.h5
+  bool readable = false;  // it opens as HDF5 and has its root attribute `scene`
+  std::string scene_text;
+};
+RunFileIdentity read_run_identity(const std::filesystem::path& dir);
+
 class RunWriter {
  public:
   RunWriter(const std::filesystem::path& dir, const RunAttributes& attributes);

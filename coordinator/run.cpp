@@ -85,17 +85,22 @@ class Run {
   bool memory_logged_ = false;
 };
 
-// Up to the first step: nothing is written before both servers have accepted the scene.
+// Up to the first step: nothing is written before both servers have accepted the scene; on
+// resume, before they have taken their states back (a state they refuse leaves the directory as
+// it was).
 void Run::begin() {
   check_output_dir(opt_.out_dir);  // before any server starts: an unusable --out is bad input
   check_checkpoint_size(s_, opt_);
   servers_.start();
   servers_.handshake();
   servers_.choose_coupling_path();
-  record_.begin(opt_.resume ? opt_.resume->checkpoint.coordinator().step() : -1);
+  if (!opt_.resume) record_.begin(-1);
   servers_.set_up();
   if (s_.has_particles) state_.states = s_.dem.particles();
-  if (opt_.resume) restore_checkpoint(opt_.resume->checkpoint, s_, state_, ledger_, servers_, log_);
+  if (opt_.resume) {
+    restore_checkpoint(opt_.resume->checkpoint, s_, state_, ledger_, servers_, log_);
+    record_.begin(state_.step);
+  }
 }
 
 void Run::loop() {

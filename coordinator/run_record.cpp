@@ -1,5 +1,9 @@
 #include "run_record.hpp"
 
+#include <fcntl.h>
+#include <limits.h>
+#include <sys/stat.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -30,11 +34,26 @@ void check_output_dir(const std::filesystem::path& dir) {
   std::error_code ec;
   fs::path probe = fs::absolute(dir, ec);
   if (ec) throw InputError("--out " + dir.string() + ": " + ec.message());
+  if (probe.string().size() >= PATH_MAX)
+    throw InputError("--out " + dir.string() + ": the path is " + std::to_string(probe.string().size()) +
+                     " bytes long; the system allows " + std::to_string(PATH_MAX - 1));
+  for (const auto& part : probe)
+    if (part.string().size() > NAME_MAX)
+      throw InputError("--out " + dir.string() + ": the name " + part.string().substr(0, 40) + "... is " +
+                       std::to_string(part.string().size()) + " bytes long; the system allows " +
+                       std::to_string(NAME_MAX));
   while (!fs::exists(probe, ec) && probe.has_parent_path() && probe != probe.parent_path()) probe = probe.parent_path();
   if (!fs::is_directory(probe, ec))
     throw InputError("--out " + dir.string() + ": " + probe.string() + " exists and is not a directory");
   if (::access(probe.c_str(), W_OK | X_OK) != 0)
     throw InputError("--out " + dir.string() + ": cannot write in " + probe.string() + ": " + std::strerror(errno));
+  // What access() cannot tell (file systems such as /proc or /sys, read-only mounts): make and
+  // remove a directory there.
+  const fs::path trial = probe / (".lbmdem-probe-" + std::to_string(::getpid()));
+  if (::mkdir(trial.c_str(), 0700) != 0)
+    throw InputError("--out " + dir.string() + ": cannot create anything in " + probe.string() + ": " +
+                     std::strerror(errno));
+  ::rmdir(trial.c_str());
 }
 
 std::vector<Agglomerate> run_agglomerates(const ResolvedScene& s_, const RunState& st) {
@@ -45,6 +64,31 @@ std::vector<Agglomerate> run_agglomerates(const ResolvedScene& s_, const RunStat
     for (int a = 0; a < 3; ++a)
       if (s_.periodic[a]) g.centre[a] -= s_.size[a] * std::floor((g.centre[a] - s_.origin[a]) / s_.size[a]);
   return groups;
+}
+
+RunRecord::~RunRecord() {
+  if (lock_fd_ >= 0) ::close(lock_fd_);
+}
+
+// DIR/run.lock, held while the run writes DIR (released by the kernel however the process
+// ends): a second run on the same directory is refused before it writes anything.
+void RunRecord::lock_directory() {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(opt_.out_dir, ec);
+  if (ec) throw OutputError(opt_.out_dir.string() + ": cannot create: " + ec.message());
+  const fs::path lock = opt_.out_dir / "run.lock";
+  lock_fd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_fd_ < 0) throw OutputError(lock.string() + ": cannot create: " + std::strerror(errno));
+  if (::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    ::close(lock_fd_);
+    lock_fd_ = -1;
+    if (err == EWOULDBLOCK)
+      throw InputError("--out " + opt_.out_dir.string() + ": another run is writing there (it holds " + lock.string() +
+                       "); give each run its own directory");
+    throw OutputError(lock.string() + ": cannot lock: " + std::strerror(err));
+  }
 }
 
 RunRecord::RunRecord(const ResolvedScene& scene, const RunOptions& options, std::ostream& log, const RunState& state,
@@ -64,6 +108,7 @@ void RunRecord::begin(std::int64_t resume_step) {
     attr.ny = s_.fluid.ny;
     attr.nz = s_.fluid.nz;
   }
+  lock_directory();
   began_ = true;
   if (resume_step >= 0) {
     writer_ = std::make_unique<RunWriter>(opt_.out_dir, attr, resume_step);

@@ -31,9 +31,13 @@ class RunRecord {
  public:
   RunRecord(const ResolvedScene& scene, const RunOptions& options, std::ostream& log, const RunState& state,
             TimeLedger& ledger, ServerSet& servers);
+  ~RunRecord();
+  RunRecord(const RunRecord&) = delete;
+  RunRecord& operator=(const RunRecord&) = delete;
 
-  // Once the servers have accepted the scene: run.h5 (new, or on resume kept up to
-  // `resume_step`), series.csv likewise, and an earlier run's summary.json removed.
+  // Once the servers have accepted the scene: the directory locked (DIR/run.lock; InputError
+  // when another run holds it), run.h5 (new, or on resume kept up to `resume_step`),
+  // series.csv likewise, and an earlier run's summary.json removed.
   void begin(std::int64_t resume_step);
   bool began() const { return began_; }
 
@@ -51,6 +55,7 @@ class RunRecord {
 
  private:
   void open_series(std::int64_t keep_through_step);
+  void lock_directory();
 
   const ResolvedScene& s_;
   const RunOptions& opt_;
@@ -60,6 +65,7 @@ class RunRecord {
   ServerSet& servers_;
   std::unique_ptr<RunWriter> writer_;
   std::ofstream series_;
+  int lock_fd_ = -1;    // DIR/run.lock, held from begin() to the end of the run
   bool began_ = false;  // the servers accepted the scene and the output was started
   bool tty_ = false;    // the progress line rewrites itself on a terminal
   std::vector<double> last_ux_plane_;  // u_x on the duct error plane at the last field frame

@@ -64,7 +64,12 @@ void Server::shutdown(std::ostream& log) {
     }
   }
   client.reset();
-  if (child && !child->wait_exit(std::chrono::milliseconds(3000))) child->terminate();
+  if (child) {
+    if (child->wait_exit(std::chrono::milliseconds(3000)))
+      child->end_group();
+    else
+      child->terminate();
+  }
   if (thread) thread->join_for(std::chrono::milliseconds(5000));
 }
 

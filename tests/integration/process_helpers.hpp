@@ -10,6 +10,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <sstream>
 #include <string>
@@ -108,6 +109,11 @@ inline std::string slurp(const fs::path& p) {
   return ss.str();
 }
 
+inline std::string slurp_binary(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
 struct Proc {
   pid_t pid = -1;
   int err_fd = -1;
@@ -146,5 +152,15 @@ inline Proc start_coordinator(const std::vector<std::string>& args,
 }
 
 inline bool alive(pid_t pid) { return kill(pid, 0) == 0; }
+
+// Alive and not a zombie (a process whose parent has gone may wait for a reaper).
+inline bool running(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat;
+  if (!std::getline(in, stat)) return false;
+  const auto close_paren = stat.rfind(')');
+  return close_paren != std::string::npos && close_paren + 2 < stat.size() && stat[close_paren + 2] != 'Z' &&
+         stat[close_paren + 2] != 'X';
+}
 
 }  // namespace it

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <thread>
@@ -164,6 +165,115 @@ TEST(Checkpoint, MissingOrDamagedCheckpointIsRefusedWithExit2) {
     EXPECT_EQ(code, 2);
     EXPECT_NE(p.err.find("not a readable checkpoint"), std::string::npos) << p.err;
   }
+  fs::remove_all(dir);
+}
+
+
+// A checkpoint is checked whole before anything in its directory changes (issue 24 class 7): one
+// flipped byte in the populations, a file cut short, one copied from another scene's run and
+// a directory in its place are each refused with exit 2, and the finished run's frames, series
+// and summary stay as they were.
+TEST(Checkpoint, DamagedForeignOrCutCheckpointsAreRefusedLeavingTheRunIntact) {
+  const fs::path dir = it::out_dir("ckpt_integrity");
+  const auto scene = coord::parse_scene(kFluidOnly, "duct.pbtxt");
+  std::string other_text = kFluidOnly;
+  other_text.replace(other_text.find("x: 8e-6"), 7, "x: 9e-6");
+  const auto other = coord::parse_scene(other_text, "other.pbtxt");
+  auto run = [&](const coord::ResolvedScene& s, const fs::path& out) {
+    coord::RunOptions opt;
+    opt.transport = coord::Transport::kInproc;
+    opt.progress = false;
+    opt.checkpoint_every = 150;
+    opt.out_dir = out;
+    std::ostringstream log;
+    ASSERT_EQ(coord::run_scene(s, opt, log), 0) << log.str();
+  };
+  run(scene, dir / "ref");
+  run(other, dir / "other");
+  const std::string ckpt = it::slurp_binary(dir / "ref" / "checkpoint.pb");
+  ASSERT_GT(ckpt.size(), 1000u);
+  auto damaged = [&](const std::string& tag, const std::function<void(const fs::path&)>& harm) {
+    const fs::path d = dir / tag;
+    fs::copy(dir / "ref", d, fs::copy_options::recursive);
+    harm(d / "checkpoint.pb");
+    const auto before = std::make_pair(it::slurp_binary(d / "run.h5"), it::slurp(d / "series.csv"));
+    const std::string summary = it::slurp(d / "summary.json");
+    it::Proc p = it::start_coordinator({"resume", d.string(), "--quiet"});
+    const int code = wait_exit(p.pid, 30s);
+    p.read_some();
+    close(p.err_fd);
+    EXPECT_EQ(code, 2) << tag << ": " << p.err;
+    EXPECT_NE(p.err.find("checkpoint.pb"), std::string::npos) << tag << ": " << p.err;
+    EXPECT_TRUE(it::slurp_binary(d / "run.h5") == before.first) << tag << ": run.h5 changed";
+    EXPECT_EQ(it::slurp(d / "series.csv"), before.second) << tag;
+    EXPECT_EQ(it::slurp(d / "summary.json"), summary) << tag;
+    return p.err;
+  };
+  // One bit of a population (the middle of the file lies in the fluid's populations).
+  EXPECT_NE(damaged("flipped",
+                    [&](const fs::path& f) {
+                      std::string b = ckpt;
+                      b[b.size() / 2] ^= 1;
+                      std::ofstream(f, std::ios::binary) << b;
+                    })
+                .find("checksum"),
+            std::string::npos);
+  // Cut after the coordinator's part and the fluid's (a valid protobuf message still).
+  lbmdem::checkpoint::Checkpoint whole;
+  ASSERT_TRUE(whole.ParseFromString(ckpt));
+  EXPECT_NE(damaged("cut",
+                    [&](const fs::path& f) {
+                      lbmdem::checkpoint::Checkpoint part = whole;
+                      part.clear_fluid();
+                      part.clear_checksum();
+                      std::string b;
+                      part.SerializeToString(&b);
+                      std::ofstream(f, std::ios::binary) << b;
+                    })
+                .find("checksum"),
+            std::string::npos);
+  EXPECT_NE(damaged("foreign", [&](const fs::path& f) { fs::copy_file(dir / "other" / "checkpoint.pb", f,
+                                                                      fs::copy_options::overwrite_existing); })
+                .find("another run"),
+            std::string::npos);
+  EXPECT_NE(damaged("directory",
+                    [&](const fs::path& f) {
+                      fs::remove(f);
+                      fs::create_directory(f);
+                    })
+                .find("not a file"),
+            std::string::npos);
+  fs::remove_all(dir);
+}
+
+// Two runs on one --out (issue 24 class 8): the second is refused with exit 2 before it writes
+// anything, and the first finishes with a readable run.h5.
+TEST(Checkpoint, ASecondRunOnTheSameDirectoryIsRefused) {
+  const fs::path dir = it::out_dir("two_runs");
+  fs::create_directories(dir);
+  const fs::path scene = dir / "scene.pbtxt";
+  std::string text = kFluidOnly;
+  text.replace(text.find("steps: 400"), 10, "steps: 100000000");
+  std::ofstream(scene) << text;
+  it::Proc first = it::start_coordinator({"run", scene.string(), "--out", (dir / "out").string()});
+  const auto deadline = std::chrono::steady_clock::now() + 30s;
+  while (std::chrono::steady_clock::now() < deadline && first.err.find("step ") == std::string::npos) {
+    first.read_some();
+    std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_NE(first.err.find("step "), std::string::npos) << first.err;
+  it::Proc second = it::start_coordinator({"run", scene.string(), "--out", (dir / "out").string(), "--quiet"});
+  const int code = wait_exit(second.pid, 30s);
+  second.read_some();
+  close(second.err_fd);
+  EXPECT_EQ(code, 2) << second.err;
+  EXPECT_NE(second.err.find("another run is writing there"), std::string::npos) << second.err;
+  kill(first.pid, SIGTERM);
+  EXPECT_EQ(wait_exit(first.pid, 30s), 130);
+  close(first.err_fd);
+  EXPECT_FALSE(it::h5_groups(dir / "out" / "run.h5", "/fields").empty());
+  EXPECT_NE(it::h5_groups(dir / "out" / "run.h5", "/fields").front(), "<unreadable>");
+  EXPECT_NE(it::slurp(dir / "out" / "summary.json").find("interrupted"), std::string::npos);
   fs::remove_all(dir);
 }
 

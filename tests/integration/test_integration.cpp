@@ -600,6 +600,55 @@ TEST(Integration, RunsLeaveNoSocketFilesBehind) {
   }
 }
 
+// Process hygiene (issue 24 class 10). A --dem-command wrapper whose child does the work: when
+// the run fails (the DEM stopped, exit 3) the child is ended with the wrapper's process group.
+TEST(Integration, AWrapperCommandsChildEndsWithTheRun) {
+  const fs::path dir = out_dir("wrapper");
+  fs::create_directories(dir);
+  const fs::path scene = dir / "scene.pbtxt", pid_file = dir / "dem.pid";
+  std::string text = kDemBox;
+  text.replace(text.find("steps: 200"), 10, "steps: 100000000");
+  std::ofstream(scene) << text;
+  const std::string dem = std::string(LBMDEM_BINARY_DIR) + "/dem_server";
+  const std::string wrapper = "sh -c '" + dem + " --bind {endpoint} --contact linear & echo $! > " +
+                              pid_file.string() + "; wait'";
+  Proc c = start_coordinator({"run", scene.string(), "--out", (dir / "out").string(), "--timeout", "2",
+                              "--dem-command", wrapper});
+  const auto deadline = std::chrono::steady_clock::now() + 30s;
+  while (std::chrono::steady_clock::now() < deadline && c.err.find("step ") == std::string::npos) {
+    c.read_some();
+    std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_NE(c.err.find("step "), std::string::npos) << c.err;
+  pid_t worker = -1;
+  std::ifstream(pid_file) >> worker;
+  ASSERT_GT(worker, 0);
+  ASSERT_EQ(kill(worker, SIGSTOP), 0);  // the DEM stops answering: the run times out
+  double waited = 0;
+  EXPECT_EQ(wait_exit(c, 30s, &waited), 3) << c.err;
+  const auto t0 = std::chrono::steady_clock::now();
+  while (it::running(worker) && std::chrono::steady_clock::now() - t0 < 5s) std::this_thread::sleep_for(10ms);
+  EXPECT_FALSE(it::running(worker)) << "the wrapper's child " << worker << " outlived the run";
+  if (it::running(worker)) kill(worker, SIGKILL);
+  close(c.err_fd);
+}
+
+// A closed stderr (`coordinator run ... 2>&1 | head -2`) ends no run: exit 0, the output whole.
+TEST(Integration, AClosedStderrDoesNotEndTheRun) {
+  const fs::path dir = out_dir("sigpipe");
+  fs::create_directories(dir);
+  const fs::path scene = dir / "scene.pbtxt";
+  std::ofstream(scene) << kFluidAndSphere;
+  Proc c = start_coordinator({"run", scene.string(), "--out", (dir / "out").string()});
+  close(c.err_fd);  // nobody reads the messages
+  int status = 0;
+  ASSERT_EQ(waitpid(c.pid, &status, 0), c.pid);
+  ASSERT_TRUE(WIFEXITED(status)) << "ended by signal " << (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  EXPECT_NE(slurp(dir / "out" / "summary.json").find("\"done\""), std::string::npos);
+  EXPECT_FALSE(h5_groups(dir / "out" / "run.h5", "/particles").empty());
+}
+
 // A flow that accelerates without bound (fully periodic, no walls) passes the speed of sound:
 // exit 4 naming the step and the cause, and no frame with non-finite values is written.
 // The particle checks: the limits of the scene's stability block stop the run with exit 4, naming
