@@ -86,4 +86,32 @@ TEST(BadScenes, UnwritableOutputDirectoryIsRefusedBeforeAnyServerStarts) {
   fs::remove(scene);
 }
 
+
+// An --out the system cannot hold (issue 24 class 6): under a file system that takes no files, a
+// name over NAME_MAX, a path over PATH_MAX. Each refused with exit 2 before any server starts.
+TEST(BadScenes, OutputPathsTheSystemCannotHoldAreRefusedBeforeAnyServerStarts) {
+  const std::string tag = std::to_string(getpid());
+  const fs::path scene = fs::temp_directory_path() / ("lbmdem_out_scene2_" + tag + ".pbtxt");
+  std::ofstream(scene) << "domain { size { x: 1e-3 y: 1e-3 z: 1e-3 } }\ntime { steps: 2 dt: 1e-4 }\n"
+                          "particles { normal_stiffness: 10 particle { radius: 1e-4 density: 2500 "
+                          "position { x: 5e-4 y: 5e-4 z: 5e-4 } } }\n";
+  const std::string coordinator = std::string(LBMDEM_BINARY_DIR) + "/coordinator";
+  std::string deep = fs::temp_directory_path().string();
+  while (deep.size() < 5000) deep += "/" + std::string(200, 'd');
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"/proc/lbmdem_" + tag, "cannot create anything in /proc"},
+      {(fs::temp_directory_path() / std::string(300, 'n')).string(), "bytes long; the system allows 255"},
+      {deep, "bytes long; the system allows 4095"},
+  };
+  for (const auto& [out, expect] : cases) {
+    const auto [output, status] =
+        run_command(coordinator + " run '" + scene.string() + "' --timeout 5 --out '" + out + "'");
+    ASSERT_TRUE(WIFEXITED(status)) << output;
+    EXPECT_EQ(WEXITSTATUS(status), 2) << output;
+    EXPECT_NE(output.find(expect), std::string::npos) << output;
+    EXPECT_EQ(output.find("started"), std::string::npos) << "a server was started: " << output;
+  }
+  fs::remove(scene);
+}
+
 }  // namespace
