@@ -113,11 +113,12 @@ target_include_directories(coordinator_lib PUBLIC coordinator ${HDF5_INCLUDE_DIR
 target_link_libraries(coordinator_lib PUBLIC lbmdem_transport fluid_service dem_service lbmdem_analysis
                       ${HDF5_C_LIBRARIES})
 
+if(TARGET CLI11::CLI11)
+  target_link_libraries(coordinator_lib PRIVATE CLI11::CLI11)
+endif()
+
 add_executable(coordinator coordinator/main.cpp)
 target_link_libraries(coordinator PRIVATE coordinator_lib)
-if(TARGET CLI11::CLI11)
-  target_link_libraries(coordinator PRIVATE CLI11::CLI11)
-endif()
 
 # ---- tests and benchmarks ----------------------------------------------------------------------------
 enable_testing()

@@ -158,20 +158,28 @@ std::shared_ptr<const ResumePoint> read_checkpoint(const std::filesystem::path& 
   std::ifstream in(path, std::ios::binary);
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (!in.eof() && in.fail()) throw InputError(path.string() + ": cannot be read");
+  return parse_checkpoint(bytes, path.string(), run_dir, scene, checkpoint_every);
+}
+
+std::shared_ptr<const ResumePoint> parse_checkpoint(const std::string& bytes, const std::string& label,
+                                                    const std::filesystem::path& run_dir, ResolvedScene& scene,
+                                                    std::int64_t* checkpoint_every) {
   auto point = std::make_shared<ResumePoint>();
   ck::Checkpoint& c = point->checkpoint;
-  if (!c.ParseFromString(bytes) || !c.has_coordinator()) throw InputError(path.string() + ": not a readable checkpoint");
+  if (!c.ParseFromString(bytes) || !c.has_coordinator()) throw InputError(label + ": not a readable checkpoint");
   if (c.format_version() != kCheckpointFormat)
-    throw InputError(path.string() + ": not a readable checkpoint (format " + std::to_string(c.format_version()) +
+    throw InputError(label + ": not a readable checkpoint (format " + std::to_string(c.format_version()) +
                      "; this version reads format " + std::to_string(kCheckpointFormat) +
                      (c.format_version() == 1 ? ", which carries a checksum: start the run again" : "") + ")");
   if (!checksum_matches(bytes))
-    throw InputError(path.string() + ": its checksum does not match its contents: the file is damaged or cut short");
+    throw InputError(label + ": its checksum does not match its contents: the file is damaged or cut short");
   const auto& co = c.coordinator();
-  scene = parse_scene(co.scene_text(), co.scene_file().empty() ? path.string() : co.scene_file());
-  check_identity(c, scene, run_dir, path.string());
+  scene = parse_scene(co.scene_text(), co.scene_file().empty() ? label : co.scene_file());
+  check_identity(c, scene, run_dir, label);
   if (checkpoint_every) *checkpoint_every = co.checkpoint_every();
   return point;
 }
+
+void seal_checkpoint(std::string& bytes) { append_checksum(bytes); }
 
 }  // namespace coord

@@ -3,7 +3,11 @@
 // back: `coordinator resume` reads it, the servers get their states after their set-up.
 #pragma once
 
+#include <cstdint>
+#include <filesystem>
 #include <iosfwd>
+#include <memory>
+#include <string>
 
 #include "checkpoint.pb.h"
 #include "ledger.hpp"
@@ -24,6 +28,14 @@ void check_checkpoint_size(const ResolvedScene& scene, const RunOptions& options
 // Writes out_dir/checkpoint.pb at state.step (its time counts as output).
 void write_checkpoint(const ResolvedScene& scene, const RunOptions& options, const RunState& state,
                       TimeLedger& ledger, ServerSet& servers, std::ostream& log);
+
+// read_checkpoint (run.hpp) on the bytes of a checkpoint file: checksum, format and identity
+// (against run_dir's run.h5, if there is one). Throws InputError naming `label`.
+std::shared_ptr<const ResumePoint> parse_checkpoint(const std::string& bytes, const std::string& label,
+                                                    const std::filesystem::path& run_dir, ResolvedScene& scene,
+                                                    std::int64_t* checkpoint_every);
+// Appends the checksum field (checkpoint.proto) to a serialised Checkpoint without one.
+void seal_checkpoint(std::string& bytes);
 
 // Each server gets its state back (after its set-up), the run its own.
 void restore_checkpoint(const lbmdem::checkpoint::Checkpoint& c, const ResolvedScene& scene, RunState& state,

@@ -114,4 +114,32 @@ TEST(BadScenes, OutputPathsTheSystemCannotHoldAreRefusedBeforeAnyServerStarts) {
   fs::remove(scene);
 }
 
+
+// Command-line values are checked as given (issue 24 class 9): an option given empty, a NaN or
+// a count of zero is bad input with a message naming the option, never a silent default.
+TEST(BadScenes, CommandLineValuesAreCheckedAsGiven) {
+  const std::string coordinator = std::string(LBMDEM_BINARY_DIR) + "/coordinator";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"run --checkpoint-every 0", "--checkpoint-every: must be a whole number of coupling steps >= 1, got '0'"},
+      {"run --checkpoint-every 2.5", "--checkpoint-every: must be a whole number of coupling steps >= 1"},
+      {"resume /nonexistent --checkpoint-every -3", "--checkpoint-every: must be a whole number"},
+      {"run --timeout nan", "--timeout: must be a number of seconds in [0.001, 1e+06], got 'nan'"},
+      {"run --timeout 1e9", "--timeout: must be a number of seconds in"},
+      {"run --dem-command ''", "--dem-command: the command must not be empty"},
+      {"run --fluid-command ''", "--fluid-command: the command must not be empty"},
+      {"run --dem ''", "--dem: the endpoint must not be empty"},
+      {"run --out ''", "--out: the directory must not be empty"},
+      {"check ''", "the scene file name must not be empty"},
+      {"run ''", "the scene file name must not be empty"},
+      {"resume ''", "the run directory must not be empty"},
+  };
+  for (const auto& [args, expect] : cases) {
+    const auto [output, status] = run_command(coordinator + " " + args);
+    ASSERT_TRUE(WIFEXITED(status)) << args << ": " << output;
+    EXPECT_EQ(WEXITSTATUS(status), 2) << args << ": " << output;
+    EXPECT_NE(output.find(expect), std::string::npos) << args << ": " << output;
+    EXPECT_EQ(output.find("started"), std::string::npos) << args << ": a server was started: " << output;
+  }
+}
+
 }  // namespace
