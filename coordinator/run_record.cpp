@@ -183,6 +183,11 @@ void RunRecord::write_particles(std::int64_t step) {
   frame.hydro_force.resize(3 * std::size_t(n), 0.0);
   frame.hydro_torque.assign(st_.loads.torque().begin(), st_.loads.torque().end());
   frame.hydro_torque.resize(3 * std::size_t(n), 0.0);
+  for (const std::vector<double>* v : {&frame.radius, &frame.position, &frame.velocity, &frame.angular_velocity,
+                                        &frame.contact_force, &frame.hydro_force, &frame.hydro_torque})
+    for (double x : *v)
+      if (!std::isfinite(x))
+        throw Unstable("non-finite particle state or load in the particle frame of step " + std::to_string(step));
   writer_->write_particles(frame);
 }
 
@@ -212,10 +217,21 @@ void RunRecord::report(std::int64_t step) {
     py += st_.states.position(3 * i + 1) / n;
     pz += st_.states.position(3 * i + 2) / n;
   }
-  series_ << step << ',' << step * s_.dt << ',' << ux << ',' << uy << ',' << uz << ','
-          << (st_.have_fluid_health ? st_.fluid_health.max_speed() * u_scale : 0.0) << ',' << n << ',' << px << ',' << py
-          << ',' << pz << ',' << pvx << ',' << pvy << ',' << pvz << ',' << st_.dem_health.kinetic_energy() << ',' << st_.dem_health.max_overlap_ratio() << ','
-          << agglomerate_count << ',' << largest << ',' << wall << ',' << mlups << '\n';
+  const double max_speed = st_.have_fluid_health ? st_.fluid_health.max_speed() * u_scale : 0.0;
+  // Nothing non-finite is written: such a figure means the run has gone unstable (exit 4).
+  const std::pair<const char*, double> figures[] = {
+      {"mean_ux", ux},   {"mean_uy", uy},   {"mean_uz", uz},   {"max_fluid_speed", max_speed},
+      {"mean_x", px},    {"mean_y", py},    {"mean_z", pz},    {"mean_vx", pvx},
+      {"mean_vy", pvy},  {"mean_vz", pvz},  {"kinetic_energy", st_.dem_health.kinetic_energy()},
+      {"max_overlap_ratio", st_.dem_health.max_overlap_ratio()}};
+  for (const auto& [name, value] : figures)
+    if (!std::isfinite(value))
+      throw Unstable("the run became unstable by step " + std::to_string(step) + ": its " + name +
+                     " is not finite (series.csv keeps the rows before it)");
+  series_ << step << ',' << step * s_.dt << ',' << ux << ',' << uy << ',' << uz << ',' << max_speed << ',' << n << ','
+          << px << ',' << py << ',' << pz << ',' << pvx << ',' << pvy << ',' << pvz << ','
+          << st_.dem_health.kinetic_energy() << ',' << st_.dem_health.max_overlap_ratio() << ',' << agglomerate_count
+          << ',' << largest << ',' << wall << ',' << mlups << '\n';
   series_.flush();
   if (!series_) throw OutputError((opt_.out_dir / "series.csv").string() + ": write failed");
   if (!opt_.progress) return;

@@ -174,6 +174,8 @@ void StepChecks::dem_reply(const pb::Envelope& reply, std::int64_t target) {
   auto id_at = [&](std::int64_t index) {
     return index >= 0 && index < p.id_size() ? "particle " + std::to_string(p.id(int(index))) : std::string("a particle");
   };
+  if (verdict == V::kOk && !std::isfinite(h.kinetic_energy()))
+    throw Unstable(at + "their kinetic energy is not finite; " + dem_cause());
   if (verdict == V::kNotFinite)
     throw Unstable(at + id_at(h.first_bad_index()) + " has a non-finite state; " + dem_cause());
   if (verdict == V::kOverlap)

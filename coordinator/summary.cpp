@@ -1,5 +1,7 @@
 #include <google/protobuf/util/json_util.h>
 
+#include <cmath>
+
 #include "atomic_file.hpp"
 #include "duct.hpp"
 #include "run_record.hpp"
@@ -69,6 +71,20 @@ void RunRecord::write_summary(const std::string& status, const std::string& mess
     log_ << "coordinator: duct cross-section x = " << *s_.duct_error_plane << ": relative L2 error of u_x "
          << c.l2_error << ", u_max " << c.max_velocity << " m/s (exact " << c.exact_max_velocity << ")\n";
   }
+  // Nothing non-finite is written (JSON has no number for it): such a figure is written as 0
+  // and named in the message.
+  std::string not_finite;
+  const auto* refl = sum.GetReflection();
+  const auto* desc = sum.GetDescriptor();
+  for (int k = 0; k < desc->field_count(); ++k) {
+    const auto* fd = desc->field(k);
+    if (fd->is_repeated() || fd->cpp_type() != google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE) continue;
+    if (std::isfinite(refl->GetDouble(sum, fd))) continue;
+    refl->SetDouble(&sum, fd, 0.0);
+    not_finite += (not_finite.empty() ? "" : ", ") + fd->name();
+  }
+  if (!not_finite.empty())
+    sum.set_message(sum.message() + (sum.message().empty() ? "" : "; ") + "not finite, written as 0: " + not_finite);
   std::string json;
   google::protobuf::util::JsonPrintOptions po;
   po.add_whitespace = true;
