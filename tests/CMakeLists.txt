@@ -45,6 +45,8 @@ lbmdem_test(test_integration integration SOURCES integration/test_integration.cp
 add_dependencies(test_integration fluid_server dem_server coordinator)
 lbmdem_test(test_checkpoint integration SOURCES integration/test_checkpoint.cpp LIBS coordinator_lib)
 add_dependencies(test_checkpoint fluid_server dem_server coordinator)
+lbmdem_test(test_finite_output integration SOURCES integration/test_finite_output.cpp LIBS coordinator_lib)
+target_include_directories(test_finite_output PRIVATE ${HDF5_INCLUDE_DIRS})
 
 # Full validation cases: label `long`, outside CI (scripts/test.sh --long -L long).
 lbmdem_test(test_validation_long long SOURCES long/test_validation_long.cpp LIBS coordinator_lib TIMEOUT 3600)
