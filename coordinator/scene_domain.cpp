@@ -1,0 +1,63 @@
+// Scene sections: the domain (box, periodicity, gravity) and its obstacles.
+#include <algorithm>
+#include <cmath>
+
+#include "fluid/fluid.hpp"
+#include "scene_sections.hpp"
+
+namespace coord {
+
+namespace sc = lbmdem::scene;
+
+void resolve_domain(const Where& root, ResolvedScene& r) {
+  const sc::Scene& s = r.scene;
+  if (!s.has_domain()) root.fail("domain", "missing (required): the simulation box");
+  const Where wd = root.child("domain");
+  if (!s.domain().has_size()) wd.fail("size", "missing (required): edge lengths of the box [m]");
+  require_finite(wd, "origin", s.domain().origin());
+  require_finite(wd, "size", s.domain().size());
+  r.origin = arr(s.domain().origin());
+  r.size = arr(s.domain().size());
+  for (int a = 0; a < 3; ++a)
+    if (r.size[a] <= 0) wd.child("size").fail(kAxis[a], "must be > 0 m, got " + num(r.size[a]));
+  r.periodic = {s.domain().periodic_x(), s.domain().periodic_y(), s.domain().periodic_z()};
+  require_finite(root, "gravity", s.gravity());
+  r.gravity = arr(s.gravity());
+}
+
+// Marks the obstacles' cells in r.fluid.solid (the lattice is resolved already).
+void resolve_obstacles(const Where& root, ResolvedScene& r) {
+  const sc::Scene& s = r.scene;
+  const Where wd = root.child("domain");
+  FluidLattice& f = r.fluid;
+  for (int i = 0; i < s.domain().obstacles_size(); ++i) {
+    const auto& ob = s.domain().obstacles(i);
+    const Where wo = wd.child("obstacles", i);
+    if (f.solid.empty()) f.solid.assign(std::size_t(f.cells()), 0);
+    auto to_cells = [&](const sc::Vec3& p) {
+      std::array<double, 3> c = arr(p);
+      for (int a = 0; a < 3; ++a) c[a] = (c[a] - r.origin[a]) / f.dx;
+      return c;
+    };
+    if (ob.has_box()) {
+      require_finite(wo.child("box"), "lo", ob.box().lo());
+      require_finite(wo.child("box"), "hi", ob.box().hi());
+      const auto lo = arr(ob.box().lo()), hi = arr(ob.box().hi());
+      for (int a = 0; a < 3; ++a)
+        if (!(hi[a] > lo[a])) wo.child("box").fail("hi", "must exceed lo in every component");
+      fluid::mark_solid_box(f.solid, f.nx, f.ny, f.nz, to_cells(ob.box().lo()), to_cells(ob.box().hi()));
+    } else if (ob.has_half_space()) {
+      require_finite(wo.child("half_space"), "point", ob.half_space().point());
+      require_finite(wo.child("half_space"), "normal", ob.half_space().normal());
+      const auto nrm = arr(ob.half_space().normal());
+      if (std::hypot(nrm[0], nrm[1], nrm[2]) == 0) wo.child("half_space").fail("normal", "must not be zero");
+      fluid::mark_solid_halfspace(f.solid, f.nx, f.ny, f.nz, to_cells(ob.half_space().point()), nrm);
+    } else {
+      wo.fail_here("an obstacle needs a shape: box { } or half_space { }");
+    }
+  }
+  if (!f.solid.empty() && std::all_of(f.solid.begin(), f.solid.end(), [](auto v) { return v != 0; }))
+    wd.fail("obstacles", "fill the whole box: no fluid cell is left");
+}
+
+}  // namespace coord

@@ -1,0 +1,173 @@
+// Scene section: the fluid (lattice units, lattice size, forcing, IMB options, expected flow).
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "duct.hpp"
+#include "fluid/fluid.hpp"
+#include "scene_sections.hpp"
+
+namespace coord {
+
+namespace sc = lbmdem::scene;
+
+namespace {
+
+// Density, viscosity, dx and the LBM step (given as dt or as tau), with tau's warnings.
+void resolve_relaxation(const Where& wf, const sc::Fluid& fl, ResolvedScene& r) {
+  FluidLattice& f = r.fluid;
+  require_positive(wf, "density", fl.has_density(), fl.density(), "kg/m^3");
+  require_positive(wf, "kinematic_viscosity", fl.has_kinematic_viscosity(), fl.kinematic_viscosity(), "m^2/s");
+  require_positive(wf, "dx", fl.has_dx(), fl.dx(), "m");
+  f.rho0 = fl.density();
+  f.nu = fl.kinematic_viscosity();
+  f.dx = fl.dx();
+  switch (fl.time_step_case()) {
+    case sc::Fluid::kDt:
+      require_positive(wf, "dt", true, fl.dt(), "s");
+      f.dt = fl.dt();
+      f.nu_lattice = f.nu * f.dt / (f.dx * f.dx);
+      f.tau = 0.5 + 3 * f.nu_lattice;
+      break;
+    case sc::Fluid::kTau:
+      if (!(fl.tau() > 0.5) || !std::isfinite(fl.tau()))
+        wf.fail("tau", "must be > 1/2 (BGK is unstable at tau <= 1/2), got " + num(fl.tau()));
+      f.tau = fl.tau();
+      f.nu_lattice = (f.tau - 0.5) / 3;
+      f.dt = f.nu_lattice * f.dx * f.dx / f.nu;
+      break;
+    default:
+      wf.fail("dt", "missing (required): give the LBM step `dt` [s] or the relaxation time `tau`");
+  }
+  if (f.tau <= 0.5 + 1e-12)
+    wf.fail(fl.time_step_case() == sc::Fluid::kDt ? "dt" : "tau",
+            "gives tau = " + num(f.tau) + "; BGK needs tau > 1/2 (raise dt or the viscosity)");
+  if (f.tau < 0.51)
+    r.warnings.push_back("tau = " + num(f.tau) + " is close to 1/2: stable only at very low lattice velocity");
+  if (f.tau > 2)
+    r.warnings.push_back("tau = " + num(f.tau) + " > 2: half-way bounce-back walls move with tau (physics.md "
+                         "section 2); expect a wall-slip error of order (tau - 1/2)^2 / H^2");
+}
+
+// Cells per axis (a whole number of dx) and the memory they need.
+void resolve_lattice_size(const Where& wd, ResolvedScene& r) {
+  FluidLattice& f = r.fluid;
+  int* n[3] = {&f.nx, &f.ny, &f.nz};
+  for (int a = 0; a < 3; ++a) {
+    const double cells = r.size[a] / f.dx;
+    const double rounded = std::round(cells);
+    if (std::abs(cells - rounded) > 1e-6 || rounded < 1)
+      wd.child("size").fail(kAxis[a], "is " + num(cells) + " cells of dx = " + num(f.dx) +
+                                            " m; it must be a whole number of cells");
+    if (rounded > 1e5) wd.child("size").fail(kAxis[a], "is " + num(rounded) + " cells; at most 100000");
+    *n[a] = int(rounded);
+  }
+  const double mem = fluid_memory_estimate(f);
+  if (mem > 16e9)
+    wd.fail("size", "needs about " + num(mem / 1e9) + " GB for the lattice (" + std::to_string(f.cells()) +
+                        " cells); this machine allows 16 GB for it");
+}
+
+// Body force, starting velocity (lattice units), precision, IMB method and threads.
+void resolve_forcing_and_options(const Where& wf, const sc::Fluid& fl, FluidLattice& f) {
+  require_finite(wf, "pressure_gradient", fl.pressure_gradient());
+  f.pressure_gradient = arr(fl.pressure_gradient());
+  for (int a = 0; a < 3; ++a) f.body_force[a] = f.pressure_gradient[a] * f.dt * f.dt / (f.rho0 * f.dx);
+  require_finite(wf, "initial_velocity", fl.initial_velocity());
+  for (int a = 0; a < 3; ++a) f.initial_velocity[a] = arr(fl.initial_velocity())[a] * f.dt / f.dx;
+  // Text format takes an enum's number as well as its name, and proto3 keeps numbers that
+  // have no name: refuse those rather than fall back to a default.
+  if (!sc::Fluid::Precision_IsValid(fl.precision()))
+    wf.fail("precision", "has no value " + std::to_string(fl.precision()) + ": use DOUBLE or FLOAT");
+  if (!sc::Fluid::SolidFraction_IsValid(fl.solid_fraction()))
+    wf.fail("solid_fraction", "has no value " + std::to_string(fl.solid_fraction()) +
+                                  ": use LINEAR, SAMPLING or PLAIN");
+  f.precision = fl.precision() == sc::Fluid::FLOAT ? "float" : "double";
+  f.solid_fraction = fl.solid_fraction() == sc::Fluid::SAMPLING ? "sampling"
+                     : fl.solid_fraction() == sc::Fluid::PLAIN  ? "plain"
+                                                                : "linear";
+  if (fl.has_sampling_points()) {
+    if (fl.sampling_points() < 2 || fl.sampling_points() > 32)
+      wf.fail("sampling_points", "must be in [2, 32], got " + std::to_string(fl.sampling_points()));
+    f.sampling_points = fl.sampling_points();
+  }
+  if (fl.threads() < 0) wf.fail("threads", "must be >= 0 (0 = all cores)");
+  f.threads = fl.threads();
+}
+
+// Largest expected velocity of a body-force driven flow from the exact steady solution
+// (plane channel or rectangular duct, physics.md section 2). 0 when no estimate applies.
+void estimate_flow(ResolvedScene& s) {
+  FluidLattice& f = s.fluid;
+  const auto& G = f.pressure_gradient;
+  // A force along a walled axis drives no steady through-flow (the walls hold it with a pressure
+  // gradient): the estimate takes the largest component along a periodic axis.
+  int axis = -1;
+  double gmag = 0;
+  bool walled_force = false;
+  for (int a = 0; a < 3; ++a) {
+    if (!s.periodic[a]) {
+      walled_force = walled_force || G[a] != 0;
+      continue;
+    }
+    if (std::abs(G[a]) > gmag) { gmag = std::abs(G[a]); axis = a; }
+  }
+  if (axis < 0 || gmag == 0) {
+    f.flow_estimate = walled_force ? "the driving force points at walls only: no through-flow, no estimate"
+                                   : "no driving force";
+    return;
+  }
+  const double mu = f.rho0 * f.nu;
+  std::vector<double> widths;
+  for (int a = 0; a < 3; ++a)
+    if (a != axis && !s.periodic[a]) widths.push_back(s.size[a]);
+  if (widths.empty() && s.scene.has_particles() && s.scene.particles().particle_size() > 0) {
+    f.flow_estimate = "periodic in every direction, resisted by the particles only: no estimate";
+    return;
+  }
+  if (widths.empty()) {
+    f.flow_estimate = "periodic in every direction: the flow accelerates without bound";
+    s.warnings.push_back("the body force drives a flow with no wall across it: it accelerates without bound "
+                         "until an instability; add walls or particles");
+    return;
+  }
+  if (widths.size() == 1) {
+    f.expected_max_velocity = gmag * widths[0] * widths[0] / (8 * mu);
+    f.flow_estimate = "plane channel of height " + num(widths[0]) + " m";
+  } else {
+    const double a = 0.5 * std::min(widths[0], widths[1]), b = 0.5 * std::max(widths[0], widths[1]);
+    f.expected_max_velocity = duct_velocity(0, 0, a, b, gmag / mu);
+    f.flow_estimate = "rectangular duct " + num(2 * a) + " x " + num(2 * b) + " m";
+  }
+  if (!f.solid.empty()) f.flow_estimate += " (obstacles ignored: an upper bound)";
+}
+
+}  // namespace
+
+double fluid_memory_estimate(const FluidLattice& f) {
+  return double(f.cells()) *
+         fluid::lattice_bytes_per_cell(f.precision == "float" ? fluid::Precision::kFloat : fluid::Precision::kDouble);
+}
+
+void resolve_fluid(const Where& root, ResolvedScene& r) {
+  const Where wf = root.child("fluid");
+  const sc::Fluid& fl = r.scene.fluid();
+  FluidLattice& f = r.fluid;
+  resolve_relaxation(wf, fl, r);
+  resolve_lattice_size(root.child("domain"), r);
+  resolve_forcing_and_options(wf, fl, f);
+  resolve_obstacles(root, r);
+  estimate_flow(r);
+  const double u_lat = f.expected_max_velocity * f.dt / f.dx;
+  if (u_lat >= 0.5 * kCs)  // Mach 0.5 (u* = 0.289): far outside the weakly compressible range
+    wf.fail("pressure_gradient", "drives an expected peak velocity of " + num(f.expected_max_velocity) +
+                                     " m/s = " + num(u_lat) + " in lattice units (Mach " + num(u_lat / kCs) +
+                                     "); the lattice velocity must stay well below the speed of sound "
+                                     "(keep it below 0.1; refine dt or dx)");
+  if (u_lat > 0.1)
+    r.warnings.push_back("expected peak lattice velocity " + num(u_lat) + " (Mach " + num(u_lat / kCs) +
+                         ") is above 0.1: compressibility errors of a few per cent");
+  r.dt = f.dt;
+}
+
+}  // namespace coord

@@ -1,0 +1,38 @@
+// The sections of a scene, resolved one by one in parse_scene's order (scene.cpp). Each reads
+// its part of r.scene, checks it (throwing InputError with file, line and field) and fills its
+// part of the ResolvedScene, using what the earlier sections resolved. Internal to scene*.cpp.
+#pragma once
+
+#include "scene.hpp"
+#include "scene_where.hpp"
+
+namespace coord {
+
+// scene_domain.cpp: the box, its periodicity and gravity; the obstacles on the lattice.
+void resolve_domain(const Where& root, ResolvedScene& r);
+void resolve_obstacles(const Where& root, ResolvedScene& r);
+
+// scene_time.cpp: the sub-step count and the server timeout (before the fluid); the coupling step
+// of a scene without fluid; the run length (after the fluid, which sets the step).
+void resolve_time_settings(const Where& root, ResolvedScene& r);
+void resolve_step_without_fluid(const Where& root, ResolvedScene& r);
+void resolve_run_length(const Where& root, ResolvedScene& r);
+
+// scene_fluid.cpp: the lattice (tau, dt, size, forcing, IMB options), its obstacles and the
+// expected flow; sets r.dt.
+void resolve_fluid(const Where& root, ResolvedScene& r);
+
+// scene_particles.cpp: the contact model and its parameters, the walls, the particles and the
+// DEM step against the contact time; fills r.dem.
+void resolve_particles(const Where& root, ResolvedScene& r);
+
+// scene_output.cpp: the output intervals; the duct comparison plane (after the refusals below).
+void resolve_output(const Where& root, ResolvedScene& r);
+void resolve_duct_error_plane(const Where& root, ResolvedScene& r);
+
+// scene_stability.cpp: the limits of the instability checks; then the set-ups those checks would
+// stop at once, refused before any server starts.
+void resolve_stability(const Where& root, ResolvedScene& r);
+void refuse_unstable_start(const Where& root, ResolvedScene& r);
+
+}  // namespace coord

@@ -1,0 +1,68 @@
+// Scene sections: time (sub-steps, server timeout, the coupling step without fluid, run length).
+#include <algorithm>
+#include <cmath>
+
+#include "scene_sections.hpp"
+
+namespace coord {
+
+namespace sc = lbmdem::scene;
+
+void resolve_time_settings(const Where& root, ResolvedScene& r) {
+  const sc::Scene& s = r.scene;
+  if (!s.has_time()) root.fail("time", "missing (required): run length");
+  const Where wt = root.child("time");
+  const sc::Time& t = s.time();
+  if (t.has_dem_substeps()) {
+    if (t.dem_substeps() < 1 || t.dem_substeps() > 100000)
+      wt.fail("dem_substeps", "must be in [1, 100000], got " + std::to_string(t.dem_substeps()));
+    r.dem_substeps = t.dem_substeps();
+  }
+  if (t.has_server_timeout()) {
+    if (!(t.server_timeout() >= kShortestServerTimeout && t.server_timeout() <= kLongestServerTimeout))
+      wt.fail("server_timeout", "must be in [" + num(kShortestServerTimeout) + ", " + num(kLongestServerTimeout) +
+                                    "] s, got " + num(t.server_timeout()));
+    r.server_timeout = t.server_timeout();
+  }
+}
+
+// Without a fluid the scene gives the coupling step itself (and can have no obstacles).
+void resolve_step_without_fluid(const Where& root, ResolvedScene& r) {
+  const sc::Scene& s = r.scene;
+  const Where wt = root.child("time");
+  const sc::Time& t = s.time();
+  if (!t.has_dt()) wt.fail("dt", "missing: a scene without fluid needs the coupling step time.dt [s]");
+  require_positive(wt, "dt", true, t.dt(), "s");
+  r.dt = t.dt();
+  if (s.domain().obstacles_size() > 0)
+    root.child("domain").fail("obstacles", "obstacles are fluid-only; this scene has no fluid");
+}
+
+// time.dt against the fluid's step, and the run length in steps.
+void resolve_run_length(const Where& root, ResolvedScene& r) {
+  const Where wt = root.child("time");
+  const sc::Time& t = r.scene.time();
+  if (r.has_fluid && t.has_dt() && std::abs(t.dt() - r.dt) > 1e-9 * r.dt)
+    wt.fail("dt", "conflicts with the LBM step " + num(r.dt) + " s of the fluid; leave it out");
+
+  switch (t.length_case()) {
+    case sc::Time::kSteps:
+      if (t.steps() < 1) wt.fail("steps", "must be >= 1, got " + std::to_string(t.steps()));
+      r.steps = t.steps();
+      break;
+    case sc::Time::kDuration:
+      if (!(t.duration() > 0) || !std::isfinite(t.duration()))
+        wt.fail("duration", "must be > 0 s, got " + num(t.duration()));
+      {
+        // In double: no overflow. At least one step, however short the duration.
+        const double steps = std::max(1.0, std::ceil(t.duration() / r.dt - 1e-9));
+        if (!(steps <= 1e12)) wt.fail("duration", "is " + num(steps) + " steps; too many (at most 1e12)");
+        r.steps = std::int64_t(steps);
+      }
+      break;
+    default:
+      wt.fail("steps", "missing (required): give time.steps or time.duration");
+  }
+}
+
+}  // namespace coord
