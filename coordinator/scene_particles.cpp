@@ -1,12 +1,16 @@
 // Scene section: the particles (contact model and parameters, walls, the particle list, the DEM
 // step against the contact time), resolved into the DEM server's setup message.
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <numbers>
 #include <unordered_map>
 #include <utility>
 #include <vector>
 
+#include "dem/contact_params.hpp"
+#include "dem/dem.hpp"
+#include "dem_service.hpp"
 #include "scene_sections.hpp"
 
 namespace coord {
@@ -22,59 +26,72 @@ struct ParticleExtent {
   double min_mass = 1e300, max_radius = 0, min_radius = 1e300;
 };
 
-// The contact model and its parameters.
+bool is_adhesive(std::string_view model) {
+  for (const dem::ContactModelInfo& m : dem::DemSystem::available_contact_models())
+    if (m.name == model) return m.adhesive;
+  return false;
+}
+
+// The parameter that sets the model's stiffness: its required one (normal_stiffness, youngs_modulus).
+std::string stiffness_parameter(std::string_view model) {
+  for (const dem::ContactParamInfo& p : dem::kContactParams)
+    if (p.group == dem::ParamGroup::kStiffness && p.read_by(model) && p.required()) return std::string(p.name);
+  return "contact_model";
+}
+
+// The DEM model's name of a scene contact_model: the enum value's name in lower case with '-'
+// for '_' (HERTZ_MINDLIN: "hertz-mindlin"); unspecified is linear (scene.proto).
+std::string dem_model_name(sc::Particles::ContactModel model) {
+  if (model == sc::Particles::CONTACT_MODEL_UNSPECIFIED) return std::string(dem::kLinear);
+  std::string name = sc::Particles::ContactModel_Name(model);
+  for (char& c : name) c = c == '_' ? '-' : char(std::tolower(static_cast<unsigned char>(c)));
+  return name;
+}
+
+bool given(const sc::Particles& P, std::string_view field) {
+  return P.GetReflection()->HasField(P, P.GetDescriptor()->FindFieldByName(std::string(field)));
+}
+
+// The contact parameters of one group (dem/contact_params.hpp): those the model reads are
+// checked against their range (or taken at their default) and set in the DEM setup under the
+// same name; those it does not read are refused when given: first those of the material a model
+// lacks (linear: E, nu, gamma), then the others, each in the table's order.
+void resolve_contact_group(const Where& wp, const sc::Particles& P, dem::ParamGroup group,
+                           lbmdem::coupling::DemSetup& d) {
+  const std::string& model = d.contact_model();
+  const std::size_t m = std::size_t(
+      std::find(dem::kContactModelNames.begin(), dem::kContactModelNames.end(), model) - dem::kContactModelNames.begin());
+  if (m >= dem::kContactModelCount) wp.fail("contact_model", "has no DEM model '" + model + "'");
+  for (const dem::ContactParamInfo& p : dem::kContactParams) {
+    if (p.group != group || !p.read_by(model)) continue;
+    const std::string name(p.name);
+    const bool has = given(P, name);
+    if (!has && p.required())
+      wp.fail(name.c_str(), "missing (required)" + (p.unit.empty() ? std::string() : ", in " + std::string(p.unit)));
+    if (!has && !p.default_value) continue;  // a default rule: the DEM applies it
+    const double v = has ? P.GetReflection()->GetDouble(P, P.GetDescriptor()->FindFieldByName(name)) : *p.default_value;
+    if (!p.range.contains(v)) wp.fail(name.c_str(), "must be " + p.range.text(p.unit) + ", got " + num(v));
+    if (p.member) d.GetReflection()->SetDouble(&d, d.GetDescriptor()->FindFieldByName(name), v);
+  }
+  for (const bool no_material : {true, false})
+    for (const dem::ContactParamInfo& p : dem::kContactParams)
+      if (p.group == group && !p.read_by(model) && (p.refusal[m] == dem::refusal_text::kNoMaterial) == no_material &&
+          given(P, p.name))
+        wp.fail(std::string(p.name).c_str(), std::string(p.refusal[m]));
+}
+
+// The contact model and its parameters: stiffness, adhesion (and the non-adhesive faces, which
+// only an adhesive model has), then damping and friction.
 void resolve_contact(const Where& wp, const sc::Particles& P, lbmdem::coupling::DemSetup& d) {
   if (!sc::Particles::ContactModel_IsValid(P.contact_model()))
     wp.fail("contact_model", "has no value " + std::to_string(P.contact_model()) +
                                  ": use LINEAR, HERTZ_MINDLIN or JKR");
-  const bool linear = P.contact_model() == sc::Particles::LINEAR ||
-                      P.contact_model() == sc::Particles::CONTACT_MODEL_UNSPECIFIED;
-  const bool jkr = P.contact_model() == sc::Particles::JKR;
-  d.set_contact_model(linear ? "linear" : jkr ? "jkr" : "hertz-mindlin");
-  if (linear) {
-    require_positive(wp, "normal_stiffness", P.has_normal_stiffness(), P.normal_stiffness(), "N/m");
-    d.set_normal_stiffness(P.normal_stiffness());
-    if (P.has_tangential_stiffness()) {
-      require_positive(wp, "tangential_stiffness", true, P.tangential_stiffness(), "N/m");
-      d.set_tangential_stiffness(P.tangential_stiffness());
-    }
-    for (const char* f : {"youngs_modulus", "poisson_ratio", "surface_energy", "wall_surface_energy"})
-      if (P.GetReflection()->HasField(P, P.GetDescriptor()->FindFieldByName(f)))
-        wp.fail(f, "is not used by the linear contact model; choose contact_model: JKR or HERTZ_MINDLIN");
-  } else {
-    require_positive(wp, "youngs_modulus", P.has_youngs_modulus(), P.youngs_modulus(), "Pa");
-    d.set_youngs_modulus(P.youngs_modulus());
-    const double nu_p = P.has_poisson_ratio() ? P.poisson_ratio() : 0.3;
-    if (!(nu_p > -1 && nu_p <= 0.5)) wp.fail("poisson_ratio", "must be in (-1, 0.5], got " + num(nu_p));
-    d.set_poisson_ratio(nu_p);
-    if (P.has_normal_stiffness()) wp.fail("normal_stiffness", "is for the linear model; this model uses youngs_modulus");
-    if (P.has_tangential_stiffness())
-      wp.fail("tangential_stiffness", "is for the linear model; this model's tangential stiffness is Mindlin's "
-                                      "8 G* a, from youngs_modulus and poisson_ratio");
-  }
-  if (jkr) {
-    const double gamma = P.has_surface_energy() ? P.surface_energy() : 0.0;
-    if (!(gamma >= 0) || !std::isfinite(gamma)) wp.fail("surface_energy", "must be >= 0 J/m^2, got " + num(gamma));
-    d.set_surface_energy(gamma);
-    const double angle = P.has_critical_rolling_angle() ? P.critical_rolling_angle() : 0.01;
-    if (!(angle >= 0) || !std::isfinite(angle))
-      wp.fail("critical_rolling_angle", "must be >= 0 rad, got " + num(angle));
-    d.set_critical_rolling_angle(angle);
-    if (P.has_wall_surface_energy() && (!(P.wall_surface_energy() >= 0) || !std::isfinite(P.wall_surface_energy())))
-      wp.fail("wall_surface_energy", "must be >= 0 J/m^2, got " + num(P.wall_surface_energy()));
-  } else {
-    for (const char* f : {"surface_energy", "critical_rolling_angle", "wall_surface_energy", "non_adhesive_walls"}) {
-      const auto* fd = P.GetDescriptor()->FindFieldByName(f);
-      const bool set = fd->is_repeated() ? P.GetReflection()->FieldSize(P, fd) > 0 : P.GetReflection()->HasField(P, fd);
-      if (set) wp.fail(f, "needs an adhesive contact model (contact_model: JKR)");
-    }
-  }
-  const double e = P.has_restitution() ? P.restitution() : 0.5;
-  if (!(e > 0 && e <= 1)) wp.fail("restitution", "must be in (0, 1], got " + num(e));
-  d.set_restitution(e);
-  const double mu_f = P.has_friction() ? P.friction() : 0.5;
-  if (!(mu_f >= 0) || !std::isfinite(mu_f)) wp.fail("friction", "must be >= 0, got " + num(mu_f));
-  d.set_friction(mu_f);
+  d.set_contact_model(dem_model_name(P.contact_model()));
+  resolve_contact_group(wp, P, dem::ParamGroup::kStiffness, d);
+  resolve_contact_group(wp, P, dem::ParamGroup::kAdhesion, d);
+  if (!is_adhesive(d.contact_model()) && P.non_adhesive_walls_size() > 0)
+    wp.fail("non_adhesive_walls", std::string(dem::refusal_text::kNotAdhesive));
+  resolve_contact_group(wp, P, dem::ParamGroup::kDissipation, d);
 }
 
 // The box, clock and buoyancy of the DEM setup; its walls: every closed face of the box (adhesive
@@ -248,27 +265,19 @@ void refuse_overlaps(const Where& wp, const ResolvedScene& r, double max_radius)
   }
 }
 
-// Stability of the DEM step against the contact time sqrt(m / k_N) (physics.md section 4).
+// Stability of the DEM step against the contact time sqrt(m / k_N) of the smallest particles
+// (physics.md section 4; the model's k_N: dem::contact_time).
 void check_dem_step(const Where& wp, const ParticleExtent& extent, ResolvedScene& r) {
-  const auto& d = r.dem;
-  const bool linear = d.contact_model() == "linear";
-  // Hertz/JKR: k_N = (4/3) E* a at the JKR zero-load radius a0 of the smallest pair, or at
-  // a = R*/10 (an overlap of 1 % of R*) without adhesion, whichever is larger.
-  double k_n = linear ? d.normal_stiffness() : 0;
-  if (!linear) {
-    const double e_star = d.youngs_modulus() / (2 * (1 - d.poisson_ratio() * d.poisson_ratio()));
-    const double r_star = 0.5 * extent.min_radius;
-    const double a0 = std::cbrt(9 * std::numbers::pi * d.surface_energy() * r_star * r_star / e_star);
-    k_n = 4.0 / 3.0 * e_star * std::max(a0, 0.1 * r_star);
-  }
-  r.dem_contact_time = std::sqrt(extent.min_mass / k_n);
+  const std::string& model = r.dem.contact_model();
+  r.dem_contact_time =
+      dem::contact_time(model, dem_service::contact_params(r.dem), extent.min_mass, extent.min_radius);
   const double sub = r.dt / r.dem_substeps;
-  if (sub > r.dem_contact_time / 5)
-    wp.fail(linear ? "normal_stiffness" : "youngs_modulus",
+  if (sub > dem::largest_stable_substep(r.dem_contact_time))
+    wp.fail(stiffness_parameter(model).c_str(),
             "the DEM step dt/" + std::to_string(r.dem_substeps) + " = " + num(sub) +
                 " s exceeds a fifth of the contact time sqrt(m_min/k_N) = " + num(r.dem_contact_time) +
                 " s; lower the stiffness, or raise time.dem_substeps");
-  if (sub > r.dem_contact_time / 20)
+  if (sub > dem::largest_accurate_substep(r.dem_contact_time))
     r.warnings.push_back("DEM step is " + num(sub / r.dem_contact_time) +
                          " of the contact time: contacts resolved by fewer than 20 steps are not accurate");
 }

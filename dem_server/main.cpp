@@ -10,8 +10,10 @@ int main(int argc, char** argv) {
   CLI::App app{"DEM server (spheres; linear, Hertz-Mindlin or JKR adhesive contacts) speaking the lbmdem coupling protocol"};
   std::string endpoint;
   double idle_timeout = 0;
-  std::string contact = "linear";
-  app.add_option("--contact", contact, "contact model: linear, hertz-mindlin or jkr")->capture_default_str();
+  std::string contact(dem::kLinear);
+  app.add_option("--contact", contact, "contact model: " + dem::contact_model_list() + " (parameters below)")
+      ->capture_default_str();
+  app.footer(dem::contact_models_help());
   app.add_option("--bind", endpoint, "ZeroMQ endpoint to bind (tcp://*:5555, ipc://..., )")->required();
   app.add_option("--idle-timeout", idle_timeout,
                  "exit when no request arrives for this many seconds (0 = never)");

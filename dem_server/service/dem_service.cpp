@@ -38,6 +38,18 @@ void put(google::protobuf::RepeatedField<double>* out, const std::vector<dem::Ve
 
 }  // namespace
 
+dem::ContactParams contact_params(const pb::DemSetup& s) {
+  dem::ContactParams c;
+  const auto* refl = s.GetReflection();
+  for (const dem::ContactParamInfo& p : dem::kContactParams) {
+    if (!p.member) continue;
+    const auto* field = s.GetDescriptor()->FindFieldByName(std::string(p.name));
+    if (!field) throw std::logic_error("coupling.proto DemSetup has no field " + std::string(p.name));
+    c.*p.member = refl->GetDouble(s, field);
+  }
+  return c;
+}
+
 DemService::DemService(std::string contact_model) : contact_model_(std::move(contact_model)) {
   std::string names;
   for (const auto& m : dem::DemSystem::available_contact_models()) {
@@ -222,9 +234,6 @@ pb::Envelope DemService::on_setup(const pb::DemSetup& s) {
   if (s.contact_model() != contact_model_)
     throw std::invalid_argument("contact model '" + s.contact_model() + "' requested, this dem_server runs '" +
                                 contact_model_ + "'");
-  if (s.surface_energy() > 0 && !adhesive_)
-    throw std::invalid_argument("surface energy > 0 needs an adhesive contact model; '" + contact_model_ +
-                                "' is not adhesive");
   if (s.substeps_per_step() < 1) throw std::invalid_argument("substeps_per_step must be >= 1");
   dem::DemSetup setup;
   setup.domain_lo = vec3(s.domain_lo(), "domain_lo");
@@ -233,15 +242,8 @@ pb::Envelope DemService::on_setup(const pb::DemSetup& s) {
   setup.gravity = vec3(s.gravity(), "gravity");
   setup.fluid_density = s.fluid_density();
   setup.substep = s.substep();
-  setup.contact.normal_stiffness = s.normal_stiffness();
-  setup.contact.tangential_stiffness = s.tangential_stiffness();
-  setup.contact.restitution = s.restitution();
-  setup.contact.friction = s.friction();
+  setup.contact = contact_params(s);  // DemSystem checks them (and surface energy against the model)
   setup.contact_model = contact_model_;
-  setup.contact.youngs_modulus = s.youngs_modulus();
-  setup.contact.poisson_ratio = s.poisson_ratio();
-  setup.contact.surface_energy = s.surface_energy();
-  setup.contact.critical_rolling_angle = s.critical_rolling_angle();
   for (const auto& w : s.walls()) {
     dem::PlaneWall wall;
     wall.point = vec3(w.point(), "wall point");

@@ -17,7 +17,7 @@ inline constexpr const char* kServerName = "dem_server";
 
 class DemService {
  public:
-  explicit DemService(std::string contact_model = "linear");
+  explicit DemService(std::string contact_model = std::string(dem::kLinear));
   lbmdem::pb::Envelope handle(const lbmdem::pb::Envelope& request, lbmdem::ServeResult& result);
 
  private:
@@ -33,6 +33,10 @@ class DemService {
   int substeps_per_step_ = 0;
   std::int64_t step_ = 0;
 };
+
+// The setup's contact parameters, one field of DemSetup per entry of dem::kContactParams (same
+// name), taken as they are (0 where the message leaves a field out).
+dem::ContactParams contact_params(const lbmdem::pb::DemSetup& setup);
 
 // Binds a REP socket on `endpoint` and serves until shutdown (false: coordinator went silent).
 bool serve(zmq::context_t& ctx, const std::string& endpoint, const std::string& contact_model,

@@ -1,14 +1,17 @@
 // What every contact model file shares: the kinematics the force loop hands to a model, the load
-// it returns, the contact history it keeps, the frame rotation of history springs, and the
-// parameter check used by the models' factories (contact_models.hpp).
+// it returns, the contact history it keeps and the frame rotation of history springs.
 //
 // A contact model is a plain value type (validated numbers only) with
-//   static constexpr std::string_view kName;     // its name in DemSetup::contact_model
+//   static constexpr std::string_view kName;     // its name (kContactModelNames)
 //   static constexpr bool kAdhesive;             // honours surface energies
 //   static constexpr bool kResistsRollingAndTwisting;  // returns ContactLoad::resistance_torque
 //   static Model from_params(const ContactParams&);    // validates, throws std::invalid_argument
+//   double step_stiffness(double effective_radius, double surface_energy) const;
 //   double break_separation(double effective_radius, double surface_energy) const;
 //   ContactLoad operator()(const ContactKinematics&, double dt, ContactHistory&) const;
+// `from_params` checks the parameters kContactParams gives the model (require_contact_params,
+// dem/contact_params.hpp). `step_stiffness` is the normal stiffness k_N [N/m] whose contact time
+// sqrt(m / k_N) limits the DEM step (contact_time()).
 // `break_separation` is how far apart (a positive gap, [m]) a formed contact holds before it
 // breaks: 0 for non-adhesive models, delta_C for JKR (Marshall's rule).
 //
@@ -19,8 +22,6 @@
 #include <Eigen/Geometry>  // cross products
 
 #include <cmath>
-#include <sstream>
-#include <stdexcept>
 
 namespace dem {
 
@@ -123,16 +124,6 @@ inline void rotate_into_tangent_plane(Eigen::Vector3d& spring, const Eigen::Vect
     if (projected_len2 > 0) spring *= std::sqrt(len2 / projected_len2);
     if (turn.sin != 0) spring = turn.cos * spring + turn.sin * n.cross(spring);
   }
-}
-
-// Parameter check for the models' factories: throws std::invalid_argument with the parameter,
-// its allowed range and the value given, e.g. "contact.poisson_ratio must be in (-1, 0.5] (got 0.7)".
-inline void require(bool ok, const char* parameter_and_range, double got) {
-  if (ok) return;
-  std::ostringstream out;
-  out.precision(6);
-  out << parameter_and_range << " (got " << got << ")";
-  throw std::invalid_argument(out.str());
 }
 
 }  // namespace dem

@@ -2,7 +2,8 @@
 // found by its kName, built (and its parameters validated) by its from_params, and the force
 // loops in dem.cpp are instantiated for each alternative and dispatched once per sub-step with
 // std::visit, so the per-contact call is static. Adding a model: write its file (see
-// contact_common.hpp for what a model provides) and add its type to the list below.
+// contact_common.hpp for what a model provides), add its type to the list below, its name to
+// kContactModelNames and its parameters to kContactParams (dem/contact_params.hpp).
 #pragma once
 
 #include <string>
@@ -21,6 +22,14 @@ namespace dem {
 using ContactModel = std::variant<LinearSpringDashpot, HertzMindlin, JkrContact>;
 
 namespace detail {
+
+template <std::size_t... I>
+constexpr bool names_agree(std::index_sequence<I...>) {
+  return ((std::variant_alternative_t<I, ContactModel>::kName == kContactModelNames[I]) && ...);
+}
+static_assert(std::variant_size_v<ContactModel> == kContactModelCount &&
+                  names_agree(std::make_index_sequence<kContactModelCount>{}),
+              "the model table and kContactModelNames (dem/contact_params.hpp) must list the same models");
 
 template <std::size_t... I>
 std::vector<ContactModelInfo> contact_model_table(std::index_sequence<I...>) {

@@ -205,8 +205,9 @@ DemSystem::DemSystem(const DemSetup& setup) : setup_(setup), impl_(std::make_uni
     setup_.walls[w].normal = wall.normal / len;
     if (wall.surface_energy) {
       const double gamma = *wall.surface_energy;
-      if (!(gamma >= 0) || !finite(gamma)) {
-        fail("walls[", w, "]: surface_energy must be >= 0 J/m^2 (got ", gamma, ")");
+      const ContactParamInfo& declared = contact_parameter("wall_surface_energy");
+      if (!declared.range.contains(gamma)) {
+        fail("walls[", w, "]: surface_energy must be ", declared.range.text(declared.unit), " (got ", gamma, ")");
       }
       if (!adhesive && gamma != 0) {
         fail("walls[", w, "]: surface_energy > 0 needs an adhesive contact model; '",

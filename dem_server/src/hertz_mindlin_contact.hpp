@@ -53,7 +53,7 @@ inline double hertz_damping_beta(double restitution) {
 }
 
 struct HertzMindlin {
-  static constexpr std::string_view kName = "hertz-mindlin";
+  static constexpr std::string_view kName = kHertzMindlin;
   static constexpr bool kAdhesive = false;
   static constexpr bool kResistsRollingAndTwisting = false;
 
@@ -63,14 +63,7 @@ struct HertzMindlin {
   double friction = 0;                 // mu_f
 
   static HertzMindlin from_params(const ContactParams& c) {
-    require(c.youngs_modulus > 0 && std::isfinite(c.youngs_modulus),
-            "contact.youngs_modulus must be > 0 Pa", c.youngs_modulus);
-    require(c.poisson_ratio > -1 && c.poisson_ratio <= 0.5, "contact.poisson_ratio must be in (-1, 0.5]",
-            c.poisson_ratio);
-    require(c.restitution > 0 && c.restitution <= 1, "contact.restitution must be in (0, 1]",
-            c.restitution);
-    require(c.friction >= 0 && std::isfinite(c.friction), "contact.friction must be >= 0",
-            c.friction);
+    require_contact_params(kName, c);
     HertzMindlin m;
     m.effective_modulus = effective_youngs_modulus(c.youngs_modulus, c.poisson_ratio);
     m.effective_shear_modulus = dem::effective_shear_modulus(c.youngs_modulus, c.poisson_ratio);
@@ -81,6 +74,12 @@ struct HertzMindlin {
 
   double break_separation(double /*effective_radius*/, double /*surface_energy*/) const {
     return 0.0;
+  }
+
+  // The stiffness of the step limit (contact_time): k_N = (4/3) E* a at a = R*/10, an overlap of
+  // 1 % of R*.
+  double step_stiffness(double effective_radius, double /*surface_energy*/) const {
+    return 4.0 / 3.0 * effective_modulus * (0.1 * effective_radius);
   }
 
   // Elastic normal force (4/3) E* sqrt(R*) delta^(3/2) [N]; 0 for delta <= 0.

@@ -54,6 +54,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <string_view>
@@ -170,7 +171,7 @@ inline double solve_radius_root(double overlap_ratio_value, double warm_start,
 }  // namespace jkr
 
 struct JkrContact {
-  static constexpr std::string_view kName = "jkr";
+  static constexpr std::string_view kName = kJkr;
   static constexpr bool kAdhesive = true;
   static constexpr bool kResistsRollingAndTwisting = true;
 
@@ -181,18 +182,7 @@ struct JkrContact {
   double critical_rolling_angle = 0;   // [rad]
 
   static JkrContact from_params(const ContactParams& c) {
-    require(c.youngs_modulus > 0 && std::isfinite(c.youngs_modulus),
-            "contact.youngs_modulus must be > 0 Pa", c.youngs_modulus);
-    require(c.poisson_ratio > -1 && c.poisson_ratio <= 0.5,
-            "contact.poisson_ratio must be in (-1, 0.5]", c.poisson_ratio);
-    require(c.restitution > 0 && c.restitution <= 1, "contact.restitution must be in (0, 1]",
-            c.restitution);
-    require(c.friction >= 0 && std::isfinite(c.friction), "contact.friction must be >= 0",
-            c.friction);
-    require(c.surface_energy >= 0 && std::isfinite(c.surface_energy),
-            "contact.surface_energy must be >= 0 J/m^2", c.surface_energy);
-    require(c.critical_rolling_angle >= 0 && std::isfinite(c.critical_rolling_angle),
-            "contact.critical_rolling_angle must be >= 0 rad", c.critical_rolling_angle);
+    require_contact_params(kName, c);
     JkrContact m;
     m.effective_modulus = effective_youngs_modulus(c.youngs_modulus, c.poisson_ratio);
     m.effective_shear_modulus = dem::effective_shear_modulus(c.youngs_modulus, c.poisson_ratio);
@@ -206,6 +196,14 @@ struct JkrContact {
   double break_separation(double effective_radius, double surface_energy) const {
     if (!(surface_energy > 0)) return 0.0;
     return jkr::scales(effective_radius, effective_modulus, surface_energy).critical_overlap;
+  }
+
+  // The stiffness of the step limit (contact_time): k_N = (4/3) E* a at the zero-load radius a0,
+  // or at a = R*/10 (an overlap of 1 % of R*) where that is larger (no or weak adhesion).
+  double step_stiffness(double effective_radius, double surface_energy) const {
+    const double a0 =
+        surface_energy > 0 ? jkr::zero_load_radius(effective_radius, effective_modulus, surface_energy) : 0.0;
+    return 4.0 / 3.0 * effective_modulus * std::max(a0, 0.1 * effective_radius);
   }
 
   ContactLoad operator()(const ContactKinematics& c, double dt, ContactHistory& history) const {

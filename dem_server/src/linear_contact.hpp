@@ -68,7 +68,7 @@ inline double clamped_damping_ratio(double restitution) {
 }
 
 struct LinearSpringDashpot {
-  static constexpr std::string_view kName = "linear";
+  static constexpr std::string_view kName = kLinear;
   static constexpr bool kAdhesive = false;
   static constexpr bool kResistsRollingAndTwisting = false;
 
@@ -78,15 +78,7 @@ struct LinearSpringDashpot {
   double friction = 0;              // mu_f
 
   static LinearSpringDashpot from_params(const ContactParams& c) {
-    require(c.normal_stiffness > 0 && std::isfinite(c.normal_stiffness),
-            "contact.normal_stiffness must be > 0 N/m", c.normal_stiffness);
-    require(c.tangential_stiffness >= 0 && std::isfinite(c.tangential_stiffness),
-            "contact.tangential_stiffness must be >= 0 N/m, 0 selecting 2/7 normal_stiffness",
-            c.tangential_stiffness);
-    require(c.restitution > 0 && c.restitution <= 1, "contact.restitution must be in (0, 1]",
-            c.restitution);
-    require(c.friction >= 0 && std::isfinite(c.friction), "contact.friction must be >= 0",
-            c.friction);
+    require_contact_params(kName, c);
     LinearSpringDashpot m;
     m.normal_stiffness = c.normal_stiffness;
     m.tangential_stiffness =
@@ -94,6 +86,11 @@ struct LinearSpringDashpot {
     m.damping_ratio = clamped_damping_ratio(c.restitution);
     m.friction = c.friction;
     return m;
+  }
+
+  // The stiffness of the step limit (contact_time): k_N itself.
+  double step_stiffness(double /*effective_radius*/, double /*surface_energy*/) const {
+    return normal_stiffness;
   }
 
   // A contact breaks as soon as the overlap is gone.

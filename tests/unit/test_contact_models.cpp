@@ -73,6 +73,57 @@ using dem_test::expect_invalid;
 // ---------------------------------------------------------------------------------------------
 // The table
 
+// The one declaration of the parameters (dem/contact_params.hpp): defaults, the checks and the
+// contact time of the step limit against the closed forms.
+TEST(ContactParams, DefaultsAreTheDeclaredOnes) {
+  const dem::ContactParams c;
+  for (const dem::ContactParamInfo& p : dem::kContactParams) {
+    if (!p.member) continue;
+    EXPECT_EQ(c.*p.member, p.default_value.value_or(0.0)) << p.name;
+  }
+  EXPECT_EQ(c.restitution, 0.5);
+  EXPECT_EQ(c.friction, 0.5);
+  EXPECT_EQ(c.poisson_ratio, 0.3);
+  EXPECT_EQ(c.critical_rolling_angle, 0.01);
+  EXPECT_EQ(dem::contact_parameter("poisson_ratio").range.text(""), "in (-1, 0.5]");
+  EXPECT_EQ(dem::contact_parameter("normal_stiffness").range.text("N/m"), "> 0 N/m");
+  EXPECT_EQ(dem::contact_parameter("tangential_stiffness").held_text(), ">= 0 N/m, 0 selecting 2/7 normal_stiffness");
+  EXPECT_EQ(dem::contact_model_list(), "linear, hertz-mindlin or jkr");
+  const std::string help = dem::contact_models_help();
+  for (const dem::ContactParamInfo& p : dem::kContactParams)
+    EXPECT_NE(help.find(std::string(p.name)), std::string::npos) << p.name;
+  // Each model reads the parameters its from_params checks: one out of range is named.
+  for (std::string_view model : dem::kContactModelNames)
+    for (const dem::ContactParamInfo& p : dem::kContactParams) {
+      if (!p.member || !p.read_by(model)) continue;
+      dem::ContactParams bad;
+      bad.normal_stiffness = 1e3;
+      bad.youngs_modulus = 1e9;
+      bad.*p.member = -2;
+      expect_invalid([&] { dem::make_contact_model(model, bad); }, "contact." + std::string(p.name) + " must be");
+    }
+}
+
+TEST(ContactParams, ContactTimeOfEachModel) {
+  const double m = 1e-9, r = 1e-4;
+  dem::ContactParams c;
+  c.normal_stiffness = 10;
+  EXPECT_EQ(dem::contact_time("linear", c, m, r), std::sqrt(m / 10));
+  c.youngs_modulus = 1e7;
+  c.poisson_ratio = 0.25;
+  const double e_star = 1e7 / (2 * (1 - 0.25 * 0.25)), r_star = r / 2;
+  // Hertz: k_N = (4/3) E* a at a = R*/10; JKR without adhesion the same.
+  EXPECT_DOUBLE_EQ(dem::contact_time("hertz-mindlin", c, m, r), std::sqrt(m / (4.0 / 3.0 * e_star * 0.1 * r_star)));
+  EXPECT_DOUBLE_EQ(dem::contact_time("jkr", c, m, r), dem::contact_time("hertz-mindlin", c, m, r));
+  // JKR: at the zero-load radius a0 = (9 pi gamma R*^2 / E*)^(1/3) when that is larger.
+  c.surface_energy = 1.0;
+  const double a0 = std::cbrt(9 * std::numbers::pi * 1.0 * r_star * r_star / e_star);
+  ASSERT_GT(a0, 0.1 * r_star);
+  EXPECT_DOUBLE_EQ(dem::contact_time("jkr", c, m, r), std::sqrt(m / (4.0 / 3.0 * e_star * a0)));
+  EXPECT_EQ(dem::largest_stable_substep(1.0), 0.2);
+  EXPECT_EQ(dem::largest_accurate_substep(1.0), 0.05);
+}
+
 TEST(ContactModelTable, ListsTheModelsWithTheirAdhesionFlags) {
   const std::vector<dem::ContactModelInfo> models = DemSystem::available_contact_models();
   ASSERT_EQ(models.size(), 3u);

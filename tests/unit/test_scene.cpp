@@ -5,7 +5,10 @@
 #include <algorithm>
 #include <cmath>
 
+#include "coupling.pb.h"
+#include "dem/contact_params.hpp"
 #include "scene.hpp"
+#include "scene.pb.h"
 
 namespace {
 
@@ -218,6 +221,35 @@ TEST(Scene, ParticlesSmallerThanFourCellsAreRefusedWithAFluid) {
                            "position { x: 50e-6 y: 15e-6 z: 15e-6 } } }\n";
   EXPECT_NE(refusal(text).find("particles.particle[0].radius: the particle is 3 cells across"), std::string::npos)
       << refusal(text);
+}
+
+// The scene reads the contact parameters by the names of their declaration
+// (dem/contact_params.hpp) and sends them under the same names; every scene model is a DEM model.
+TEST(Scene, ContactParametersAreFieldsOfTheSceneAndTheSetup) {
+  namespace gp = google::protobuf;
+  for (const dem::ContactParamInfo& p : dem::kContactParams) {
+    const gp::FieldDescriptor* in = lbmdem::scene::Particles::descriptor()->FindFieldByName(std::string(p.name));
+    ASSERT_NE(in, nullptr) << p.name;
+    EXPECT_EQ(in->cpp_type(), gp::FieldDescriptor::CPPTYPE_DOUBLE) << p.name;
+    EXPECT_TRUE(in->has_presence()) << p.name;
+    if (!p.member) continue;
+    const gp::FieldDescriptor* out = lbmdem::coupling::DemSetup::descriptor()->FindFieldByName(std::string(p.name));
+    ASSERT_NE(out, nullptr) << p.name;
+    EXPECT_EQ(out->cpp_type(), gp::FieldDescriptor::CPPTYPE_DOUBLE) << p.name;
+  }
+  const gp::EnumDescriptor* models = lbmdem::scene::Particles::ContactModel_descriptor();
+  for (int i = 0; i < models->value_count(); ++i) {
+    const auto model = lbmdem::scene::Particles::ContactModel(models->value(i)->number());
+    std::string text(kDem);
+    const std::string params = model == lbmdem::scene::Particles::HERTZ_MINDLIN || model == lbmdem::scene::Particles::JKR
+                                   ? "youngs_modulus: 1e4"
+                                   : "normal_stiffness: 10";
+    text.replace(text.find("normal_stiffness: 10"), 20, "contact_model: " + models->value(i)->name() + " " + params);
+    const auto s = coord::parse_scene(text, "s.pbtxt");
+    EXPECT_NE(std::find(dem::kContactModelNames.begin(), dem::kContactModelNames.end(), s.dem.contact_model()),
+              dem::kContactModelNames.end())
+        << models->value(i)->name() << " -> " << s.dem.contact_model();
+  }
 }
 
 TEST(Scene, DefaultSceneIsValid) {

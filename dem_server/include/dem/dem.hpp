@@ -34,6 +34,8 @@
 #include <utility>
 #include <vector>
 
+#include "dem/contact_params.hpp"
+
 namespace dem {
 
 using Vec3 = Eigen::Vector3d;
@@ -44,40 +46,15 @@ struct PlaneWall {
   Vec3 point{0, 0, 0};
   Vec3 normal{0, 0, 1};  // pointing into the domain; normalised by DemSystem, must be non-zero
   // Adhesive contact models only ("jkr"): a wall marked non-adhesive has no surface energy (a
-  // Hertz contact); an adhesive one has `surface_energy` [J/m^2] (>= 0) when given, else that of
-  // the particles (contact.surface_energy). The wall has the particles' E and Poisson ratio and
+  // Hertz contact); an adhesive one has `surface_energy` [J/m^2] (wall_surface_energy of
+  // kContactParams) when given, else that of the particles (contact.surface_energy). The wall has the particles' E and Poisson ratio and
   // an infinite radius, so R* = R of the particle.
   bool adhesive = true;
   std::optional<double> surface_energy = std::nullopt;
 };
 
-// Contact parameters of all models; each model reads (and validates) the ones it names below.
-struct ContactParams {
-  // "linear" (Eq. 19 of the paper plus Coulomb friction):
-  double normal_stiffness = 0;      // k_N [N/m], > 0
-  double tangential_stiffness = 0;  // k_T [N/m], >= 0; 0 means (2/7) k_N
-
-  // All models.
-  // e in (0, 1]: the ratio of rebound to approach normal speed of a binary collision.
-  //  - "linear": it fixes eta_N = 2 zeta(e) sqrt(m* k_N). Because the normal force is clamped to
-  //    be non-negative (no tension at separation), zeta(e) is the damping ratio of the clamped
-  //    linear dashpot, solved once from its closed-form restitution; it is not the unclamped
-  //    (-ln e)/sqrt(pi^2 + ln^2 e), which with the clamp would give e.g. 0.325 instead of 0.2
-  //    (see linear_contact.hpp).
-  //  - "hertz-mindlin": the standard DEM dashpot 2 sqrt(5/6) beta(e) sqrt(S_n m*), exact for the
-  //    Hertz contact (see hertz_mindlin_contact.hpp).
-  //  - "jkr": eta_N = alpha(e) sqrt(2 m* k_N) with the Tsuji fit alpha(e) (physics.md section 4
-  //    with the factor 2 the fit needs to return e, see jkr_contact.hpp); adhesion dissipates more.
-  double restitution = 0.5;
-  double friction = 0.5;  // mu_f >= 0, Coulomb sliding friction coefficient
-
-  // "hertz-mindlin" and "jkr": one material for all particles (walls: the same material).
-  double youngs_modulus = 0;  // E [Pa], > 0
-  double poisson_ratio = 0.3;  // in (-1, 0.5]
-  // "jkr" only:
-  double surface_energy = 0;             // gamma [J/m^2], >= 0; 0: no adhesion (Hertz contact)
-  double critical_rolling_angle = 0.01;  // [rad], >= 0: xi_crit = angle * R* (paper Table 4)
-};
+// The contact parameters (ContactParams), their ranges and defaults, and the contact time:
+// dem/contact_params.hpp.
 
 // One entry of the contact model table (for the server's capabilities).
 struct ContactModelInfo {
@@ -92,7 +69,7 @@ struct DemSetup {
   Vec3 gravity{0, 0, 0};                              // [m/s^2]
   double fluid_density = 0;                           // rho_f for buoyancy [kg/m^3]; 0 = vacuum
   double substep = 0;                                 // DEM time step [s]
-  std::string contact_model = "linear";               // a name of available_contact_models()
+  std::string contact_model{kLinear};                 // a name of available_contact_models()
   ContactParams contact;
   std::vector<PlaneWall> walls;
 };
@@ -206,7 +183,8 @@ class DemSystem {
   DemState state() const;
   void restore(const DemState& state);
 
-  // Largest stable step for the linear model: sqrt(m_min / k_N) (the caller asks for a fifth of it).
+  // sqrt(m_min / k_N) for a linear stiffness k_N; throws for non-positive arguments. The step
+  // limit of any model: contact_time() (dem/contact_params.hpp).
   static double contact_time_scale(double min_mass, double normal_stiffness);
 
   // The contact models this library implements, in the order of the model table.
