@@ -17,12 +17,16 @@ target_compile_options(bench_imb_study PRIVATE -O3)
 target_compile_definitions(bench_imb_study PRIVATE IMB_STUDY_CSV="${CMAKE_SOURCE_DIR}/bench/imb_study.csv")
 
 # Stability stress map (issue 6, part 2): duct flow, settling sphere and adhesive suspension
-# swept in-process; writes bench/stability_map.csv (compiled into the coordinator for
-# `coordinator check`); plot with tools/plot_stability_map.py.
+# swept in-process. The sweep's scenes are a library of their own (also used by the tests); the
+# map is written where --csv says (bench/run.sh --stability: data/stability_map.csv, which the
+# coordinator compiles in for `coordinator check`); plot with tools/plot_stability_map.py.
+add_library(stability_cases STATIC stability_cases.cpp)
+target_include_directories(stability_cases PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(stability_cases PUBLIC coordinator_lib)
+
 add_executable(bench_stability_map bench_stability_map.cpp)
-target_link_libraries(bench_stability_map PRIVATE coordinator_lib)
+target_link_libraries(bench_stability_map PRIVATE stability_cases coordinator_lib)
 target_compile_options(bench_stability_map PRIVATE -O3)
-target_compile_definitions(bench_stability_map PRIVATE STABILITY_MAP_CSV="${CMAKE_SOURCE_DIR}/bench/stability_map.csv")
 
 # Coupled runs (issue 5 targets 3-6): duct case 9 against the particle-free duct over inproc,
 # ipc and tcp, thread scaling, the skipped-work rows and the cost of the instability checks.

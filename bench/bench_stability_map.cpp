@@ -15,8 +15,8 @@
 // any other exit code (3 included); "n/a" = stable, or refused by the scene check (exit 2).
 //
 // Each point runs in a forked child (so a crash or a hang is recorded, not fatal) with a wall
-// clock limit. Scenes: coordinator/stability.cpp. Writes --csv (default bench/stability_map.csv
-// for the full sweep; --quick writes only with --csv) and prints a table.
+// clock limit. Scenes: bench/stability_cases.cpp. Prints a table; writes the map to --csv PATH
+// only (bench/run.sh --stability gives data/stability_map.csv, the map the coordinator compiles in).
 //
 // Usage: bench_stability_map [--quick] [--csv PATH] [--case duct|sphere|suspension] [--timeout S]
 //                            [--work DIR] [--scene-dir DIR]
@@ -43,11 +43,8 @@
 #include "run.hpp"
 #include "scene.hpp"
 #include "stability.hpp"
+#include "stability_cases.hpp"
 #include "summary.pb.h"
-
-#ifndef STABILITY_MAP_CSV
-#define STABILITY_MAP_CSV "stability_map.csv"
-#endif
 
 namespace fs = std::filesystem;
 namespace st = coord::stability;
@@ -255,7 +252,6 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  if (opt.csv.empty() && !opt.quick && opt.only.empty()) opt.csv = STABILITY_MAP_CSV;
   setenv("OMP_NUM_THREADS", "1", 1);  // one core per point (the fluid scenes also say threads: 1)
   fs::create_directories(opt.work);
   if (!opt.scene_dir.empty()) fs::create_directories(opt.scene_dir);
@@ -286,7 +282,7 @@ int main(int argc, char** argv) {
     if (!opt.duct_us.empty()) us = opt.duct_us;
     for (double tau : taus)
       for (double u : us) {
-        st::DuctPoint p;
+        bench::DuctPoint p;
         p.tau = tau;
         p.u_lattice = u;
         p.length = 16;  // a cube of 16^3 cells: room for 3-D disturbances along the flow
@@ -294,7 +290,7 @@ int main(int argc, char** argv) {
         if (opt.duct_max_steps > 0) p.max_steps = opt.duct_max_steps;
         if (opt.duct_length > 0) p.length = opt.duct_length;
         if (opt.duct_width > 0) p.width = opt.duct_width;
-        const auto setup = st::duct_scene(p);
+        const auto setup = bench::duct_scene(p);
         const Outcome o = run_point(setup.text, "duct", opt.work / "point", opt.timeout);
         st::MapRow row;
         row.kind = "duct";
@@ -332,11 +328,11 @@ int main(int argc, char** argv) {
     for (double tau : taus)
       for (double ratio : ratios)
         for (double re : res) {
-          st::SpherePoint p;
+          bench::SpherePoint p;
           p.tau = tau;
           p.density_ratio = ratio;
           p.re_p = re;
-          const auto setup = st::sphere_scene(p);
+          const auto setup = bench::sphere_scene(p);
           const Outcome o = run_point(setup.text, "sphere", opt.work / "point", opt.timeout);
           st::MapRow row;
           row.kind = "sphere";
@@ -372,11 +368,11 @@ int main(int argc, char** argv) {
                                                : std::vector<double>{0.01, 0.1, 0.2, 0.3};
     for (double gamma : gammas)
       for (double phi : phis) {
-        st::SuspensionPoint p;
+        bench::SuspensionPoint p;
         p.surface_energy = gamma;
         p.solid_fraction = phi;
         p.steps = opt.quick ? 1000 : 4000;
-        const auto setup = st::suspension_scene(p);
+        const auto setup = bench::suspension_scene(p);
         const Outcome o = run_point(setup.text, "suspension", opt.work / "point", opt.timeout);
         st::MapRow row;
         row.kind = "suspension";
@@ -416,6 +412,8 @@ int main(int argc, char** argv) {
     out << st::csv_header() << "\n";
     for (const auto& r : rows) out << st::csv_line(r) << "\n";
     std::printf("wrote %s\n", opt.csv.c_str());
+  } else {
+    std::printf("map not written (no --csv PATH; the coordinator's map is data/stability_map.csv)\n");
   }
   fs::remove_all(opt.work / "point");
   return 0;

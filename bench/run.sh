@@ -12,8 +12,8 @@
 #   bench_imb_study    (with --study) run time against error of the IMB coupling; writes
 #                      bench/imb_study.csv and, with python3-matplotlib, bench/imb_study.png
 #   bench_stability_map (with --stability) the stability stress map (about 10 minutes on one core,
-#                      1 with --quick): writes bench/stability_map.csv (full sweep only) and
-#                      bench/stability_map.png
+#                      1 with --quick): writes data/stability_map.csv (full sweep only; the map
+#                      the coordinator compiles in) and bench/stability_map.png
 #   --long-run         100 000 coupled steps of bench/long_run.pbtxt (about a minute), printing
 #                      each process's resident memory at the first report and at the end
 # Usage: bench/run.sh [--quick] [--study] [--stability] [--long-run]
@@ -61,7 +61,7 @@ if [ "$stability" = yes ]; then
   if [ ${#quick[@]} -gt 0 ]; then
     "$build/bench/bench_stability_map" --quick
   else
-    "$build/bench/bench_stability_map" --csv "$here/bench/stability_map.csv"
+    "$build/bench/bench_stability_map" --csv "$here/data/stability_map.csv"
     /usr/bin/python3 "$here/tools/plot_stability_map.py" || echo "plot skipped (python3-matplotlib missing?)"
   fi
 fi

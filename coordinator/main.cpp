@@ -106,7 +106,7 @@ int main(int argc, char** argv) {
                                            : coord::load_scene_file(scene_path);
     if (check->parsed()) {
       coord::print_check(scene, std::cout);
-      // The set-up against the measured stability map (bench/stability_map.csv, compiled in).
+      // The set-up against the measured stability map (data/stability_map.csv, compiled in).
       for (const auto& w : coord::stability_warnings(scene)) std::cout << "warning: " << w << "\n";
       return coord::kExitDone;
     }

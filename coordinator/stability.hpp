@@ -1,11 +1,11 @@
-// The stability stress map (issue 6, part 2): the three sweep cases' scenes, the measured map
-// (bench/stability_map.csv, written by bench/bench_stability_map and compiled into the
-// coordinator at build time) and the warnings `coordinator check` and `coordinator run` print
-// for a scene whose set-up lies near a point of the map that went unstable.
+// The stability stress map (issue 6, part 2): the measured map (data/stability_map.csv, written
+// by bench/bench_stability_map --csv and compiled into the coordinator at build time) and the
+// warnings `coordinator check` and `coordinator run` print for a scene whose set-up lies near a
+// point of the map that went unstable.
 //
-// The scene builders live here, next to the warnings, so that the map's axes (tau, peak lattice
-// velocity, density ratio, particle Reynolds number, surface energy, solid fraction) mean the
-// same thing when the map is measured and when a scene is compared with it.
+// describe() puts a scene on the map's axes (tau, peak lattice velocity, density ratio, particle
+// Reynolds number, surface energy, solid fraction); the sweep's scenes (bench/stability_cases.hpp)
+// are built on the same definitions, Abraham's drag below included.
 #pragma once
 
 #include <cstdint>
@@ -25,7 +25,7 @@ std::vector<std::string> stability_warnings(const ResolvedScene& scene);
 
 namespace stability {
 
-// ---- the sweep cases ----------------------------------------------------------------------------
+// ---- the particle Reynolds number axis --------------------------------------------------------------
 
 // Abraham (1970), paper Eq. 26: C_D = C0 (1 + delta0 / sqrt(Re))^2, C0 = 0.292386, delta0 = 9.06.
 double abraham_cd(double re);
@@ -34,73 +34,9 @@ double abraham_cd(double re);
 // |rho_p/rho_f - 1| g (pi/6) d^3 = C_D(Re) (pi/8) d^2 u^2, Re = u d / nu. 0 when ratio == 1 or g == 0.
 double abraham_terminal_speed(double d, double density_ratio, double nu, double g);
 
-// Duct flow: a periodic square duct of width x width cells (walls on the four side faces) and
-// `length` cells along x, dx = 1 um, water (nu = 1e-6 m^2/s), at relaxation time tau, driven by
-// the pressure gradient whose exact steady peak velocity is u_lattice (lattice units). The run
-// lasts `efolds` e-folding times of the slowest start-up mode (rate 2 pi^2 nu / W^2), at most
-// max_steps steps; summary.json's duct_l2_error compares plane x = 0 with the exact series.
-struct DuctPoint {
-  double tau = 0.8;
-  double u_lattice = 0.05;
-  int width = 16;
-  int length = 16;
-  double efolds = 8;                // transient left: about exp(-efolds) of u_max
-  std::int64_t max_steps = 250000;  // cap; a capped run has not reached the steady state
-};
-struct DuctSetup {
-  std::string text;
-  std::int64_t steps = 0;
-  double efolds_run = 0;  // e-folding times the run lasts (< DuctPoint::efolds when capped)
-  bool steady = true;     // the transient left is below exp(-DuctPoint::efolds)
-};
-DuctSetup duct_scene(const DuctPoint& p);
-
-// Settling (density ratio > 1) or rising (< 1) sphere: a closed box of 6 x 6 diameters across
-// and tall enough for the travel, d = diameter_cells cells, dx = 0.1 mm, water. Gravity is set so
-// that Abraham's unbounded terminal speed gives particle Reynolds number re_p. The run lasts
-// about 6 particle relaxation times (with the drag at re_p and the added mass); the sphere's
-// peak speed (summary.json max_particle_speed) is compared with that terminal speed.
-struct SpherePoint {
-  double tau = 0.6;
-  double density_ratio = 2;
-  double re_p = 1;
-  int diameter_cells = 6;
-  double box_diameters = 6;  // box width / d
-  double relaxation_times = 6;
-};
-struct SphereSetup {
-  std::string text;
-  double u_ref = 0;          // Abraham terminal speed, unbounded fluid [m/s]
-  double u_ref_lattice = 0;  // the same in lattice units
-  double dx = 0, dt = 0;
-  std::int64_t steps = 0;
-};
-SphereSetup sphere_scene(const SpherePoint& p);
-
-// Adhesive suspension: JKR particles (the default scene's Table 4 coal: r = 2.5 um, 1400 kg/m^3)
-// in a periodic 40 x 18 x 18 um duct at dx = 1 um (walls on the y and z faces), tau = 0.65,
-// driven to a peak lattice velocity u_lattice (exact duct solution without particles), gravity
-// -z. Particles sit on a 7 x 3 x 3 lattice of slots (0.6-0.9 um gaps), a fixed pseudo-random
-// choice of them for the requested solid fraction (at most 31.8 %), each with a pseudo-random
-// initial velocity of up to initial_speed per component so that contacts form within the run.
-struct SuspensionPoint {
-  double surface_energy = 3e-3;  // [J/m^2]
-  double solid_fraction = 0.1;
-  double tau = 0.65;
-  double u_lattice = 0.02;
-  double initial_speed = 0.5;  // [m/s] (the peak fluid velocity is 0.4 m/s at u_lattice 0.02)
-  std::int64_t steps = 4000;
-};
-struct SuspensionSetup {
-  std::string text;
-  int particles = 0;
-  double solid_fraction = 0;  // what the particles placed give
-};
-SuspensionSetup suspension_scene(const SuspensionPoint& p);
-
 // ---- the measured map -----------------------------------------------------------------------------
 
-// One row of bench/stability_map.csv. Columns: case, tau, u_lattice, density_ratio, re_p,
+// One row of data/stability_map.csv. Columns: case, tau, u_lattice, density_ratio, re_p,
 // surface_energy, solid_fraction, status, exit_code, error, caught, message. Empty numbers are NaN.
 struct MapRow {
   std::string kind;  // "duct", "sphere", "suspension"
@@ -116,7 +52,7 @@ struct MapRow {
 std::string csv_header();
 std::string csv_line(const MapRow& r);
 std::vector<MapRow> parse_map_csv(const std::string& text);
-// bench/stability_map.csv as it was when the coordinator was built ("" when it did not exist).
+// data/stability_map.csv as it was when the coordinator was built ("" when it did not exist).
 const std::string& embedded_map_csv();
 
 // stability_warnings() against a given map (the tests use their own).

@@ -29,7 +29,7 @@ target_include_directories(test_contact_models PRIVATE ${CMAKE_SOURCE_DIR}/dem_s
 lbmdem_test(test_output unit SOURCES unit/test_output.cpp LIBS coordinator_lib)
 lbmdem_test(test_scene unit SOURCES unit/test_scene.cpp LIBS coordinator_lib)
 lbmdem_test(test_protocol unit SOURCES unit/test_protocol.cpp LIBS coordinator_lib)
-lbmdem_test(test_stability unit SOURCES unit/test_stability.cpp LIBS coordinator_lib)
+lbmdem_test(test_stability unit SOURCES unit/test_stability.cpp LIBS coordinator_lib stability_cases)
 lbmdem_test(test_cpu_time unit SOURCES unit/test_cpu_time.cpp LIBS coordinator_lib)
 lbmdem_test(test_bad_scenes unit SOURCES unit/test_bad_scenes.cpp LIBS)
 add_dependencies(test_bad_scenes coordinator)
@@ -48,7 +48,8 @@ add_dependencies(test_checkpoint fluid_server dem_server coordinator)
 
 # Full validation cases: label `long`, outside CI (scripts/test.sh --long -L long).
 lbmdem_test(test_validation_long long SOURCES long/test_validation_long.cpp LIBS coordinator_lib TIMEOUT 3600)
-lbmdem_test(test_stability_map long SOURCES long/test_stability_map.cpp LIBS coordinator_lib TIMEOUT 1800)
+lbmdem_test(test_stability_map long SOURCES long/test_stability_map.cpp LIBS coordinator_lib stability_cases
+            TIMEOUT 1800)
 lbmdem_test(test_long_run long SOURCES long/test_long_run.cpp TIMEOUT 3600)
 target_include_directories(test_long_run PRIVATE ${CMAKE_SOURCE_DIR}/tests/integration ${HDF5_INCLUDE_DIRS})
 target_link_libraries(test_long_run PRIVATE ${HDF5_C_LIBRARIES})

@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Draws bench/stability_map.png from bench/stability_map.csv (bench/bench_stability_map).
+"""Draws bench/stability_map.png from data/stability_map.csv (bench/bench_stability_map --csv).
 
 One panel per case: duct flow (tau vs peak lattice velocity), settling sphere (density ratio vs
 Re_p, one marker offset per tau), adhesive suspension (surface energy vs solid fraction).
@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-CSV = sys.argv[1] if len(sys.argv) > 1 else os.path.join(HERE, "..", "bench", "stability_map.csv")
+CSV = sys.argv[1] if len(sys.argv) > 1 else os.path.join(HERE, "..", "data", "stability_map.csv")
 PNG = sys.argv[2] if len(sys.argv) > 2 else os.path.join(HERE, "..", "bench", "stability_map.png")
 
 STYLE = {

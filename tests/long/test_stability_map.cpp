@@ -1,5 +1,5 @@
 // A reduced stability stress map (CTest label `long`; the full sweep is bench/bench_stability_map):
-// the same scenes (coordinator/stability.cpp) run in-process. Asserts that every point that goes
+// the same scenes (bench/stability_cases.cpp) run in-process. Asserts that every point that goes
 // unstable is caught (exit 4 with a message naming a likely cause), that stable points at
 // moderate parameters are as accurate as the method allows, and that known-unstable points are
 // unstable and caught. About a minute on one core.
@@ -14,6 +14,7 @@
 #include "run.hpp"
 #include "scene.hpp"
 #include "stability.hpp"
+#include "stability_cases.hpp"
 #include "summary.pb.h"
 
 namespace {
@@ -61,10 +62,10 @@ void expect_unstable_and_caught(const Result& r, const std::string& name, const 
 }
 
 std::string duct_text(double tau, double u) {
-  st::DuctPoint p;
+  bench::DuctPoint p;
   p.tau = tau;
   p.u_lattice = u;
-  return st::duct_scene(p).text;
+  return bench::duct_scene(p).text;
 }
 
 TEST(StabilityMap, DuctModerateIsAccurate) {
@@ -108,11 +109,11 @@ TEST(StabilityMap, SphereLightIsCaughtHeavyIsAccurate) {
   // A sphere half as dense as the fluid under the explicit IMB coupling: unstable within the first
   // hundred steps in the map; caught, the message naming the particle.
   {
-    st::SpherePoint p;
+    bench::SpherePoint p;
     p.tau = 0.6;
     p.density_ratio = 0.5;
     p.re_p = 1;
-    const Result r = run(st::sphere_scene(p).text, "sphere_light");
+    const Result r = run(bench::sphere_scene(p).text, "sphere_light");
     expect_unstable_and_caught(r, "sphere ratio 0.5", "particle");
   }
   // Density ratio 2 at Re_p 10, tau 0.6: peak speed against Abraham's unbounded terminal speed.
@@ -121,11 +122,11 @@ TEST(StabilityMap, SphereLightIsCaughtHeavyIsAccurate) {
   // d/W = 1/6 gives 1/K = 0.63 in Stokes flow, much less at Re 10; the map: -6.1 %). Bound:
   // between -15 % and 0.
   {
-    st::SpherePoint p;
+    bench::SpherePoint p;
     p.tau = 0.6;
     p.density_ratio = 2;
     p.re_p = 10;
-    const auto setup = st::sphere_scene(p);
+    const auto setup = bench::sphere_scene(p);
     const Result r = run(setup.text, "sphere_heavy");
     ASSERT_EQ(r.code, 0) << r.log;
     const double err = r.summary.max_particle_speed() / setup.u_ref - 1;
@@ -140,11 +141,11 @@ TEST(StabilityMap, SuspensionStableOrCaught) {
   // The extreme corner of the suspension map: 30 mJ/m^2 at 30 % solids. No reference: exit 0 (or a
   // caught instability), overlaps small (JKR with E = 0.99 GPa: equilibrium overlap ~1e-3 R).
   for (double gamma : {0.0, 30e-3}) {
-    st::SuspensionPoint p;
+    bench::SuspensionPoint p;
     p.surface_energy = gamma;
     p.solid_fraction = 0.3;
     p.steps = 2000;
-    const Result r = run(st::suspension_scene(p).text, "suspension_" + std::to_string(gamma));
+    const Result r = run(bench::suspension_scene(p).text, "suspension_" + std::to_string(gamma));
     expect_stable_or_caught(r, "suspension");
     if (r.code == 0) {
       EXPECT_LT(r.summary.max_overlap_ratio(), 0.05);
@@ -160,11 +161,11 @@ TEST(StabilityMap, EveryUnstablePointIsCaught) {
   };
   for (const Case& c : {Case{0.501, 0.25}, Case{0.505, 0.2}, Case{0.51, 0.25}, Case{0.55, 0.25}, Case{2.0, 0.25}}) {
     const std::string name = "diag_tau" + std::to_string(c.tau) + "_u" + std::to_string(c.u);
-    st::DuctPoint p;
+    bench::DuctPoint p;
     p.tau = c.tau;
     p.u_lattice = c.u;
     p.max_steps = 60000;
-    const Result r = run(st::duct_scene(p).text, name);
+    const Result r = run(bench::duct_scene(p).text, name);
     expect_stable_or_caught(r, name);
     if (r.code == 0) {
       EXPECT_LT(r.summary.max_mach(), 1.0) << name;

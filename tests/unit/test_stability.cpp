@@ -1,6 +1,6 @@
 // stability_warnings(): a scene's set-up against the measured stability map (coordinator/stability.hpp).
 // Part against a small map written here (independent of the measurement), part against the map
-// compiled in from bench/stability_map.csv.
+// compiled in from data/stability_map.csv.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,6 +10,7 @@
 
 #include "scene.hpp"
 #include "stability.hpp"
+#include "stability_cases.hpp"
 
 namespace {
 
@@ -26,10 +27,10 @@ std::string join(const std::vector<std::string>& v) {
 }
 
 coord::ResolvedScene duct(double tau, double u) {
-  st::DuctPoint p;
+  bench::DuctPoint p;
   p.tau = tau;
   p.u_lattice = u;
-  return coord::parse_scene(st::duct_scene(p).text, "duct");
+  return coord::parse_scene(bench::duct_scene(p).text, "duct");
 }
 
 const char* kMap =
@@ -95,20 +96,20 @@ TEST(StabilityMap, SceneOnTheMapsAxes) {
   EXPECT_DOUBLE_EQ(u.surface_energy, 3e-3);
   EXPECT_NEAR(u.solid_fraction, 0.0273, 0.0005);
   // A sphere of the map: the Reynolds number from Abraham's terminal speed is the one it was built for.
-  st::SpherePoint p;
+  bench::SpherePoint p;
   p.tau = 0.6;
   p.density_ratio = 2;
   p.re_p = 1;
-  const auto s = st::describe(coord::parse_scene(st::sphere_scene(p).text, "sphere"));
+  const auto s = st::describe(coord::parse_scene(bench::sphere_scene(p).text, "sphere"));
   EXPECT_EQ(s.particles, 1);
   EXPECT_DOUBLE_EQ(s.density_ratio, 2);
   EXPECT_NEAR(s.re_p, 1, 1e-9);
 }
 
-// Against the map compiled in (bench/stability_map.csv as measured).
+// Against the map compiled in (data/stability_map.csv as measured).
 TEST(StabilityMap, EmbeddedMap) {
   const auto map = st::parse_map_csv(st::embedded_map_csv());
-  if (map.empty()) GTEST_SKIP() << "bench/stability_map.csv was not there at build time";
+  if (map.empty()) GTEST_SKIP() << "data/stability_map.csv was not there at build time";
   // tau 0.5005 at a peak lattice velocity of 0.25 blew up in the measured map.
   auto w = coord::stability_warnings(duct(0.5005, 0.25));
   EXPECT_TRUE(any_contains(w, "went unstable")) << join(w);
