@@ -39,7 +39,7 @@ int main(int argc, char** argv) {
                                            : coord::load_scene_file(cmd.scene_path);
     if (cmd.verb == Verb::kCheck) {
       coord::print_check(scene, std::cout);
-      // The set-up against the measured stability map (compiled in).
+      // The set-up against the measured stability map (data/stability_map.csv, compiled in).
       for (const auto& w : coord::stability_warnings(scene)) std::cout << "warning: " << w << "\n";
       return coord::kExitDone;
     }

@@ -1,0 +1,305 @@
+// Scene section: the particles (contact model and parameters, walls, the particle list, the DEM
+// step against the contact time), resolved into the DEM server's setup message.
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <numbers>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include "dem/contact_params.hpp"
+#include "dem/dem.hpp"
+#include "dem_service.hpp"
+#include "scene_sections.hpp"
+
+namespace coord {
+
+namespace sc = lbmdem::scene;
+
+namespace {
+
+using Plane = std::pair<std::array<double, 3>, std::array<double, 3>>;  // point, unit normal
+
+// Extremes of the particle list that the later checks use.
+struct ParticleExtent {
+  double min_mass = 1e300, max_radius = 0, min_radius = 1e300;
+};
+
+bool is_adhesive(std::string_view model) {
+  for (const dem::ContactModelInfo& m : dem::DemSystem::available_contact_models())
+    if (m.name == model) return m.adhesive;
+  return false;
+}
+
+// The parameter that sets the model's stiffness: its required one (normal_stiffness, youngs_modulus).
+std::string stiffness_parameter(std::string_view model) {
+  for (const dem::ContactParamInfo& p : dem::kContactParams)
+    if (p.group == dem::ParamGroup::kStiffness && p.read_by(model) && p.required()) return std::string(p.name);
+  return "contact_model";
+}
+
+// The DEM model's name of a scene contact_model: the enum value's name in lower case with '-'
+// for '_' (HERTZ_MINDLIN: "hertz-mindlin"); unspecified is linear (scene.proto).
+std::string dem_model_name(sc::Particles::ContactModel model) {
+  if (model == sc::Particles::CONTACT_MODEL_UNSPECIFIED) return std::string(dem::kLinear);
+  std::string name = sc::Particles::ContactModel_Name(model);
+  for (char& c : name) c = c == '_' ? '-' : char(std::tolower(static_cast<unsigned char>(c)));
+  return name;
+}
+
+bool given(const sc::Particles& P, std::string_view field) {
+  return P.GetReflection()->HasField(P, P.GetDescriptor()->FindFieldByName(std::string(field)));
+}
+
+// The contact parameters of one group (dem/contact_params.hpp): those the model reads are
+// checked against their range (or taken at their default) and set in the DEM setup under the
+// same name; those it does not read are refused when given: first those of the material a model
+// lacks (linear: E, nu, gamma), then the others, each in the table's order.
+void resolve_contact_group(const Where& wp, const sc::Particles& P, dem::ParamGroup group,
+                           lbmdem::coupling::DemSetup& d) {
+  const std::string& model = d.contact_model();
+  const std::size_t m = std::size_t(
+      std::find(dem::kContactModelNames.begin(), dem::kContactModelNames.end(), model) - dem::kContactModelNames.begin());
+  if (m >= dem::kContactModelCount) wp.fail("contact_model", "has no DEM model '" + model + "'");
+  for (const dem::ContactParamInfo& p : dem::kContactParams) {
+    if (p.group != group || !p.read_by(model)) continue;
+    const std::string name(p.name);
+    const bool has = given(P, name);
+    if (!has && p.required())
+      wp.fail(name.c_str(), "missing (required)" + (p.unit.empty() ? std::string() : ", in " + std::string(p.unit)));
+    if (!has && !p.default_value) continue;  // a default rule: the DEM applies it
+    const double v = has ? P.GetReflection()->GetDouble(P, P.GetDescriptor()->FindFieldByName(name)) : *p.default_value;
+    if (!p.range.contains(v)) wp.fail(name.c_str(), "must be " + p.range.text(p.unit) + ", got " + num(v));
+    if (p.member) d.GetReflection()->SetDouble(&d, d.GetDescriptor()->FindFieldByName(name), v);
+  }
+  for (const bool no_material : {true, false})
+    for (const dem::ContactParamInfo& p : dem::kContactParams)
+      if (p.group == group && !p.read_by(model) && (p.refusal[m] == dem::refusal_text::kNoMaterial) == no_material &&
+          given(P, p.name))
+        wp.fail(std::string(p.name).c_str(), std::string(p.refusal[m]));
+}
+
+// The contact model and its parameters: stiffness, adhesion (and the non-adhesive faces, which
+// only an adhesive model has), then damping and friction.
+void resolve_contact(const Where& wp, const sc::Particles& P, lbmdem::coupling::DemSetup& d) {
+  if (!sc::Particles::ContactModel_IsValid(P.contact_model()))
+    wp.fail("contact_model", "has no value " + std::to_string(P.contact_model()) +
+                                 ": use LINEAR, HERTZ_MINDLIN or JKR");
+  d.set_contact_model(dem_model_name(P.contact_model()));
+  resolve_contact_group(wp, P, dem::ParamGroup::kStiffness, d);
+  resolve_contact_group(wp, P, dem::ParamGroup::kAdhesion, d);
+  if (!is_adhesive(d.contact_model()) && P.non_adhesive_walls_size() > 0)
+    wp.fail("non_adhesive_walls", std::string(dem::refusal_text::kNotAdhesive));
+  resolve_contact_group(wp, P, dem::ParamGroup::kDissipation, d);
+}
+
+// The box, clock and buoyancy of the DEM setup; its walls: every closed face of the box (adhesive
+// unless listed in non_adhesive_walls), then the scene's extra walls, returned as planes.
+std::vector<Plane> resolve_walls(const Where& wp, const sc::Particles& P, ResolvedScene& r) {
+  auto& d = r.dem;
+  std::array<std::array<bool, 2>, 3> non_adhesive{};
+  for (int i = 0; i < P.non_adhesive_walls_size(); ++i) {
+    const std::string& face = P.non_adhesive_walls(i);
+    const int axis = face.empty() ? -1 : face[0] - 'x';
+    if (axis < 0 || axis > 2 || face.size() > 2 || (face.size() == 2 && face[1] != '-' && face[1] != '+'))
+      wp.fail("non_adhesive_walls", "'" + face + "' is not a face: use x-, x+, y-, y+, z-, z+, x, y or z", i);
+    if (r.periodic[axis]) wp.fail("non_adhesive_walls", "'" + face + "' is periodic: it has no wall", i);
+    if (face.size() == 1 || face[1] == '-') non_adhesive[axis][0] = true;
+    if (face.size() == 1 || face[1] == '+') non_adhesive[axis][1] = true;
+  }
+  for (int a = 0; a < 3; ++a) {
+    d.add_domain_lo(r.origin[a]);
+    d.add_domain_hi(r.origin[a] + r.size[a]);
+    d.add_gravity(r.gravity[a]);
+  }
+  d.set_periodic_x(r.periodic[0]);
+  d.set_periodic_y(r.periodic[1]);
+  d.set_periodic_z(r.periodic[2]);
+  d.set_fluid_density(r.has_fluid ? r.fluid.rho0 : 0.0);
+  d.set_substeps_per_step(r.dem_substeps);
+  d.set_substep(r.dt / r.dem_substeps);
+  for (int a = 0; a < 3; ++a) {
+    if (r.periodic[a]) continue;
+    for (int side = 0; side < 2; ++side) {
+      auto* w = d.add_walls();
+      for (int k = 0; k < 3; ++k) {
+        w->add_point(k == a ? r.origin[a] + side * r.size[a] : r.origin[k]);
+        w->add_normal(k == a ? (side == 0 ? 1.0 : -1.0) : 0.0);
+      }
+      w->set_non_adhesive(non_adhesive[a][side]);
+      if (P.has_wall_surface_energy()) w->set_surface_energy(P.wall_surface_energy());
+    }
+  }
+  std::vector<Plane> planes;
+  for (int i = 0; i < P.wall_size(); ++i) {
+    require_finite(wp.child("wall", i), "point", P.wall(i).point());
+    const auto nrm = arr(P.wall(i).normal());
+    const double len = std::hypot(nrm[0], nrm[1], nrm[2]);
+    if (!(len > 0) || !std::isfinite(len)) wp.child("wall", i).fail("normal", "must be a non-zero vector");
+    auto* w = d.add_walls();
+    if (P.has_wall_surface_energy()) w->set_surface_energy(P.wall_surface_energy());
+    std::array<double, 3> unit{};
+    for (int k = 0; k < 3; ++k) {
+      w->add_point(arr(P.wall(i).point())[k]);
+      unit[k] = nrm[k] / len;
+      w->add_normal(unit[k]);
+    }
+    planes.push_back({arr(P.wall(i).point()), unit});
+  }
+  return planes;
+}
+
+// Each particle checked (inside the box, clear of the walls, resolved by the lattice) and added
+// to the setup's states; a repeated id refused.
+ParticleExtent resolve_particle_list(const Where& wp, const sc::Particles& P, const std::vector<Plane>& planes,
+                                     ResolvedScene& r) {
+  auto& d = r.dem;
+  auto* st = d.mutable_particles();
+  ParticleExtent extent;
+  std::vector<std::int64_t> ids;
+  for (int i = 0; i < P.particle_size(); ++i) {
+    const auto& p = P.particle(i);
+    const Where w = wp.child("particle", i);
+    const std::int64_t id = p.has_id() ? p.id() : i;
+    if (id < 0) w.fail("id", "must be >= 0");
+    require_positive(w, "radius", p.has_radius(), p.radius(), "m");
+    require_positive(w, "density", p.has_density(), p.density(), "kg/m^3");
+    if (!p.has_position()) w.fail("position", "missing (required): particle centre [m]");
+    require_finite(w, "position", p.position());
+    require_finite(w, "velocity", p.velocity());
+    require_finite(w, "angular_velocity", p.angular_velocity());
+    if (!sc::Particle::Kind_IsValid(p.kind()))
+      w.fail("kind", "has no value " + std::to_string(p.kind()) + ": use FREE, FIXED or PRESCRIBED");
+    const auto x = arr(p.position());
+    for (int a = 0; a < 3; ++a) {
+      const double lo = r.origin[a], hi = r.origin[a] + r.size[a];
+      if (x[a] < lo || x[a] >= hi)
+        w.fail("position", "lies outside the domain along " + std::string(1, "xyz"[a]) + " ([" + num(lo) +
+                               ", " + num(hi) + ") m)");
+      if (!r.periodic[a] && (x[a] - p.radius() < lo || x[a] + p.radius() > hi))
+        w.fail("position", "the sphere cuts the wall at the " + std::string(1, "xyz"[a]) + " face");
+      if (r.periodic[a] && 4 * p.radius() > r.size[a])
+        w.fail("radius", "exceeds a quarter of the periodic box along " + std::string(1, "xyz"[a]) +
+                             " (a pair must touch through one periodic image only)");
+    }
+    for (const auto& [pt, nrm] : planes) {
+      const double dist = (x[0] - pt[0]) * nrm[0] + (x[1] - pt[1]) * nrm[1] + (x[2] - pt[2]) * nrm[2];
+      if (dist < p.radius()) w.fail("position", "the sphere cuts (or lies behind) a particles.wall plane");
+    }
+    if (r.has_fluid && 2 * p.radius() / r.fluid.dx < 4)
+      w.fail("radius", "the particle is " + num(2 * p.radius() / r.fluid.dx) +
+                           " cells across; resolved coupling needs at least 4 cells per diameter");
+    ids.push_back(id);
+    st->add_id(id);
+    st->add_radius(p.radius());
+    for (double c : x) st->add_position(c);
+    for (double c : arr(p.velocity())) st->add_velocity(c);
+    for (double c : arr(p.angular_velocity())) st->add_angular_velocity(c);
+    d.add_density(p.density());
+    d.add_kind(int(p.kind()));
+    const double m = p.density() * 4.0 / 3.0 * std::numbers::pi * std::pow(p.radius(), 3);
+    extent.min_mass = std::min(extent.min_mass, m);
+    if (r.has_fluid)
+      r.min_density_ratio = r.min_density_ratio > 0 ? std::min(r.min_density_ratio, p.density() / r.fluid.rho0)
+                                                    : p.density() / r.fluid.rho0;
+    extent.max_radius = std::max(extent.max_radius, p.radius());
+    extent.min_radius = std::min(extent.min_radius, p.radius());
+  }
+  std::vector<std::int64_t> sorted = ids;
+  std::sort(sorted.begin(), sorted.end());
+  auto dup = std::adjacent_find(sorted.begin(), sorted.end());
+  if (dup != sorted.end()) {
+    const int at = int(std::find(ids.begin(), ids.end(), *dup) - ids.begin());
+    const int again = int(std::find(ids.begin() + at + 1, ids.end(), *dup) - ids.begin());
+    wp.child("particle", again).fail("id", "duplicates the id " + std::to_string(*dup) + " of particle[" +
+                                               std::to_string(at) + "]");
+  }
+  return extent;
+}
+
+// Overlap check with a grid of cells of the largest diameter (minimum image on periodic axes).
+void refuse_overlaps(const Where& wp, const ResolvedScene& r, double max_radius) {
+  const auto* st = &r.dem.particles();
+  const int np = st->id_size();
+  const double cell = 2 * max_radius;
+  std::array<int, 3> nc{};
+  for (int a = 0; a < 3; ++a) nc[a] = int(std::clamp(r.size[a] / cell, 1.0, 1024.0));  // clamped in double
+  std::unordered_multimap<long long, int> grid;
+  auto key = [&](int i, int j, int k) { return (long long)i + 1024LL * ((long long)j + 1024LL * k); };
+  auto pos = [&](int i, int a) { return st->position(3 * i + a); };
+  auto cell_of = [&](int i, int a) {
+    return int(std::clamp((pos(i, a) - r.origin[a]) / r.size[a] * nc[a], 0.0, nc[a] - 1.0));
+  };
+  for (int i = 0; i < np; ++i) grid.emplace(key(cell_of(i, 0), cell_of(i, 1), cell_of(i, 2)), i);
+  for (int i = 0; i < np; ++i) {
+    std::array<int, 3> c{cell_of(i, 0), cell_of(i, 1), cell_of(i, 2)};
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dxc = -1; dxc <= 1; ++dxc) {
+          std::array<int, 3> q{c[0] + dxc, c[1] + dy, c[2] + dz};
+          bool skip = false;
+          for (int a = 0; a < 3; ++a) {
+            if (q[a] < 0 || q[a] >= nc[a]) {
+              if (!r.periodic[a]) skip = true;
+              q[a] = (q[a] + nc[a]) % nc[a];
+            }
+          }
+          if (skip) continue;
+          auto range = grid.equal_range(key(q[0], q[1], q[2]));
+          for (auto it = range.first; it != range.second; ++it) {
+            const int j = it->second;
+            if (j <= i) continue;
+            double d2 = 0;
+            for (int a = 0; a < 3; ++a) {
+              double dd = pos(i, a) - pos(j, a);
+              if (r.periodic[a]) dd -= r.size[a] * std::round(dd / r.size[a]);
+              d2 += dd * dd;
+            }
+            const double rr = st->radius(i) + st->radius(j);
+            if (d2 < rr * rr * (1 - 1e-12))
+              wp.child("particle", j).fail("position", "overlaps particle[" + std::to_string(i) + "] (gap " +
+                                                           num(std::sqrt(d2) - rr) + " m)");
+          }
+        }
+  }
+}
+
+// Stability of the DEM step against the contact time sqrt(m / k_N) of the smallest particles
+// (physics.md section 4; the model's k_N: dem::contact_time).
+void check_dem_step(const Where& wp, const ParticleExtent& extent, ResolvedScene& r) {
+  const std::string& model = r.dem.contact_model();
+  r.dem_contact_time =
+      dem::contact_time(model, dem_service::contact_params(r.dem), extent.min_mass, extent.min_radius);
+  const double sub = r.dt / r.dem_substeps;
+  if (sub > dem::largest_stable_substep(r.dem_contact_time))
+    wp.fail(stiffness_parameter(model).c_str(),
+            "the DEM step dt/" + std::to_string(r.dem_substeps) + " = " + num(sub) +
+                " s exceeds a fifth of the contact time sqrt(m_min/k_N) = " + num(r.dem_contact_time) +
+                " s; lower the stiffness, or raise time.dem_substeps");
+  if (sub > dem::largest_accurate_substep(r.dem_contact_time))
+    r.warnings.push_back("DEM step is " + num(sub / r.dem_contact_time) +
+                         " of the contact time: contacts resolved by fewer than 20 steps are not accurate");
+}
+
+}  // namespace
+
+void resolve_particles(const Where& root, ResolvedScene& r) {
+  const sc::Scene& s = r.scene;
+  const int np = s.has_particles() ? s.particles().particle_size() : 0;
+  r.has_particles = np > 0;
+  if (s.has_particles() && np == 0 && s.particles().wall_size() > 0)
+    r.warnings.push_back("particles.wall given but no particles: walls ignored");
+  if (!r.has_particles) return;
+  const Where wp = root.child("particles");
+  const sc::Particles& P = s.particles();
+  if (r.has_fluid && s.domain().obstacles_size() > 0)
+    root.child("domain").fail("obstacles", "particles do not see obstacles in this version; a scene cannot have both");
+  resolve_contact(wp, P, r.dem);
+  const std::vector<Plane> planes = resolve_walls(wp, P, r);
+  const ParticleExtent extent = resolve_particle_list(wp, P, planes, r);
+  refuse_overlaps(wp, r, extent.max_radius);
+  check_dem_step(wp, extent, r);
+}
+
+}  // namespace coord
