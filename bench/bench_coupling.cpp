@@ -73,9 +73,8 @@ Result run(const std::string& text, coord::Transport transport, const std::strin
 // The paper's duct (Table 5): 200 x 60 x 60 um, walls in y and z, periodic in x, water,
 // dx = 1 um, tau 0.65 (dt = 5e-8 s), 5 MPa/m; `phi` solid fraction of 5 um particles placed at
 // random (fixed seed) without overlap, away from the walls.
-std::string duct_scene(double phi, int steps, int threads, const std::string& extra_particles = "",
-                       double gamma = 3e-3, const std::string& model = "JKR", const std::string& output = "",
-                       bool single = false) {
+std::string duct_scene(double phi, int steps, int threads, const std::string& extra_particles = "", double gamma = 3e-3,
+                       const std::string& model = "JKR", const std::string& output = "", bool single = false) {
   const double lx = 200e-6, ly = 60e-6, lz = 60e-6, r = 2.5e-6;
   std::ostringstream s;
   s << "name: \"duct case 9\"\n"
@@ -108,8 +107,8 @@ std::string duct_scene(double phi, int steps, int threads, const std::string& ex
       }
       if (!free) continue;
       placed.push_back(p);
-      s << "  particle { radius: " << r << " density: 1400 position { x: " << p[0] << " y: " << p[1]
-        << " z: " << p[2] << " } }\n";
+      s << "  particle { radius: " << r << " density: 1400 position { x: " << p[0] << " y: " << p[1] << " z: " << p[2]
+        << " } }\n";
     }
     s << "}\n";
   }
@@ -154,15 +153,15 @@ void add(const std::string& name, const Result& r, int threads, std::int64_t cel
   const auto& s = r.summary;
   row.overhead_fraction = r.wall > 0 ? s.coupling_seconds() / r.wall : 0;
   row.coupling_cpu_fraction =
-      r.wall > 0 ? (s.coordinator_cpu_seconds() + s.messaging_cpu_seconds() + s.link_codec_seconds()) / (cores() * r.wall)
-                 : 0;
+      r.wall > 0
+          ? (s.coordinator_cpu_seconds() + s.messaging_cpu_seconds() + s.link_codec_seconds()) / (cores() * r.wall)
+          : 0;
   rows.push_back(row);
   print(rows.back());
 }
 
 // "x.xxx ms/step" of `seconds` over `steps`.
 std::string ms_per_step(double seconds, int steps) { return std::to_string(seconds / steps * 1e3) + " ms/step"; }
-
 
 }  // namespace
 
@@ -189,8 +188,8 @@ int main(int argc, char** argv) {
   const int steps = quick ? 30 : 200;
   const std::int64_t cells = 200LL * 60 * 60;
   std::printf("Coupled runs (coordinator + both servers; wall time of the run loop from summary.json)\n");
-  std::printf("%-46s %7s %9s %11s %11s %11s  %s\n", "case", "threads", "MLUPS", "ms/step", "overhead",
-              "coupl. CPU", "");
+  std::printf("%-46s %7s %9s %11s %11s %11s  %s\n", "case", "threads", "MLUPS", "ms/step", "overhead", "coupl. CPU",
+              "");
 
   // 3-5. Duct case 9 against the particle-free duct, by transport and thread count.
   const Result free1 = run(duct_scene(0, steps, 1), coord::Transport::kIpc, "free1");
@@ -227,7 +226,7 @@ int main(int argc, char** argv) {
   const Result coupled1 = run(duct_scene(0.01, steps, 1), coord::Transport::kIpc, "case9_1");
   add("duct case 9, 1 % particles, ipc", coupled1, 1, cells, steps,
       "coupled step efficiency 1->2 threads " +
-            std::to_string(int(std::lround(100 * coupled1.wall / (2 * coupled[1].wall)))) + " %");
+          std::to_string(int(std::lround(100 * coupled1.wall / (2 * coupled[1].wall)))) + " %");
 
   // 6. Skip what a scene does not need: each with and without.
   std::printf("\nSkipped work (with / without the feature; small runs, 2 threads, ipc)\n");
@@ -246,16 +245,16 @@ int main(int argc, char** argv) {
           {"skip: adhesion, JKR gamma 0 (Hertz branch)", "JKR", 0.0},
           {"skip: rotation resistance, LINEAR (none)", "LINEAR", 0.0}}) {
       const Result r = run(duct_scene(0.05, s_steps, 2, "", gamma, model), coord::Transport::kIpc, "skip_dem");
-      add(label, r, 2, cells, s_steps,
-          "DEM " + ms_per_step(r.summary.dem_seconds(), s_steps) + " (5 % solids)");
+      add(label, r, 2, cells, s_steps, "DEM " + ms_per_step(r.summary.dem_seconds(), s_steps) + " (5 % solids)");
     }
   }
   {  // no work on solid cells: the same fluid cells, padded with solid obstacle cells
     const std::string base = duct_scene(0, s_steps, 2);
     std::string padded = base;
     padded.replace(padded.find("y: 6e-05 z: 6e-05"), 17, "y: 0.00012 z: 6e-05");
-    padded.replace(padded.find("periodic_x: true }"), 18,
-                   "periodic_x: true obstacles { box { lo { x: 0 y: 6e-05 z: 0 } hi { x: 0.0002 y: 0.00012 z: 6e-05 } } } }");
+    padded.replace(
+        padded.find("periodic_x: true }"), 18,
+        "periodic_x: true obstacles { box { lo { x: 0 y: 6e-05 z: 0 } hi { x: 0.0002 y: 0.00012 z: 6e-05 } } } }");
     const Result a = run(base, coord::Transport::kIpc, "skip_solid_a");
     const Result b = run(padded, coord::Transport::kIpc, "skip_solid_b");
     add("skip: solid cells, 720k fluid cells", a, 2, cells, s_steps);
@@ -276,9 +275,14 @@ int main(int argc, char** argv) {
     const int n = quick ? 1000 : 5000;
     auto tiny = [&](int report) {
       return "domain { size { x: 8e-6 y: 8e-6 z: 8e-6 } periodic_x: true }\n"
-             "fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e3 } threads: 1 }\n"
-             "time { steps: " + std::to_string(n) + " }\n"
-             "output { field_interval: 1000000 report_interval: " + std::to_string(report) + " write_initial: false }\n"
+             "fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e3 } threads: "
+             "1 }\n"
+             "time { steps: " +
+             std::to_string(n) +
+             " }\n"
+             "output { field_interval: 1000000 report_interval: " +
+             std::to_string(report) +
+             " write_initial: false }\n"
              "stability { check_interval: 1000000 }\n";
     };
     for (int t = 0; t < 3; ++t) {
@@ -289,14 +293,13 @@ int main(int argc, char** argv) {
     const Result b = run(tiny(1000000), coord::Transport::kIpc, "msg_one");
     add("skip: messages, 8^3 cells, one for the run, ipc", b, 1, 512, n);
   }
-  {  // instability checks (issue 6 part 1): every step against only the last step
+  {                                        // instability checks (issue 6 part 1): every step against only the last step
     constexpr int kDefaultInterval = 200;  // scene.proto, Stability.check_interval
-    const Result a = run(duct_scene(0.01, s_steps, 2) + "stability { check_interval: 1 }\n", coord::Transport::kIpc,
-                         "check_a");
+    const Result a =
+        run(duct_scene(0.01, s_steps, 2) + "stability { check_interval: 1 }\n", coord::Transport::kIpc, "check_a");
     const Result b = run(duct_scene(0.01, s_steps, 2) + "stability { check_interval: 1000000 }\n",
                          coord::Transport::kIpc, "check_b");
-    add("checks: every step", a, 2, cells, s_steps,
-        "fluid " + ms_per_step(a.summary.fluid_seconds(), s_steps));
+    add("checks: every step", a, 2, cells, s_steps, "fluid " + ms_per_step(a.summary.fluid_seconds(), s_steps));
     const double per_check = (a.summary.fluid_seconds() - b.summary.fluid_seconds()) / (s_steps - 1);
     const double step = b.summary.fluid_seconds() / s_steps;
     add("checks: only at the last step", b, 2, cells, s_steps,
@@ -312,8 +315,9 @@ int main(int argc, char** argv) {
       out << "  {\"name\": \"" << r.name << "\", \"precision\": \"" << r.precision << "\", \"threads\": " << r.threads
           << ", \"mlups\": " << r.mlups << ", \"roofline_fraction\": null, \"bytes_per_cell\": null"
           << ", \"overhead_fraction\": " << r.overhead_fraction
-          << ", \"coupling_cpu_fraction\": " << r.coupling_cpu_fraction << ", \"seconds_per_step\": " << r.seconds_per_step
-          << ", \"note\": \"" << r.note << "\"}" << (i + 1 < rows.size() ? "," : "") << "\n";
+          << ", \"coupling_cpu_fraction\": " << r.coupling_cpu_fraction
+          << ", \"seconds_per_step\": " << r.seconds_per_step << ", \"note\": \"" << r.note << "\"}"
+          << (i + 1 < rows.size() ? "," : "") << "\n";
     }
     out << "]\n";
   }

@@ -86,8 +86,10 @@ int main(int argc, char** argv) {
   std::vector<std::string> models;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--quick") quick = true;
-    else if (a == "--model" && i + 1 < argc) models.push_back(argv[++i]);
+    if (a == "--quick")
+      quick = true;
+    else if (a == "--model" && i + 1 < argc)
+      models.push_back(argv[++i]);
     else {
       std::fprintf(stderr, "usage: %s [--quick] [--model NAME]...\n", argv[0]);
       return 2;
@@ -96,8 +98,8 @@ int main(int argc, char** argv) {
   if (models.empty())
     for (const auto& m : dem::DemSystem::available_contact_models()) models.push_back(m.name);
   std::printf("DEM particle sub-steps per second, one core (serial force loop)\n");
-  std::printf("%-8s %8s %6s %16s %14s %12s %18s %12s\n", "model", "N", "phi", "sub-steps/s", "contacts/part",
-              "vs N=1k", "cell-ordered: s/s", "vs N=1k");
+  std::printf("%-8s %8s %6s %16s %14s %12s %18s %12s\n", "model", "N", "phi", "sub-steps/s", "contacts/part", "vs N=1k",
+              "cell-ordered: s/s", "vs N=1k");
   for (const auto& model : models)
     for (double phi : {0.01, 0.10}) {
       double base = 0, base_ordered = 0;

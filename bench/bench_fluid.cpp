@@ -166,8 +166,8 @@ struct ParticleStep {
   // Inside begin_step (the solver's particle_phases()): seconds and rows per step.
   double coverage = 0, early_rows = 0, collision = 0, loads = 0;
 };
-ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precision precision, int count,
-                                   int steps, int rounds) {
+ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precision precision, int count, int steps,
+                                   int rounds) {
   auto solver = fluid::make_fluid_solver(setup, precision);
   std::vector<fluid::ParticleState> ps;
   std::uint64_t seed = 7;
@@ -233,8 +233,10 @@ ParticleStep measure_particle_step(const fluid::FluidSetup& setup, fluid::Precis
 
 void print_particle_step(const Case& duct, bool quick) {
   const int spheres = quick ? 10 : 110;
-  std::printf("\nFluid step with particles, the library alone (%s, %d spheres of R = 2.5 cells, 2 threads;"
-              " ms per step, best of 3 alternated rounds)\n", duct.name.c_str(), spheres);
+  std::printf(
+      "\nFluid step with particles, the library alone (%s, %d spheres of R = 2.5 cells, 2 threads;"
+      " ms per step, best of 3 alternated rounds)\n",
+      duct.name.c_str(), spheres);
   std::printf("%-6s %12s %13s %10s %10s %10s %18s\n", "real", "no particles", "set_particles", "begin_step", "end_step",
               "total", "particle-free rate");
   const char* names[2] = {"double", "float"};
@@ -248,8 +250,9 @@ void print_particle_step(const Case& duct, bool quick) {
     std::printf("%-6s %12.3f %13.3f %10.3f %10.3f %10.3f %17.1f%%\n", names[k], m.free * 1e3, m.set * 1e3,
                 m.begin * 1e3, m.end * 1e3, total * 1e3, 100.0 * m.free / total);
   }
-  std::printf("set_particles: checks, rows no particle reaches; begin_step: coverage (free rows swept meanwhile),"
-              " covered cells, loads; end_step: the other rows, the covered cells' results\n");
+  std::printf(
+      "set_particles: checks, rows no particle reaches; begin_step: coverage (free rows swept meanwhile),"
+      " covered cells, loads; end_step: the other rows, the covered cells' results\n");
   // Inside begin_step, per step of the best round (the solver's particle_phases()).
   std::printf("inside begin_step, per step:    %-6s %13s %15s %14s %11s %10s\n", "real", "coverage (ms)",
               "early rows (n)", "collision (ms)", "loads (ms)", "rest (ms)");

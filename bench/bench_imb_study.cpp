@@ -225,7 +225,7 @@ Row run_array(int d, SolidFractionMethod method, Precision precision) {
 // ---- 2. settling sphere ------------------------------------------------------------------------
 
 constexpr double kDensityRatio = 2.0;
-constexpr double kReTarget = 4.0;  // unbounded Abraham Re_p that sets g
+constexpr double kReTarget = 4.0;                                          // unbounded Abraham Re_p that sets g
 constexpr double kBoxWidth = 3.0, kBoxHeight = 6.0, kStartBelowLid = 1.5;  // in diameters
 constexpr double kWindowBegin = 0.65, kWindowEnd = 0.85;                   // t nu / d^2
 

@@ -193,7 +193,7 @@ struct Options {
   std::string csv;
   double timeout = 120;
   fs::path work = fs::temp_directory_path() / "lbmdem_stability_map";
-  fs::path scene_dir;  // write every point's scene here too
+  fs::path scene_dir;                   // write every point's scene here too
   int duct_length = 0, duct_width = 0;  // 0: DuctPoint's defaults
   std::int64_t duct_max_steps = 0;
   std::vector<double> duct_taus, duct_us;  // override the sweep's values
@@ -217,8 +217,8 @@ void print_row(const st::MapRow& r, double seconds) {
   std::printf("%-10s %7s %6s %6s %5s %6s %6s  %-10s %4d %9s %-6s %6.1f  %.110s\n", r.kind.c_str(), fmt(r.tau).c_str(),
               fmt(r.u_lattice).c_str(), fmt(r.density_ratio).c_str(), fmt(r.re_p).c_str(),
               fmt(r.surface_energy * 1e3).c_str(), fmt(r.solid_fraction * 100, "%.3g").c_str(), r.status.c_str(),
-              r.exit_code, std::isnan(r.error) ? "-" : fmt(r.error * 100, "%+.3f%%").c_str(), r.caught.c_str(),
-              seconds, r.message.c_str());
+              r.exit_code, std::isnan(r.error) ? "-" : fmt(r.error * 100, "%+.3f%%").c_str(), r.caught.c_str(), seconds,
+              r.message.c_str());
   std::fflush(stdout);
 }
 
@@ -235,17 +235,28 @@ int main(int argc, char** argv) {
       }
       return argv[++i];
     };
-    if (a == "--quick") opt.quick = true;
-    else if (a == "--csv") opt.csv = next();
-    else if (a == "--case") opt.only = next();
-    else if (a == "--timeout") opt.timeout = std::stod(next());
-    else if (a == "--work") opt.work = next();
-    else if (a == "--scene-dir") opt.scene_dir = next();
-    else if (a == "--duct-length") opt.duct_length = std::stoi(next());
-    else if (a == "--duct-width") opt.duct_width = std::stoi(next());
-    else if (a == "--duct-max-steps") opt.duct_max_steps = std::stoll(next());
-    else if (a == "--duct-tau") opt.duct_taus = parse_list(next());
-    else if (a == "--duct-u") opt.duct_us = parse_list(next());
+    if (a == "--quick")
+      opt.quick = true;
+    else if (a == "--csv")
+      opt.csv = next();
+    else if (a == "--case")
+      opt.only = next();
+    else if (a == "--timeout")
+      opt.timeout = std::stod(next());
+    else if (a == "--work")
+      opt.work = next();
+    else if (a == "--scene-dir")
+      opt.scene_dir = next();
+    else if (a == "--duct-length")
+      opt.duct_length = std::stoi(next());
+    else if (a == "--duct-width")
+      opt.duct_width = std::stoi(next());
+    else if (a == "--duct-max-steps")
+      opt.duct_max_steps = std::stoll(next());
+    else if (a == "--duct-tau")
+      opt.duct_taus = parse_list(next());
+    else if (a == "--duct-u")
+      opt.duct_us = parse_list(next());
     else {
       std::cerr << "usage: bench_stability_map [--quick] [--csv PATH] [--case duct|sphere|suspension] [--timeout S] "
                    "[--work DIR] [--scene-dir DIR]\n";
@@ -273,11 +284,11 @@ int main(int argc, char** argv) {
 
   // ---- duct flow: tau x peak lattice velocity ----
   if (opt.only.empty() || opt.only == "duct") {
-    std::vector<double> taus = opt.quick ? std::vector<double>{0.5005, 0.51, 0.6, 0.8, 2.0}
-                                         : std::vector<double>{0.5005, 0.501, 0.505, 0.51, 0.55,
-                                                               0.6, 0.8, 1.0, 1.5, 2.0};
-    std::vector<double> us = opt.quick ? std::vector<double>{0.01, 0.1, 0.25, 0.3}
-                                       : std::vector<double>{0.01, 0.03, 0.1, 0.2, 0.25, 0.3};
+    std::vector<double> taus = opt.quick
+                                   ? std::vector<double>{0.5005, 0.51, 0.6, 0.8, 2.0}
+                                   : std::vector<double>{0.5005, 0.501, 0.505, 0.51, 0.55, 0.6, 0.8, 1.0, 1.5, 2.0};
+    std::vector<double> us =
+        opt.quick ? std::vector<double>{0.01, 0.1, 0.25, 0.3} : std::vector<double>{0.01, 0.03, 0.1, 0.2, 0.25, 0.3};
     if (!opt.duct_taus.empty()) taus = opt.duct_taus;
     if (!opt.duct_us.empty()) us = opt.duct_us;
     for (double tau : taus)
@@ -311,9 +322,9 @@ int main(int argc, char** argv) {
                         " e-folding times of the start-up (steady needs " + fmt(p.efolds, "%.0f") +
                         "): error against the steady solution at that time";
         } else if (row.status == "stable") {
-          row.message = std::to_string(setup.steps) + " steps (" + fmt(setup.efolds_run, "%.1f") +
-                        " e-folds), u_max " + fmt(o.summary.duct_max_velocity()) + " m/s, exact " +
-                        fmt(o.summary.duct_exact_max_velocity()) + ", Mach " + fmt(o.summary.max_mach(), "%.3f");
+          row.message = std::to_string(setup.steps) + " steps (" + fmt(setup.efolds_run, "%.1f") + " e-folds), u_max " +
+                        fmt(o.summary.duct_max_velocity()) + " m/s, exact " + fmt(o.summary.duct_exact_max_velocity()) +
+                        ", Mach " + fmt(o.summary.max_mach(), "%.3f");
         }
         record(row, setup.text, o);
       }
@@ -322,8 +333,8 @@ int main(int argc, char** argv) {
   // ---- settling / rising sphere: tau x density ratio x Re_p ----
   if (opt.only.empty() || opt.only == "sphere") {
     const std::vector<double> taus = opt.quick ? std::vector<double>{0.6} : std::vector<double>{0.6, 1.0};
-    const std::vector<double> ratios = opt.quick ? std::vector<double>{0.5, 2, 10}
-                                                 : std::vector<double>{0.5, 0.8, 1.2, 2, 5, 10};
+    const std::vector<double> ratios =
+        opt.quick ? std::vector<double>{0.5, 2, 10} : std::vector<double>{0.5, 0.8, 1.2, 2, 5, 10};
     const std::vector<double> res = opt.quick ? std::vector<double>{1} : std::vector<double>{0.1, 1, 10};
     for (double tau : taus)
       for (double ratio : ratios)
@@ -364,8 +375,8 @@ int main(int argc, char** argv) {
   // ---- adhesive suspension: surface energy x solid fraction ----
   if (opt.only.empty() || opt.only == "suspension") {
     const std::vector<double> gammas = opt.quick ? std::vector<double>{0, 30e-3} : std::vector<double>{0, 3e-3, 30e-3};
-    const std::vector<double> phis = opt.quick ? std::vector<double>{0.01, 0.3}
-                                               : std::vector<double>{0.01, 0.1, 0.2, 0.3};
+    const std::vector<double> phis =
+        opt.quick ? std::vector<double>{0.01, 0.3} : std::vector<double>{0.01, 0.1, 0.2, 0.3};
     for (double gamma : gammas)
       for (double phi : phis) {
         bench::SuspensionPoint p;

@@ -93,8 +93,9 @@ SphereSetup sphere_scene(const SpherePoint& p) {
     << "fluid { density: " << rho << " kinematic_viscosity: " << g17(nu) << " dx: " << g17(dx) << " tau: " << g17(p.tau)
     << " threads: 1 }\n"
     << "particles {\n  normal_stiffness: " << g17(k) << " restitution: 0.5 friction: 0.3\n"
-    << "  particle { radius: " << g17(0.5 * d) << " density: " << g17(p.density_ratio * rho) << " position { x: "
-    << g17(0.5 * n_side * dx) << " y: " << g17(0.5 * n_side * dx) << " z: " << g17(z0) << " } }\n}\n"
+    << "  particle { radius: " << g17(0.5 * d) << " density: " << g17(p.density_ratio * rho)
+    << " position { x: " << g17(0.5 * n_side * dx) << " y: " << g17(0.5 * n_side * dx) << " z: " << g17(z0)
+    << " } }\n}\n"
     << "time { steps: " << steps << " }\n"
     << "output { field_interval: " << steps << " particle_interval: " << steps << " report_interval: " << steps / 50
     << " write_initial: false }\n";
@@ -111,7 +112,9 @@ SuspensionSetup suspension_scene(const SuspensionPoint& p) {
   const double box = double(nx) * nw * nw * dx * dx * dx, vp = 4.0 / 3.0 * kPi * r * r * r;
   // Slots: 7 along x (pitch 5.71 um, periodic), 3 x 3 across at 3.1, 9.0, 14.9 um (0.6 um from
   // the walls, 0.9 um apart).
-  struct Slot { double x, y, z; };
+  struct Slot {
+    double x, y, z;
+  };
   std::vector<Slot> slots;
   const double yz[3] = {3.1e-6, 9.0e-6, 14.9e-6};
   for (int i = 0; i < 7; ++i)
@@ -133,12 +136,13 @@ SuspensionSetup suspension_scene(const SuspensionPoint& p) {
     << "fluid { density: " << rho << " kinematic_viscosity: " << g17(nu) << " dx: " << g17(dx) << " tau: " << g17(p.tau)
     << " pressure_gradient { x: " << g17(G) << " } threads: 1 }\n"
     << "particles {\n  contact_model: JKR youngs_modulus: 0.99e9 poisson_ratio: 0.31 surface_energy: "
-    << g17(p.surface_energy) << "\n  restitution: 0.6 friction: 0.3 critical_rolling_angle: 0.01 non_adhesive_walls: \"y\"\n";
+    << g17(p.surface_energy)
+    << "\n  restitution: 0.6 friction: 0.3 critical_rolling_angle: 0.01 non_adhesive_walls: \"y\"\n";
   std::uniform_real_distribution<double> v(-p.initial_speed, p.initial_speed);
   for (int i = 0; i < n; ++i) {
     const double vx = v(rng), vy = v(rng), vz = v(rng);
-    t << "  particle { radius: " << g17(r) << " density: 1400 position { x: " << g17(slots[i].x) << " y: "
-      << g17(slots[i].y) << " z: " << g17(slots[i].z) << " } velocity { x: " << g17(vx) << " y: " << g17(vy)
+    t << "  particle { radius: " << g17(r) << " density: 1400 position { x: " << g17(slots[i].x)
+      << " y: " << g17(slots[i].y) << " z: " << g17(slots[i].z) << " } velocity { x: " << g17(vx) << " y: " << g17(vy)
       << " z: " << g17(vz) << " } }\n";
   }
   t << "}\n"

@@ -37,7 +37,6 @@ struct StepOutcome {
 
 // Runs step `step` (n + 1) for `particles` particles. What the fluid's half throws goes to the
 // caller at once; a PeerError of the DEM's half is kept in the outcome.
-StepOutcome coupling_step(StepHalves& halves, std::int64_t step, int particles, const DemLimits& limits,
-                          bool contacts);
+StepOutcome coupling_step(StepHalves& halves, std::int64_t step, int particles, const DemLimits& limits, bool contacts);
 
 }  // namespace lbmdem

@@ -36,7 +36,8 @@ DemVerdict judge_dem_reply(const coupling::Envelope& reply, std::int64_t step, i
 double max_particle_speed(const coupling::ParticleStates& states) {
   double v2max = 0;
   const auto& v = states.velocity();
-  for (int k = 0; k + 2 < v.size(); k += 3) v2max = std::max(v2max, v[k] * v[k] + v[k + 1] * v[k + 1] + v[k + 2] * v[k + 2]);
+  for (int k = 0; k + 2 < v.size(); k += 3)
+    v2max = std::max(v2max, v[k] * v[k] + v[k + 1] * v[k + 1] + v[k + 2] * v[k + 2]);
   return std::sqrt(v2max);
 }
 

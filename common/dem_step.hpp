@@ -14,9 +14,9 @@ inline constexpr double kDemLinkShortestTimeout = 1e-3;  // s
 inline constexpr double kDemLinkLongestWait = 1e6;       // s: beyond this a wait is a mistake
 
 struct DemLimits {
-  int substeps = 0;                // sub-steps per coupling step
-  double max_overlap_ratio = 0;    // largest overlap / radius
-  double max_particle_speed = 0;   // m/s; 0: no limit
+  int substeps = 0;               // sub-steps per coupling step
+  double max_overlap_ratio = 0;   // largest overlap / radius
+  double max_particle_speed = 0;  // m/s; 0: no limit
 };
 
 // The first rule a DEM reply breaks, in the order they are checked.

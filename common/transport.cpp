@@ -12,8 +12,7 @@ zmq::context_t& process_context() {
 
 Client::Client(zmq::context_t& ctx, std::string server_name, const std::string& endpoint,
                std::chrono::milliseconds timeout, std::function<void()> alive)
-    : name_(std::move(server_name)), socket_(ctx, zmq::socket_type::req), timeout_(timeout),
-      alive_(std::move(alive)) {
+    : name_(std::move(server_name)), socket_(ctx, zmq::socket_type::req), timeout_(timeout), alive_(std::move(alive)) {
   socket_.set(zmq::sockopt::linger, 0);
   try {
     socket_.connect(endpoint);
@@ -54,8 +53,8 @@ pb::Envelope Client::receive() {
     // send() and receive() is still taken.
     zmq::message_t reply;
     for (;;) {
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-          deadline_ - std::chrono::steady_clock::now());
+      const auto left =
+          std::chrono::duration_cast<std::chrono::milliseconds>(deadline_ - std::chrono::steady_clock::now());
       zmq::pollitem_t in{socket_.handle(), 0, ZMQ_POLLIN, 0};
       const auto slice = std::clamp(left, std::chrono::milliseconds(0), std::chrono::milliseconds(50));
       int ready = 0;
@@ -72,16 +71,17 @@ pb::Envelope Client::receive() {
     }
     pb::Envelope env;
     if (!env.ParseFromArray(reply.data(), static_cast<int>(reply.size())))
-      throw PeerError(name_, step, "garbled reply (" + std::to_string(reply.size()) +
-                                       " bytes that do not decode as an Envelope)");
+      throw PeerError(name_, step,
+                      "garbled reply (" + std::to_string(reply.size()) + " bytes that do not decode as an Envelope)");
     if (env.protocol_version() != kProtocolVersion)
-      throw PeerError(name_, step, "protocol version " + std::to_string(env.protocol_version()) +
-                                       " in reply, expected " + std::to_string(kProtocolVersion));
+      throw PeerError(name_, step,
+                      "protocol version " + std::to_string(env.protocol_version()) + " in reply, expected " +
+                          std::to_string(kProtocolVersion));
     if (env.sequence() != sequence_)
-      throw PeerError(name_, step, "reply echoes sequence " + std::to_string(env.sequence()) +
-                                       ", expected " + std::to_string(sequence_));
-    if (env.status().code() != pb::Status::OK)
-      throw PeerError(name_, step, "error reply: " + env.status().message());
+      throw PeerError(
+          name_, step,
+          "reply echoes sequence " + std::to_string(env.sequence()) + ", expected " + std::to_string(sequence_));
+    if (env.status().code() != pb::Status::OK) throw PeerError(name_, step, "error reply: " + env.status().message());
     return env;
   } catch (const zmq::error_t& e) {
     throw PeerError(name_, step, std::string("transport error: ") + e.what());
@@ -119,8 +119,8 @@ bool answer(std::string_view bytes, const Handler& handler, ServeResult& result,
     if (decoded && request.has_shutdown()) result.stop = true;
     reply = error_reply(request, "the work left after an earlier reply failed: " + result.failed_after_reply);
   } else if (!decoded) {
-    reply = error_reply(request, "malformed message: " + std::to_string(bytes.size()) +
-                                     " bytes do not decode as an Envelope");
+    reply = error_reply(request,
+                        "malformed message: " + std::to_string(bytes.size()) + " bytes do not decode as an Envelope");
   } else if (request.protocol_version() != kProtocolVersion) {
     reply = error_reply(request, "protocol version " + std::to_string(request.protocol_version()) +
                                      " not supported, this server speaks " + std::to_string(kProtocolVersion));
@@ -149,8 +149,7 @@ bool serve(zmq::socket_t& socket, const Handler& handler, std::chrono::milliseco
     zmq::pollitem_t in{socket.handle(), 0, ZMQ_POLLIN, 0};
     const auto slice = std::chrono::milliseconds(200);
     if (zmq::poll(&in, 1, slice) <= 0) {
-      if (idle_timeout.count() > 0 && std::chrono::steady_clock::now() - last > idle_timeout)
-        return false;
+      if (idle_timeout.count() > 0 && std::chrono::steady_clock::now() - last > idle_timeout) return false;
       continue;
     }
     zmq::message_t msg;

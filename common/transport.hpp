@@ -25,7 +25,9 @@ class PeerError : public std::runtime_error {
  public:
   PeerError(const std::string& server, std::int64_t step, const std::string& what)
       : std::runtime_error(server + " at step " + std::to_string(step) + ": " + what),
-        server_(server), step_(step), detail_(what) {}
+        server_(server),
+        step_(step),
+        detail_(what) {}
   const std::string& server() const { return server_; }
   std::int64_t step() const { return step_; }
   const std::string& detail() const { return detail_; }  // what went wrong, without server and step
@@ -43,8 +45,8 @@ zmq::context_t& process_context();
 class Client {
  public:
   // `alive` is called between short waits; it throws (e.g. PeerError) when the peer is known dead.
-  Client(zmq::context_t& ctx, std::string server_name, const std::string& endpoint,
-         std::chrono::milliseconds timeout, std::function<void()> alive = {});
+  Client(zmq::context_t& ctx, std::string server_name, const std::string& endpoint, std::chrono::milliseconds timeout,
+         std::function<void()> alive = {});
   // Sends `request` (version and sequence filled in) and returns the checked reply. Throws
   // PeerError on timeout, garbled reply, wrong version, wrong sequence or an error status.
   pb::Envelope request(pb::Envelope request);

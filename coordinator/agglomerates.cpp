@@ -9,8 +9,7 @@ namespace coord {
 
 std::vector<Agglomerate> find_agglomerates(const std::vector<std::int64_t>& ids, const std::vector<double>& position,
                                            const std::vector<std::int64_t>& pairs,
-                                           const std::array<double, 3>& box_size,
-                                           const std::array<bool, 3>& periodic) {
+                                           const std::array<double, 3>& box_size, const std::array<bool, 3>& periodic) {
   const std::size_t n = ids.size();
   if (position.size() != 3 * n) throw std::invalid_argument("find_agglomerates: position must be [N][3]");
   if (pairs.size() % 2) throw std::invalid_argument("find_agglomerates: pairs must be [M][2]");
@@ -62,7 +61,8 @@ std::vector<Agglomerate> find_agglomerates(const std::vector<std::int64_t>& ids,
     for (int a = 0; a < 3; ++a) g.centre[a] /= double(g.ids.size());
     out.push_back(std::move(g));
   }
-  std::stable_sort(out.begin(), out.end(), [](const Agglomerate& a, const Agglomerate& b) { return a.ids.size() > b.ids.size(); });
+  std::stable_sort(out.begin(), out.end(),
+                   [](const Agglomerate& a, const Agglomerate& b) { return a.ids.size() > b.ids.size(); });
   return out;
 }
 

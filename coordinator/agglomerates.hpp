@@ -19,7 +19,6 @@ struct Agglomerate {
 // Sorted by size, largest first.
 std::vector<Agglomerate> find_agglomerates(const std::vector<std::int64_t>& ids, const std::vector<double>& position,
                                            const std::vector<std::int64_t>& pairs,
-                                           const std::array<double, 3>& box_size,
-                                           const std::array<bool, 3>& periodic);
+                                           const std::array<double, 3>& box_size, const std::array<bool, 3>& periodic);
 
 }  // namespace coord

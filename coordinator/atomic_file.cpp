@@ -46,7 +46,8 @@ void write_atomically(const std::filesystem::path& path, const std::string& byte
     ::unlink(tmp.c_str());
     throw OutputError(path.string() + ": cannot replace with " + tmp.string() + ": " + why);
   }
-  const int dir = ::open(path.parent_path().empty() ? "." : path.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  const int dir =
+      ::open(path.parent_path().empty() ? "." : path.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dir >= 0) {
     ::fsync(dir);
     ::close(dir);

@@ -26,8 +26,8 @@ struct ResumePoint {
 void check_checkpoint_size(const ResolvedScene& scene, const RunOptions& options);
 
 // Writes out_dir/checkpoint.pb at state.step (its time counts as output).
-void write_checkpoint(const ResolvedScene& scene, const RunOptions& options, const RunState& state,
-                      TimeLedger& ledger, ServerSet& servers, std::ostream& log);
+void write_checkpoint(const ResolvedScene& scene, const RunOptions& options, const RunState& state, TimeLedger& ledger,
+                      ServerSet& servers, std::ostream& log);
 
 // read_checkpoint (run.hpp) on the bytes of a checkpoint file: checksum, format and identity
 // (against run_dir's run.h5, if there is one). Throws InputError naming `label`.

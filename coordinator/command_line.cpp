@@ -20,8 +20,8 @@ Transport transport_of(const std::string& name) {
 
 // A value that must be given non-empty when the option is given at all.
 CLI::Validator non_empty(const std::string& what) {
-  return CLI::Validator(
-      [what](std::string& v) { return v.empty() ? what + " must not be empty" : std::string(); }, "NON-EMPTY");
+  return CLI::Validator([what](std::string& v) { return v.empty() ? what + " must not be empty" : std::string(); },
+                        "NON-EMPTY");
 }
 
 // A whole number of coupling steps, at least 1.
@@ -103,8 +103,9 @@ Command parse_command_line(int argc, const char* const* argv, std::ostream& out,
       ->required()
       ->check(non_empty("the run directory"));
   add_server_options(resume);
-  resume->add_option("--checkpoint-every", cmd.checkpoint_every,
-                     "checkpoint interval from here on (default: the one the run was started with)")
+  resume
+      ->add_option("--checkpoint-every", cmd.checkpoint_every,
+                   "checkpoint interval from here on (default: the one the run was started with)")
       ->check(kSteps);
 
   auto* check = app.add_subcommand("check", "validate a scene and print the derived lattice parameters");

@@ -13,11 +13,11 @@ namespace coord {
 
 struct Command {
   enum class Verb { kRun, kResume, kCheck, kExit } verb = Verb::kExit;
-  int exit_code = 0;            // kExit: the code to end with (help: 0, bad input: 2)
-  std::string scene_path;       // run, check: empty for the embedded default scene
-  std::string resume_dir;       // resume
+  int exit_code = 0;                   // kExit: the code to end with (help: 0, bad input: 2)
+  std::string scene_path;              // run, check: empty for the embedded default scene
+  std::string resume_dir;              // resume
   std::int64_t checkpoint_every = -1;  // -1: not given
-  RunOptions options;           // run, resume (checkpoint_every and resume are set later)
+  RunOptions options;                  // run, resume (checkpoint_every and resume are set later)
 };
 
 // Parses argv (nothing runs, nothing is read but argv). Help and errors go to out and err.

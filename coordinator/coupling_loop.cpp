@@ -48,9 +48,9 @@ void CouplingLoop::fluid_to_next_event() {
   const pb::Envelope reply = servers_.fluid.request(env);
   ledger_.fluid_wait += seconds_since(t_req);
   if (!reply.has_advanced() || reply.advanced().step() != target)
-    throw lbmdem::PeerError(servers_.fluid.name, target,
-                            "reply is for step " + std::to_string(reply.advanced().step()) + ", expected " +
-                                std::to_string(target));
+    throw lbmdem::PeerError(
+        servers_.fluid.name, target,
+        "reply is for step " + std::to_string(reply.advanced().step()) + ", expected " + std::to_string(target));
   ledger_.fluid_seconds += reply.advanced().compute_seconds();
   ledger_.fluid_request_compute += reply.advanced().compute_seconds() - reply.advanced().deferred_seconds();
   checks_.fluid_health(reply.advanced().health(), target);
@@ -81,8 +81,7 @@ class CouplingLoop::HubHalves final : public lbmdem::StepHalves {
                               "reply is for step " + std::to_string(a.step()) + ", expected " + std::to_string(target));
     l_.ledger_.fluid_seconds += a.compute_seconds();
     l_.ledger_.fluid_request_compute += a.compute_seconds() - a.deferred_seconds();
-    if (l_.split_dem_seconds_ >= 0)
-      l_.ledger_.dem_overlapped += std::min(l_.split_dem_seconds_, a.deferred_seconds());
+    if (l_.split_dem_seconds_ >= 0) l_.ledger_.dem_overlapped += std::min(l_.split_dem_seconds_, a.deferred_seconds());
     l_.split_dem_seconds_ = -1;
     l_.fluid_split_ = a.completes_after_reply();
     if (event_) l_.checks_.fluid_health(a.health(), target);
@@ -162,7 +161,7 @@ void CouplingLoop::direct_to_next_event() {
   // the timeout): twice the timeout, the batch time and a margin.
   const auto timeout = std::chrono::milliseconds(long(1000 * servers_.timeout_seconds()));
   servers_.fluid.client->set_timeout(2 * timeout + std::chrono::milliseconds(long(1000 * opt_.direct_batch_seconds)) +
-                             std::max(std::chrono::milliseconds(1000), timeout / 10));
+                                     std::max(std::chrono::milliseconds(1000), timeout / 10));
   const auto t_req = Clock::now();
   pb::Envelope reply;
   try {
@@ -187,7 +186,8 @@ void CouplingLoop::direct_to_next_event() {
   ledger_.fluid_seconds += a.compute_seconds();
   // The request's wall time that is neither the fluid's compute nor its waits for the DEM and
   // codec work for it: the coordinator <-> fluid hop (fluid_wait_overhead_seconds).
-  ledger_.fluid_request_compute += a.compute_seconds() - a.deferred_seconds() + c.dem_wait_seconds() + c.codec_seconds();
+  ledger_.fluid_request_compute +=
+      a.compute_seconds() - a.deferred_seconds() + c.dem_wait_seconds() + c.codec_seconds();
   ledger_.dem_seconds += c.dem_compute_seconds();
   ledger_.dem_wait += c.dem_wait_seconds();
   ledger_.dem_overlapped += c.dem_overlapped_seconds();

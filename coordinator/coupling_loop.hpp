@@ -19,15 +19,21 @@ class CouplingLoop {
  public:
   CouplingLoop(const ResolvedScene& scene, const RunOptions& options, ServerSet& servers, RunState& state,
                TimeLedger& ledger, StepChecks& checks, const Timeline& timeline)
-      : s_(scene), opt_(options), servers_(servers), st_(state), ledger_(ledger), checks_(checks), timeline_(timeline) {}
+      : s_(scene),
+        opt_(options),
+        servers_(servers),
+        st_(state),
+        ledger_(ledger),
+        checks_(checks),
+        timeline_(timeline) {}
 
   // Advances the run and sets st_.step to the step reached (an event or the next step).
   void advance();
 
  private:
   class HubHalves;
-  void hub_step();            // fluid and/or particles, one step, four messages
-  void fluid_to_next_event();  // no particles: no per-step exchange
+  void hub_step();              // fluid and/or particles, one step, four messages
+  void fluid_to_next_event();   // no particles: no per-step exchange
   void direct_to_next_event();  // the fluid server drives the steps and exchanges with the DEM
 
   const ResolvedScene& s_;

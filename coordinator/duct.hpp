@@ -12,8 +12,8 @@ namespace coord {
 double duct_velocity(double y, double z, double a, double b, double g_over_mu);
 
 struct DuctComparison {
-  double l2_error = 0;        // sqrt(sum (u - u_exact)^2 / sum u_exact^2) over the cells
-  double max_velocity = 0;    // largest simulated u
+  double l2_error = 0;      // sqrt(sum (u - u_exact)^2 / sum u_exact^2) over the cells
+  double max_velocity = 0;  // largest simulated u
   double exact_max_velocity = 0;
 };
 

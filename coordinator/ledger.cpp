@@ -33,7 +33,10 @@ double TimeLedger::wall_seconds() const {
 }
 
 TimeLedger::OutputSection::OutputSection(TimeLedger& l)
-    : l_(l), t0_(Clock::now()), cpu0_(calling_thread_cpu_seconds()), messaging0_(messaging_cpu_seconds(l.run_processes_)) {}
+    : l_(l),
+      t0_(Clock::now()),
+      cpu0_(calling_thread_cpu_seconds()),
+      messaging0_(messaging_cpu_seconds(l.run_processes_)) {}
 
 TimeLedger::OutputSection::~OutputSection() {
   l_.output_seconds += std::chrono::duration<double>(Clock::now() - t0_).count();

@@ -45,12 +45,12 @@ class TimeLedger {
 
   // The servers' figures, as the loop receives them.
   double fluid_seconds = 0, dem_seconds = 0, output_seconds = 0;
-  double fluid_wait = 0, dem_wait = 0;   // wall time inside the advance requests
-  double fluid_request_compute = 0;      // the fluid's compute inside them (not its deferred sweeps)
+  double fluid_wait = 0, dem_wait = 0;  // wall time inside the advance requests
+  double fluid_request_compute = 0;     // the fluid's compute inside them (not its deferred sweeps)
   // DEM compute that could run during the fluid's sweep (an upper bound: the hop to the DEM
   // comes first, and on few cores the two share them).
   double dem_overlapped = 0;
-  double link_codec = 0;                 // the fluid server's codec time on the direct path
+  double link_codec = 0;  // the fluid server's codec time on the direct path
 
   // Coordinator and messaging CPU of the coupling (output excluded), the running loop's included.
   std::pair<double, double> coupling_cpu_now() const noexcept;

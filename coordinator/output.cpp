@@ -33,8 +33,7 @@ std::string hdf5_error_detail() {
       H5E_DEFAULT, H5E_WALK_DOWNWARD,
       [](unsigned n, const H5E_error2_t* err, void* data) -> herr_t {
         auto* w = static_cast<Walk*>(data);
-        std::string text = std::string(err->func_name ? err->func_name : "?") + ": " +
-                           (err->desc ? err->desc : "");
+        std::string text = std::string(err->func_name ? err->func_name : "?") + ": " + (err->desc ? err->desc : "");
         if (n == 0) w->api = text;
         w->deepest = std::move(text);
         return 0;
@@ -141,19 +140,17 @@ struct RunWriter::Impl {
     return Handle(id, closer);
   }
 
-  void write_scalar_attr(hid_t obj, const char* name, hid_t file_type, hid_t mem_type,
-                         const void* value, const std::string& where) const {
+  void write_scalar_attr(hid_t obj, const char* name, hid_t file_type, hid_t mem_type, const void* value,
+                         const std::string& where) const {
     const std::string what = std::string("writing attribute ") + name + " on " + where;
     Handle space = checked(H5Screate(H5S_SCALAR), H5Sclose, what);
-    Handle attr = checked(H5Acreate2(obj, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT),
-                          H5Aclose, what);
+    Handle attr = checked(H5Acreate2(obj, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose, what);
     check(H5Awrite(attr.get(), mem_type, value), what);
   }
   void write_double_attr(hid_t obj, const char* name, double v, const std::string& where) const {
     write_scalar_attr(obj, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &v, where);
   }
-  void write_int64_attr(hid_t obj, const char* name, std::int64_t v,
-                        const std::string& where) const {
+  void write_int64_attr(hid_t obj, const char* name, std::int64_t v, const std::string& where) const {
     write_scalar_attr(obj, name, H5T_STD_I64LE, H5T_NATIVE_INT64, &v, where);
   }
 
@@ -171,9 +168,8 @@ struct RunWriter::Impl {
       const std::string what = "writing attribute origin on /";
       const hsize_t dims[1] = {3};
       Handle space = checked(H5Screate_simple(1, dims, nullptr), H5Sclose, what);
-      Handle attr = checked(
-          H5Acreate2(root, "origin", H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT),
-          H5Aclose, what);
+      Handle attr =
+          checked(H5Acreate2(root, "origin", H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose, what);
       check(H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, attributes.origin.data()), what);
     }
     {
@@ -185,45 +181,39 @@ struct RunWriter::Impl {
       check(H5Tset_strpad(type.get(), H5T_STR_NULLPAD), what);
       check(H5Tset_cset(type.get(), H5T_CSET_UTF8), what);
       Handle space = checked(H5Screate(H5S_SCALAR), H5Sclose, what);
-      Handle attr = checked(
-          H5Acreate2(root, "scene", type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
-          what);
+      Handle attr =
+          checked(H5Acreate2(root, "scene", type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose, what);
       const char zero = '\0';
       check(H5Awrite(attr.get(), type.get(), text.empty() ? &zero : text.data()), what);
     }
   }
 
   // One contiguous dataset, one H5Dwrite.
-  void write_dataset(hid_t group, const std::string& group_path, const char* name,
-                     std::initializer_list<hsize_t> dims, hid_t file_type, hid_t mem_type,
-                     const void* data) const {
+  void write_dataset(hid_t group, const std::string& group_path, const char* name, std::initializer_list<hsize_t> dims,
+                     hid_t file_type, hid_t mem_type, const void* data) const {
     const std::string what = "writing dataset " + group_path + "/" + name;
     std::vector<hsize_t> d(dims);
     hsize_t count = 1;
     for (auto x : d) count *= x;
-    Handle space = checked(H5Screate_simple(static_cast<int>(d.size()), d.data(), nullptr),
-                           H5Sclose, what);
-    Handle dset = checked(H5Dcreate2(group, name, file_type, space.get(), H5P_DEFAULT,
-                                     H5P_DEFAULT, H5P_DEFAULT),
-                          H5Dclose, what);
+    Handle space = checked(H5Screate_simple(static_cast<int>(d.size()), d.data(), nullptr), H5Sclose, what);
+    Handle dset =
+        checked(H5Dcreate2(group, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose, what);
     if (count > 0) check(H5Dwrite(dset.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), what);
   }
 
   Handle create_step_group(const std::string& path, const FrameRecord& rec) const {
-    Handle g = checked(H5Gcreate2(file.get(), path.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-                       H5Gclose, "creating group " + path);
+    Handle g = checked(H5Gcreate2(file.get(), path.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+                       "creating group " + path);
     write_int64_attr(g.get(), "step", rec.step, path);
     write_double_attr(g.get(), "time", rec.time, path);
     return g;
   }
 
-  void flush() const {
-    check(H5Fflush(file.get(), H5F_SCOPE_GLOBAL), "flushing");
-  }
+  void flush() const { check(H5Fflush(file.get(), H5F_SCOPE_GLOBAL), "flushing"); }
 
   void require_open(const char* what) const {
-    if (closed) throw std::logic_error(std::string("RunWriter::") + what + ": " +
-                                       h5_path.string() + " is already closed");
+    if (closed)
+      throw std::logic_error(std::string("RunWriter::") + what + ": " + h5_path.string() + " is already closed");
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // per thread in thread-safe HDF5 builds
   }
 
@@ -242,8 +232,8 @@ struct RunWriter::Impl {
     std::ostringstream s;
     s << "      <Grid Name=\"fields_" << name << "\" GridType=\"Uniform\">\n"
       << "        <Time Value=\"" << num(rec.time) << "\"/>\n"
-      << "        <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\""
-      << dims_text({nz + 1, ny + 1, nx + 1}) << "\"/>\n"
+      << "        <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"" << dims_text({nz + 1, ny + 1, nx + 1})
+      << "\"/>\n"
       << "        <Geometry GeometryType=\"ORIGIN_DXDYDZ\">\n"
       << "          <DataItem Name=\"Origin\" Dimensions=\"3\" NumberType=\"Float\" "
          "Precision=\"8\" Format=\"XML\">"
@@ -253,11 +243,9 @@ struct RunWriter::Impl {
       << dx << ' ' << dx << ' ' << dx << "</DataItem>\n"
       << "        </Geometry>\n";
     auto attr = [&](const char* aname, const char* type, const std::string& dims) {
-      s << "        <Attribute Name=\"" << aname << "\" AttributeType=\"" << type
-        << "\" Center=\"Cell\">\n"
-        << "          <DataItem Dimensions=\"" << dims
-        << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << h5 << aname
-        << "</DataItem>\n"
+      s << "        <Attribute Name=\"" << aname << "\" AttributeType=\"" << type << "\" Center=\"Cell\">\n"
+        << "          <DataItem Dimensions=\"" << dims << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">"
+        << h5 << aname << "</DataItem>\n"
         << "        </Attribute>\n";
     };
     attr("density", "Scalar", cell_dims);
@@ -275,17 +263,13 @@ struct RunWriter::Impl {
     std::ostringstream s;
     s << "      <Grid Name=\"particles_" << name << "\" GridType=\"Uniform\">\n"
       << "        <Time Value=\"" << num(rec.time) << "\"/>\n"
-      << "        <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << n
-      << "\" NodesPerElement=\"1\"/>\n"
+      << "        <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << n << "\" NodesPerElement=\"1\"/>\n"
       << "        <Geometry GeometryType=\"XYZ\">\n"
-      << "          <DataItem Dimensions=\"" << n3
-      << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << h5
+      << "          <DataItem Dimensions=\"" << n3 << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << h5
       << "position</DataItem>\n"
       << "        </Geometry>\n";
-    auto attr = [&](const char* aname, const char* type, const std::string& dims,
-                    const char* number_type) {
-      s << "        <Attribute Name=\"" << aname << "\" AttributeType=\"" << type
-        << "\" Center=\"Node\">\n"
+    auto attr = [&](const char* aname, const char* type, const std::string& dims, const char* number_type) {
+      s << "        <Attribute Name=\"" << aname << "\" AttributeType=\"" << type << "\" Center=\"Node\">\n"
         << "          <DataItem Dimensions=\"" << dims << "\" NumberType=\"" << number_type
         << "\" Precision=\"8\" Format=\"HDF\">" << h5 << aname << "</DataItem>\n"
         << "        </Attribute>\n";
@@ -313,8 +297,7 @@ struct RunWriter::Impl {
       text += "    </Grid>\n";
     }
     if (!particle_grids_xml.empty()) {
-      text +=
-          "    <Grid Name=\"particles\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+      text += "    <Grid Name=\"particles\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
       text += particle_grids_xml;
       text += "    </Grid>\n";
     }
@@ -330,20 +313,17 @@ struct RunWriter::Impl {
     std::error_code ec;
     fs::rename(xdmf_tmp_path, xdmf_path, ec);
     if (ec)
-      throw OutputError(xdmf_path.string() + ": cannot rename " + xdmf_tmp_path.string() +
-                        " to it: " + ec.message());
+      throw OutputError(xdmf_path.string() + ": cannot rename " + xdmf_tmp_path.string() + " to it: " + ec.message());
   }
 };
 
-RunWriter::RunWriter(const fs::path& dir, const RunAttributes& attributes)
-    : impl_(std::make_unique<Impl>()) {
+RunWriter::RunWriter(const fs::path& dir, const RunAttributes& attributes) : impl_(std::make_unique<Impl>()) {
   Impl& m = *impl_;
   const bool no_grid = attributes.nx == 0 && attributes.ny == 0 && attributes.nz == 0;
   const bool grid = attributes.nx > 0 && attributes.ny > 0 && attributes.nz > 0;
   if (!no_grid && !grid)
     throw std::invalid_argument("RunWriter: nx, ny, nz must be all positive or all zero, got " +
-                                std::to_string(attributes.nx) + ", " +
-                                std::to_string(attributes.ny) + ", " +
+                                std::to_string(attributes.nx) + ", " + std::to_string(attributes.ny) + ", " +
                                 std::to_string(attributes.nz));
   m.dir = dir;
   m.h5_path = dir / "run.h5";
@@ -356,8 +336,7 @@ RunWriter::RunWriter(const fs::path& dir, const RunAttributes& attributes)
   {
     std::error_code ec;
     fs::create_directories(dir, ec);
-    if (ec)
-      throw OutputError(dir.string() + ": cannot create output directory: " + ec.message());
+    if (ec) throw OutputError(dir.string() + ": cannot create output directory: " + ec.message());
     if (!fs::is_directory(dir, ec))
       throw OutputError(dir.string() + ": cannot create output directory: not a directory");
   }
@@ -368,18 +347,17 @@ RunWriter::RunWriter(const fs::path& dir, const RunAttributes& attributes)
   Handle fapl = m.checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "creating file access list");
   // 1.8 object format: readable by every HDF5 >= 1.8 (h5py, ParaView) and lets the scene
   // attribute grow past the 64 KiB object-header limit of the earliest format.
-  m.check(H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_V18),
-          "setting library version bounds");
+  m.check(H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_V18), "setting library version bounds");
   // HDF5's default file locking stays on: it keeps a second writer from truncating a running
   // run's file. Another process reads the file during the run with HDF5_USE_FILE_LOCKING=FALSE
   // in its environment (every frame is flushed, so what it sees after a flush is complete).
-  m.file = m.checked(H5Fcreate(m.h5_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()),
-                     H5Fclose, "cannot create file");
+  m.file =
+      m.checked(H5Fcreate(m.h5_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()), H5Fclose, "cannot create file");
   m.write_root_attributes();
   m.checked(H5Gcreate2(m.file.get(), "/fields", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
             "creating group /fields");
-  m.checked(H5Gcreate2(m.file.get(), "/particles", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-            H5Gclose, "creating group /particles");
+  m.checked(H5Gcreate2(m.file.get(), "/particles", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+            "creating group /particles");
   m.flush();
   m.write_xdmf();
 }
@@ -394,8 +372,7 @@ std::vector<std::int64_t> list_steps(hid_t file, const char* group) {
   if (g.get() < 0 || H5Gget_info(g.get(), &info) < 0) return steps;
   for (hsize_t k = 0; k < info.nlinks; ++k) {
     char name[64] = {0};
-    if (H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, k, name, sizeof name, H5P_DEFAULT) <= 0)
-      continue;
+    if (H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, k, name, sizeof name, H5P_DEFAULT) <= 0) continue;
     char* end = nullptr;
     const long long v = std::strtoll(name, &end, 10);
     if (end && *end == '\0' && v >= 0) steps.push_back(v);
@@ -465,8 +442,10 @@ RunWriter::RunWriter(const fs::path& dir, const RunAttributes& attributes, std::
   Handle src(H5Fopen(old.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (src.get() < 0) {
     fs::rename(old, dir / "run.h5.unreadable", ec);
-    m.notes.push_back(h5.string() + " could not be read (kept as run.h5.unreadable): the new file holds only "
-                      "the frames after step " + std::to_string(keep_through_step));
+    m.notes.push_back(h5.string() +
+                      " could not be read (kept as run.h5.unreadable): the new file holds only "
+                      "the frames after step " +
+                      std::to_string(keep_through_step));
     return;
   }
   for (const bool fields : {true, false}) {
@@ -509,8 +488,7 @@ void RunWriter::write_fields(const FieldFrame& frame) {
   Impl& m = *impl_;
   m.require_open("write_fields");
   const std::string where = "RunWriter::write_fields (step " + std::to_string(frame.step) + "): ";
-  if (m.cells == 0)
-    throw std::invalid_argument(where + "the run has no fluid grid (nx = ny = nz = 0)");
+  if (m.cells == 0) throw std::invalid_argument(where + "the run has no fluid grid (nx = ny = nz = 0)");
   if (frame.step < 0) throw std::invalid_argument(where + "negative step");
   if (frame.density.size() != m.cells)
     throw std::invalid_argument(where + "density has " + std::to_string(frame.density.size()) +
@@ -519,8 +497,7 @@ void RunWriter::write_fields(const FieldFrame& frame) {
     throw std::invalid_argument(where + "velocity has " + std::to_string(frame.velocity.size()) +
                                 " values, expected 3*nx*ny*nz = " + std::to_string(3 * m.cells));
   if (frame.solid_fraction.size() != m.cells)
-    throw std::invalid_argument(where + "solid_fraction has " +
-                                std::to_string(frame.solid_fraction.size()) +
+    throw std::invalid_argument(where + "solid_fraction has " + std::to_string(frame.solid_fraction.size()) +
                                 " values, expected nx*ny*nz = " + std::to_string(m.cells));
   if (m.field_steps.count(frame.step))
     throw std::invalid_argument(where + "a field frame for this step was already written");
@@ -532,12 +509,11 @@ void RunWriter::write_fields(const FieldFrame& frame) {
   const auto nz = static_cast<hsize_t>(m.attributes.nz);
   {
     Handle g = m.create_step_group(path, rec);
-    m.write_dataset(g.get(), path, "density", {nz, ny, nx}, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
-                    frame.density.data());
-    m.write_dataset(g.get(), path, "velocity", {nz, ny, nx, 3}, H5T_IEEE_F64LE,
-                    H5T_NATIVE_DOUBLE, frame.velocity.data());
-    m.write_dataset(g.get(), path, "solid_fraction", {nz, ny, nx}, H5T_IEEE_F64LE,
-                    H5T_NATIVE_DOUBLE, frame.solid_fraction.data());
+    m.write_dataset(g.get(), path, "density", {nz, ny, nx}, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, frame.density.data());
+    m.write_dataset(g.get(), path, "velocity", {nz, ny, nx, 3}, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                    frame.velocity.data());
+    m.write_dataset(g.get(), path, "solid_fraction", {nz, ny, nx}, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                    frame.solid_fraction.data());
   }
   m.flush();
   m.field_steps.insert(frame.step);
@@ -549,15 +525,13 @@ void RunWriter::write_fields(const FieldFrame& frame) {
 void RunWriter::write_particles(const ParticleFrame& frame) {
   Impl& m = *impl_;
   m.require_open("write_particles");
-  const std::string where =
-      "RunWriter::write_particles (step " + std::to_string(frame.step) + "): ";
+  const std::string where = "RunWriter::write_particles (step " + std::to_string(frame.step) + "): ";
   if (frame.step < 0) throw std::invalid_argument(where + "negative step");
   const std::size_t n = frame.id.size();
   auto require = [&](const std::vector<double>& v, const char* name, std::size_t per) {
     if (v.size() != per * n)
-      throw std::invalid_argument(where + name + " has " + std::to_string(v.size()) +
-                                  " values, expected " + (per == 1 ? "" : "3*") +
-                                  "id.size() = " + std::to_string(per * n));
+      throw std::invalid_argument(where + name + " has " + std::to_string(v.size()) + " values, expected " +
+                                  (per == 1 ? "" : "3*") + "id.size() = " + std::to_string(per * n));
   };
   require(frame.radius, "radius", 1);
   require(frame.position, "position", 3);
@@ -575,12 +549,13 @@ void RunWriter::write_particles(const ParticleFrame& frame) {
   {
     Handle g = m.create_step_group(path, rec);
     m.write_dataset(g.get(), path, "id", {N}, H5T_STD_I64LE, H5T_NATIVE_INT64, frame.id.data());
-    m.write_dataset(g.get(), path, "radius", {N}, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
-                    frame.radius.data());
-    const std::pair<const char*, const std::vector<double>*> vectors[] = {
-        {"position", &frame.position},       {"velocity", &frame.velocity},
-        {"angular_velocity", &frame.angular_velocity}, {"hydro_force", &frame.hydro_force},
-        {"hydro_torque", &frame.hydro_torque}, {"contact_force", &frame.contact_force}};
+    m.write_dataset(g.get(), path, "radius", {N}, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, frame.radius.data());
+    const std::pair<const char*, const std::vector<double>*> vectors[] = {{"position", &frame.position},
+                                                                          {"velocity", &frame.velocity},
+                                                                          {"angular_velocity", &frame.angular_velocity},
+                                                                          {"hydro_force", &frame.hydro_force},
+                                                                          {"hydro_torque", &frame.hydro_torque},
+                                                                          {"contact_force", &frame.contact_force}};
     for (const auto& [name, v] : vectors)
       m.write_dataset(g.get(), path, name, {N, 3}, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, v->data());
   }

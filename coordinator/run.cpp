@@ -43,7 +43,8 @@ class SignalGuard {
   }
 
  private:
-  struct sigaction old_int_ {}, old_term_ {};
+  struct sigaction old_int_ {
+  }, old_term_{};
 };
 
 struct Ending {
@@ -58,7 +59,8 @@ class Run {
         opt_(options),
         log_(log),
         servers_(scene, options, log, state_.step),
-        checks_(scene, state_, servers_.dem.name, [this](lbmdem::pb::Envelope env) { return servers_.fluid.request(env); }),
+        checks_(scene, state_, servers_.dem.name,
+                [this](lbmdem::pb::Envelope env) { return servers_.fluid.request(env); }),
         timeline_(scene, options),
         loop_(scene, options, servers_, state_, ledger_, checks_, timeline_),
         record_(scene, options, log, state_, ledger_, servers_) {}
@@ -149,7 +151,8 @@ void Run::finish(Ending& ending) {
   }
   try {
     // Also when the output failed as it began (RunWriter not built), if its directory is there.
-    if (record_.began() && std::filesystem::is_directory(opt_.out_dir)) record_.write_summary(ending.status, ending.message);
+    if (record_.began() && std::filesystem::is_directory(opt_.out_dir))
+      record_.write_summary(ending.status, ending.message);
   } catch (const std::exception& e) {
     log_ << "coordinator: could not write summary.json: " << e.what() << "\n";
     if (ending.code == kExitDone) ending.code = kExitOutputFailed;

@@ -40,17 +40,17 @@ struct ResumePoint;  // a checkpoint read back (checkpoint.hpp)
 struct RunOptions {
   std::filesystem::path out_dir = "out";
   Transport transport = Transport::kIpc;
-  std::string fluid_endpoint;  // connect to a running fluid server instead of starting one
-  std::string dem_endpoint;    // connect to a running DEM server instead of starting one
-  std::string dem_command;     // start this DEM process; "{endpoint}" is replaced by the endpoint
-  std::string fluid_command;   // same for the fluid process
+  std::string fluid_endpoint;     // connect to a running fluid server instead of starting one
+  std::string dem_endpoint;       // connect to a running DEM server instead of starting one
+  std::string dem_command;        // start this DEM process; "{endpoint}" is replaced by the endpoint
+  std::string fluid_command;      // same for the fluid process
   std::optional<double> timeout;  // seconds; overrides the scene's time.server_timeout
   CouplingPath coupling = CouplingPath::kAuto;
   // Direct path: the fluid server answers after the first step that ends this long after the
   // request (so that its reply comes within one DEM timeout + this + one step); 0: after every step.
   double direct_batch_seconds = 0.5;
-  std::string server_dir;      // where fluid_server and dem_server live; default: beside coordinator
-  bool progress = true;        // progress lines on stderr
+  std::string server_dir;  // where fluid_server and dem_server live; default: beside coordinator
+  bool progress = true;    // progress lines on stderr
   // Every this many coupling steps (0: never) the complete state of both servers and of the
   // coordinator is written to out_dir/checkpoint.pb, replacing the previous one atomically.
   std::int64_t checkpoint_every = 0;

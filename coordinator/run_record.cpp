@@ -134,7 +134,8 @@ void RunRecord::write_fields(std::int64_t step) {
   const auto& snap = reply.snapshot();
   const auto& f = s_.fluid;
   const std::size_t cells = std::size_t(f.cells());
-  if (snap.step() != step || snap.density_size() != std::int64_t(cells) || snap.velocity_size() != std::int64_t(3 * cells))
+  if (snap.step() != step || snap.density_size() != std::int64_t(cells) ||
+      snap.velocity_size() != std::int64_t(3 * cells))
     throw lbmdem::PeerError(servers_.fluid.name, step, "snapshot of the wrong step or size");
   FieldFrame frame;
   frame.step = step;
@@ -184,7 +185,7 @@ void RunRecord::write_particles(std::int64_t step) {
   frame.hydro_torque.assign(st_.loads.torque().begin(), st_.loads.torque().end());
   frame.hydro_torque.resize(3 * std::size_t(n), 0.0);
   for (const std::vector<double>* v : {&frame.radius, &frame.position, &frame.velocity, &frame.angular_velocity,
-                                        &frame.contact_force, &frame.hydro_force, &frame.hydro_torque})
+                                       &frame.contact_force, &frame.hydro_force, &frame.hydro_torque})
     for (double x : *v)
       if (!std::isfinite(x))
         throw Unstable("non-finite particle state or load in the particle frame of step " + std::to_string(step));
@@ -219,11 +220,18 @@ void RunRecord::report(std::int64_t step) {
   }
   const double max_speed = st_.have_fluid_health ? st_.fluid_health.max_speed() * u_scale : 0.0;
   // Nothing non-finite is written: such a figure means the run has gone unstable (exit 4).
-  const std::pair<const char*, double> figures[] = {
-      {"mean_ux", ux},   {"mean_uy", uy},   {"mean_uz", uz},   {"max_fluid_speed", max_speed},
-      {"mean_x", px},    {"mean_y", py},    {"mean_z", pz},    {"mean_vx", pvx},
-      {"mean_vy", pvy},  {"mean_vz", pvz},  {"kinetic_energy", st_.dem_health.kinetic_energy()},
-      {"max_overlap_ratio", st_.dem_health.max_overlap_ratio()}};
+  const std::pair<const char*, double> figures[] = {{"mean_ux", ux},
+                                                    {"mean_uy", uy},
+                                                    {"mean_uz", uz},
+                                                    {"max_fluid_speed", max_speed},
+                                                    {"mean_x", px},
+                                                    {"mean_y", py},
+                                                    {"mean_z", pz},
+                                                    {"mean_vx", pvx},
+                                                    {"mean_vy", pvy},
+                                                    {"mean_vz", pvz},
+                                                    {"kinetic_energy", st_.dem_health.kinetic_energy()},
+                                                    {"max_overlap_ratio", st_.dem_health.max_overlap_ratio()}};
   for (const auto& [name, value] : figures)
     if (!std::isfinite(value))
       throw Unstable("the run became unstable by step " + std::to_string(step) + ": its " + name +

@@ -65,9 +65,9 @@ class RunRecord {
   ServerSet& servers_;
   std::unique_ptr<RunWriter> writer_;
   std::ofstream series_;
-  int lock_fd_ = -1;    // DIR/run.lock, held from begin() to the end of the run
-  bool began_ = false;  // the servers accepted the scene and the output was started
-  bool tty_ = false;    // the progress line rewrites itself on a terminal
+  int lock_fd_ = -1;                   // DIR/run.lock, held from begin() to the end of the run
+  bool began_ = false;                 // the servers accepted the scene and the output was started
+  bool tty_ = false;                   // the progress line rewrites itself on a terminal
   std::vector<double> last_ux_plane_;  // u_x on the duct error plane at the last field frame
 };
 

@@ -13,14 +13,14 @@
 namespace coord {
 
 struct RunState {
-  std::int64_t step = 0;                       // the last step completed and accepted
-  lbmdem::coupling::ParticleStates states;     // SI, latest from the DEM server
-  lbmdem::coupling::HydroLoads loads;          // SI, latest from the fluid server
+  std::int64_t step = 0;                    // the last step completed and accepted
+  lbmdem::coupling::ParticleStates states;  // SI, latest from the DEM server
+  lbmdem::coupling::HydroLoads loads;       // SI, latest from the fluid server
   lbmdem::coupling::Health fluid_health, dem_health;
   bool have_fluid_health = false;
-  std::vector<std::int64_t> contact_pairs;     // id pairs at the last event step
+  std::vector<std::int64_t> contact_pairs;  // id pairs at the last event step
   double max_mach = 0, max_overlap = 0, max_particle_speed = 0;
-  std::int64_t coupled_requests = 0;           // requests to the fluid server that carried particles
+  std::int64_t coupled_requests = 0;  // requests to the fluid server that carried particles
 };
 
 // The run became numerically unstable: exit 4.

@@ -24,20 +24,20 @@ class InputError : public std::runtime_error {
 };
 
 struct FluidLattice {
-  double dx = 0, dt = 0, rho0 = 0, nu = 0;      // SI
+  double dx = 0, dt = 0, rho0 = 0, nu = 0;  // SI
   double tau = 0, nu_lattice = 0;
   int nx = 0, ny = 0, nz = 0;
-  std::array<double, 3> pressure_gradient{};    // SI [Pa/m]
-  std::array<double, 3> body_force{};           // lattice
-  std::array<double, 3> initial_velocity{};     // lattice
-  std::vector<std::uint8_t> solid;              // obstacles, C order; empty = none
+  std::array<double, 3> pressure_gradient{};  // SI [Pa/m]
+  std::array<double, 3> body_force{};         // lattice
+  std::array<double, 3> initial_velocity{};   // lattice
+  std::vector<std::uint8_t> solid;            // obstacles, C order; empty = none
   std::string precision = "double";
-  std::string solid_fraction = "linear";        // IMB solid-fraction method
+  std::string solid_fraction = "linear";  // IMB solid-fraction method
   int sampling_points = 8;
   int threads = 0;
   // Estimates for `check` and warnings.
-  double expected_max_velocity = 0;             // SI, from the exact duct/channel solution; 0 unknown
-  std::string flow_estimate;                    // how expected_max_velocity was found
+  double expected_max_velocity = 0;  // SI, from the exact duct/channel solution; 0 unknown
+  std::string flow_estimate;         // how expected_max_velocity was found
   std::int64_t cells() const { return std::int64_t(nx) * ny * nz; }
 };
 

@@ -9,8 +9,8 @@ namespace coord {
 
 void print_check(const ResolvedScene& r, std::ostream& out) {
   out << "scene: " << r.name << " (" << r.file << ")\n";
-  out << "domain: origin (" << r.origin[0] << ", " << r.origin[1] << ", " << r.origin[2] << ") m, size ("
-      << r.size[0] << ", " << r.size[1] << ", " << r.size[2] << ") m, periodic " << (r.periodic[0] ? "x" : "")
+  out << "domain: origin (" << r.origin[0] << ", " << r.origin[1] << ", " << r.origin[2] << ") m, size (" << r.size[0]
+      << ", " << r.size[1] << ", " << r.size[2] << ") m, periodic " << (r.periodic[0] ? "x" : "")
       << (r.periodic[1] ? "y" : "") << (r.periodic[2] ? "z" : "")
       << (r.periodic[0] || r.periodic[1] || r.periodic[2] ? "" : "none") << "\n";
   out << "coupling step dt = " << r.dt << " s, steps = " << r.steps << ", simulated time = " << r.steps * r.dt
@@ -23,14 +23,15 @@ void print_check(const ResolvedScene& r, std::ostream& out) {
     out << "  body force (lattice) = (" << f.body_force[0] << ", " << f.body_force[1] << ", " << f.body_force[2]
         << ")\n";
     const double u_lat = f.expected_max_velocity * f.dt / f.dx;
-    out << "  expected peak velocity = " << f.expected_max_velocity << " m/s (" << f.flow_estimate
-        << "), lattice " << u_lat << ", Mach " << u_lat / kCs << "\n";
+    out << "  expected peak velocity = " << f.expected_max_velocity << " m/s (" << f.flow_estimate << "), lattice "
+        << u_lat << ", Mach " << u_lat / kCs << "\n";
     // Reynolds number on the smallest closed width.
     double width = 0;
     for (int a = 0; a < 3; ++a)
       if (!r.periodic[a]) width = width == 0 ? r.size[a] : std::min(width, r.size[a]);
-    if (width > 0) out << "  channel Reynolds number (peak velocity x smallest width / nu) = "
-                       << f.expected_max_velocity * width / f.nu << "\n";
+    if (width > 0)
+      out << "  channel Reynolds number (peak velocity x smallest width / nu) = "
+          << f.expected_max_velocity * width / f.nu << "\n";
     out << "  memory estimate (one population set) = " << fluid_memory_estimate(f) / 1e6 << " MB\n";
   } else {
     out << "fluid: none (no fluid server is started)\n";
@@ -43,8 +44,9 @@ void print_check(const ResolvedScene& r, std::ostream& out) {
     if (r.has_fluid) out << " (" << dmin / r.fluid.dx << " .. " << dmax / r.fluid.dx << " cells)";
     out << ", contact model " << r.dem.contact_model() << "\n";
     const double sub = r.dt / r.dem_substeps;
-    out << "  DEM step = dt/" << r.dem_substeps << " = " << sub << " s; contact time sqrt(m_min/k_N) = "
-        << r.dem_contact_time << " s; ratio " << sub / r.dem_contact_time << " (limit 0.2)\n";
+    out << "  DEM step = dt/" << r.dem_substeps << " = " << sub
+        << " s; contact time sqrt(m_min/k_N) = " << r.dem_contact_time << " s; ratio " << sub / r.dem_contact_time
+        << " (limit 0.2)\n";
     if (r.has_fluid) {
       const double up = r.fluid.expected_max_velocity;
       out << "  particle Reynolds number (peak fluid velocity x d / nu) = " << up * dmax / r.fluid.nu << "\n";

@@ -45,7 +45,8 @@ void resolve_relaxation(const Where& wf, const sc::Fluid& fl, ResolvedScene& r) 
   if (f.tau < 0.51)
     r.warnings.push_back("tau = " + num(f.tau) + " is close to 1/2: stable only at very low lattice velocity");
   if (f.tau > 2)
-    r.warnings.push_back("tau = " + num(f.tau) + " > 2: half-way bounce-back walls move with tau (physics.md "
+    r.warnings.push_back("tau = " + num(f.tau) +
+                         " > 2: half-way bounce-back walls move with tau (physics.md "
                          "section 2); expect a wall-slip error of order (tau - 1/2)^2 / H^2");
 }
 
@@ -57,8 +58,8 @@ void resolve_lattice_size(const Where& wd, ResolvedScene& r) {
     const double cells = r.size[a] / f.dx;
     const double rounded = std::round(cells);
     if (std::abs(cells - rounded) > 1e-6 || rounded < 1)
-      wd.child("size").fail(kAxis[a], "is " + num(cells) + " cells of dx = " + num(f.dx) +
-                                            " m; it must be a whole number of cells");
+      wd.child("size").fail(
+          kAxis[a], "is " + num(cells) + " cells of dx = " + num(f.dx) + " m; it must be a whole number of cells");
     if (rounded > 1e5) wd.child("size").fail(kAxis[a], "is " + num(rounded) + " cells; at most 100000");
     *n[a] = int(rounded);
   }
@@ -80,8 +81,8 @@ void resolve_forcing_and_options(const Where& wf, const sc::Fluid& fl, FluidLatt
   if (!sc::Fluid::Precision_IsValid(fl.precision()))
     wf.fail("precision", "has no value " + std::to_string(fl.precision()) + ": use DOUBLE or FLOAT");
   if (!sc::Fluid::SolidFraction_IsValid(fl.solid_fraction()))
-    wf.fail("solid_fraction", "has no value " + std::to_string(fl.solid_fraction()) +
-                                  ": use LINEAR, SAMPLING or PLAIN");
+    wf.fail("solid_fraction",
+            "has no value " + std::to_string(fl.solid_fraction()) + ": use LINEAR, SAMPLING or PLAIN");
   f.precision = fl.precision() == sc::Fluid::FLOAT ? "float" : "double";
   f.solid_fraction = fl.solid_fraction() == sc::Fluid::SAMPLING ? "sampling"
                      : fl.solid_fraction() == sc::Fluid::PLAIN  ? "plain"
@@ -110,11 +111,14 @@ void estimate_flow(ResolvedScene& s) {
       walled_force = walled_force || G[a] != 0;
       continue;
     }
-    if (std::abs(G[a]) > gmag) { gmag = std::abs(G[a]); axis = a; }
+    if (std::abs(G[a]) > gmag) {
+      gmag = std::abs(G[a]);
+      axis = a;
+    }
   }
   if (axis < 0 || gmag == 0) {
-    f.flow_estimate = walled_force ? "the driving force points at walls only: no through-flow, no estimate"
-                                   : "no driving force";
+    f.flow_estimate =
+        walled_force ? "the driving force points at walls only: no through-flow, no estimate" : "no driving force";
     return;
   }
   const double mu = f.rho0 * f.nu;
@@ -127,8 +131,9 @@ void estimate_flow(ResolvedScene& s) {
   }
   if (widths.empty()) {
     f.flow_estimate = "periodic in every direction: the flow accelerates without bound";
-    s.warnings.push_back("the body force drives a flow with no wall across it: it accelerates without bound "
-                         "until an instability; add walls or particles");
+    s.warnings.push_back(
+        "the body force drives a flow with no wall across it: it accelerates without bound "
+        "until an instability; add walls or particles");
     return;
   }
   if (widths.size() == 1) {

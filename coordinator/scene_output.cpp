@@ -17,8 +17,8 @@ void resolve_output(const Where& root, ResolvedScene& r) {
   };
   r.field_interval = interval("field_interval", o.has_field_interval(), o.field_interval(), r.steps);
   r.particle_interval = interval("particle_interval", o.has_particle_interval(), o.particle_interval(), r.steps);
-  r.report_interval =
-      interval("report_interval", o.has_report_interval(), o.report_interval(), std::max<std::int64_t>(1, r.steps / 100));
+  r.report_interval = interval("report_interval", o.has_report_interval(), o.report_interval(),
+                               std::max<std::int64_t>(1, r.steps / 100));
   r.write_initial = o.has_write_initial() ? o.write_initial() : true;
 }
 

@@ -59,8 +59,8 @@ bool given(const sc::Particles& P, std::string_view field) {
 void resolve_contact_group(const Where& wp, const sc::Particles& P, dem::ParamGroup group,
                            lbmdem::coupling::DemSetup& d) {
   const std::string& model = d.contact_model();
-  const std::size_t m = std::size_t(
-      std::find(dem::kContactModelNames.begin(), dem::kContactModelNames.end(), model) - dem::kContactModelNames.begin());
+  const std::size_t m = std::size_t(std::find(dem::kContactModelNames.begin(), dem::kContactModelNames.end(), model) -
+                                    dem::kContactModelNames.begin());
   if (m >= dem::kContactModelCount) wp.fail("contact_model", "has no DEM model '" + model + "'");
   for (const dem::ContactParamInfo& p : dem::kContactParams) {
     if (p.group != group || !p.read_by(model)) continue;
@@ -84,8 +84,8 @@ void resolve_contact_group(const Where& wp, const sc::Particles& P, dem::ParamGr
 // only an adhesive model has), then damping and friction.
 void resolve_contact(const Where& wp, const sc::Particles& P, lbmdem::coupling::DemSetup& d) {
   if (!sc::Particles::ContactModel_IsValid(P.contact_model()))
-    wp.fail("contact_model", "has no value " + std::to_string(P.contact_model()) +
-                                 ": use LINEAR, HERTZ_MINDLIN or JKR");
+    wp.fail("contact_model",
+            "has no value " + std::to_string(P.contact_model()) + ": use LINEAR, HERTZ_MINDLIN or JKR");
   d.set_contact_model(dem_model_name(P.contact_model()));
   resolve_contact_group(wp, P, dem::ParamGroup::kStiffness, d);
   resolve_contact_group(wp, P, dem::ParamGroup::kAdhesion, d);
@@ -175,8 +175,8 @@ ParticleExtent resolve_particle_list(const Where& wp, const sc::Particles& P, co
     for (int a = 0; a < 3; ++a) {
       const double lo = r.origin[a], hi = r.origin[a] + r.size[a];
       if (x[a] < lo || x[a] >= hi)
-        w.fail("position", "lies outside the domain along " + std::string(1, "xyz"[a]) + " ([" + num(lo) +
-                               ", " + num(hi) + ") m)");
+        w.fail("position",
+               "lies outside the domain along " + std::string(1, "xyz"[a]) + " ([" + num(lo) + ", " + num(hi) + ") m)");
       if (!r.periodic[a] && (x[a] - p.radius() < lo || x[a] + p.radius() > hi))
         w.fail("position", "the sphere cuts the wall at the " + std::string(1, "xyz"[a]) + " face");
       if (r.periodic[a] && 4 * p.radius() > r.size[a])
@@ -212,8 +212,8 @@ ParticleExtent resolve_particle_list(const Where& wp, const sc::Particles& P, co
   if (dup != sorted.end()) {
     const int at = int(std::find(ids.begin(), ids.end(), *dup) - ids.begin());
     const int again = int(std::find(ids.begin() + at + 1, ids.end(), *dup) - ids.begin());
-    wp.child("particle", again).fail("id", "duplicates the id " + std::to_string(*dup) + " of particle[" +
-                                               std::to_string(at) + "]");
+    wp.child("particle", again)
+        .fail("id", "duplicates the id " + std::to_string(*dup) + " of particle[" + std::to_string(at) + "]");
   }
   return extent;
 }
@@ -258,8 +258,9 @@ void refuse_overlaps(const Where& wp, const ResolvedScene& r, double max_radius)
             }
             const double rr = st->radius(i) + st->radius(j);
             if (d2 < rr * rr * (1 - 1e-12))
-              wp.child("particle", j).fail("position", "overlaps particle[" + std::to_string(i) + "] (gap " +
-                                                           num(std::sqrt(d2) - rr) + " m)");
+              wp.child("particle", j)
+                  .fail("position",
+                        "overlaps particle[" + std::to_string(i) + "] (gap " + num(std::sqrt(d2) - rr) + " m)");
           }
         }
   }
@@ -269,8 +270,7 @@ void refuse_overlaps(const Where& wp, const ResolvedScene& r, double max_radius)
 // (physics.md section 4; the model's k_N: dem::contact_time).
 void check_dem_step(const Where& wp, const ParticleExtent& extent, ResolvedScene& r) {
   const std::string& model = r.dem.contact_model();
-  r.dem_contact_time =
-      dem::contact_time(model, dem_service::contact_params(r.dem), extent.min_mass, extent.min_radius);
+  r.dem_contact_time = dem::contact_time(model, dem_service::contact_params(r.dem), extent.min_mass, extent.min_radius);
   const double sub = r.dt / r.dem_substeps;
   if (sub > dem::largest_stable_substep(r.dem_contact_time))
     wp.fail(stiffness_parameter(model).c_str(),

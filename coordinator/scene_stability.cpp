@@ -22,8 +22,8 @@ void resolve_stability(const Where& root, ResolvedScene& r) {
   };
   r.max_lattice_speed = limit("max_lattice_speed", st.has_max_lattice_speed(), st.max_lattice_speed(), 0.4, 0,
                               0.57735026918962576, false);
-  r.max_density_deviation = limit("max_density_deviation", st.has_max_density_deviation(),
-                                  st.max_density_deviation(), 0.5, 0, 1, true);
+  r.max_density_deviation =
+      limit("max_density_deviation", st.has_max_density_deviation(), st.max_density_deviation(), 0.5, 0, 1, true);
   r.max_overlap = limit("max_overlap", st.has_max_overlap(), st.max_overlap(), 0.5, 0, 1, false);
   r.max_particle_speed = limit("max_particle_speed", st.has_max_particle_speed(), st.max_particle_speed(),
                                r.has_fluid ? 0.5 * r.fluid.dx / r.dt : 0.0, 0, 1e300, false);
@@ -47,7 +47,8 @@ void refuse_unstable_start(const Where& root, ResolvedScene& r) {
                                " axis is held by a hydrostatic density gradient of +-" + num(deviation) +
                                " about rho0 at rest (1.5 |G*| (n - 1))";
       if (2 * deviation > r.max_density_deviation)
-        root.child("fluid").fail("pressure_gradient", what + "; from the uniform start the sound waves swing to "
+        root.child("fluid").fail("pressure_gradient", what +
+                                                          "; from the uniform start the sound waves swing to "
                                                           "about twice that, above the stability limit "
                                                           "max_density_deviation = " +
                                                           num(r.max_density_deviation));
@@ -58,9 +59,10 @@ void refuse_unstable_start(const Where& root, ResolvedScene& r) {
     const auto& u = r.fluid.initial_velocity;
     const double u_lat = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     if (u_lat > r.max_lattice_speed)
-      root.child("fluid").fail("initial_velocity", "is " + num(u_lat) + " in lattice units (|u| dt/dx), above "
-                                                   "the stability limit max_lattice_speed = " +
-                                                   num(r.max_lattice_speed) + "; refine dt or dx");
+      root.child("fluid").fail("initial_velocity", "is " + num(u_lat) +
+                                                       " in lattice units (|u| dt/dx), above "
+                                                       "the stability limit max_lattice_speed = " +
+                                                       num(r.max_lattice_speed) + "; refine dt or dx");
     if (u_lat > 0.1)
       r.warnings.push_back("initial lattice velocity " + num(u_lat) + " (Mach " + num(u_lat / kCs) +
                            ") is above 0.1: compressibility errors of a few per cent");
@@ -72,10 +74,11 @@ void refuse_unstable_start(const Where& root, ResolvedScene& r) {
       if (p.kind() == sc::Particle::FIXED) continue;  // held at rest whatever its velocity
       const double v = std::hypot(p.velocity().x(), p.velocity().y(), p.velocity().z());
       if (v > r.max_particle_speed)
-        root.child("particles").child("particle", i).fail(
-            "velocity", "is " + num(v) + " m/s, above the stability limit max_particle_speed = " +
-                            num(r.max_particle_speed) + " m/s" +
-                            (s.stability().has_max_particle_speed() ? "" : " (0.5 dx/dt)"));
+        root.child("particles")
+            .child("particle", i)
+            .fail("velocity", "is " + num(v) +
+                                  " m/s, above the stability limit max_particle_speed = " + num(r.max_particle_speed) +
+                                  " m/s" + (s.stability().has_max_particle_speed() ? "" : " (0.5 dx/dt)"));
     }
   }
 }

@@ -53,8 +53,9 @@ pb::Envelope Server::request(pb::Envelope env) {
 void Server::shutdown(std::ostream& log) {
   if (!endpoint.empty() && (!child || child->ended().empty())) {
     try {
-      lbmdem::Client fresh(lbmdem::process_context(), name, endpoint, std::chrono::milliseconds(3000),
-                           [this] { if (child && !child->ended().empty()) throw lbmdem::PeerError(name, *step, "ended"); });
+      lbmdem::Client fresh(lbmdem::process_context(), name, endpoint, std::chrono::milliseconds(3000), [this] {
+        if (child && !child->ended().empty()) throw lbmdem::PeerError(name, *step, "ended");
+      });
       pb::Envelope env;
       env.set_step(*step);
       env.mutable_shutdown();
@@ -126,10 +127,10 @@ void ServerSet::start_one(Server& server, const std::string& role) {
   const auto timeout = std::chrono::milliseconds(long(1000 * timeout_seconds()));
   // On the direct path the fluid's requests also wait for the DEM: a DEM that dies is noticed then.
   server.client = std::make_unique<lbmdem::Client>(lbmdem::process_context(), server.name, server.endpoint, timeout,
-                                                    [this, &server] {
-                                                      server.check_alive();
-                                                      if (direct && &server == &fluid) check_dem_during_direct_steps();
-                                                    });
+                                                   [this, &server] {
+                                                     server.check_alive();
+                                                     if (direct && &server == &fluid) check_dem_during_direct_steps();
+                                                   });
 }
 
 void ServerSet::start_thread(Server& server, const std::string& role) {
@@ -162,8 +163,7 @@ void ServerSet::handshake_one(Server& server, const std::string& role) {
   hello.mutable_hello()->set_client_name("coordinator");
   hello.mutable_hello()->set_client_version(LBMDEM_VERSION);
   const pb::Envelope reply = server.request(hello);
-  if (!reply.has_capabilities())
-    throw lbmdem::PeerError(server.name, 0, "answered hello without capabilities");
+  if (!reply.has_capabilities()) throw lbmdem::PeerError(server.name, 0, "answered hello without capabilities");
   const auto& caps = reply.capabilities();
   if (caps.role() != role)
     throw lbmdem::PeerError(server.name, 0, "is a '" + caps.role() + "' server, expected '" + role + "'");
@@ -180,8 +180,8 @@ void ServerSet::handshake_one(Server& server, const std::string& role) {
                        " does not provide (capability particles_in_fluid = false)");
     bool precision_ok = false;
     for (const auto& p : caps.precisions()) precision_ok |= p == s_.fluid.precision;
-    if (!precision_ok) throw InputError(s_.file + ": " + caps.server_name() + " has no " + s_.fluid.precision +
-                                        " precision");
+    if (!precision_ok)
+      throw InputError(s_.file + ": " + caps.server_name() + " has no " + s_.fluid.precision + " precision");
   } else {
     bool model_ok = false;
     for (const auto& m : caps.contact_models()) model_ok |= m == s_.dem.contact_model();
@@ -241,7 +241,8 @@ void ServerSet::choose_coupling_path() {
   if (!fluid_dem_client_)
     why_not = fluid.name + " does not offer it (capability dem_client = false)";
   else if (dem.endpoint.rfind("inproc://", 0) == 0 && !fluid.thread)
-    why_not = "the DEM server's endpoint " + dem.endpoint + " is inproc:// and the fluid server is not a thread of the coordinator";
+    why_not = "the DEM server's endpoint " + dem.endpoint +
+              " is inproc:// and the fluid server is not a thread of the coordinator";
   else if (opt_.coupling == CouplingPath::kAuto && (!opt_.fluid_endpoint.empty() || !opt_.dem_endpoint.empty()))
     why_not = "servers given by endpoint (--fluid, --dem) may not reach each other; --coupling direct to use it";
   else if (!(timeout_seconds() >= lbmdem::kDemLinkShortestTimeout && timeout_seconds() <= lbmdem::kDemLinkLongestWait))

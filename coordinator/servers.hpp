@@ -58,7 +58,7 @@ class ServerSet {
   double timeout_seconds() const { return opt_.timeout.value_or(s_.server_timeout); }
 
   Server fluid, dem;
-  bool direct = false;             // this run couples over the direct path
+  bool direct = false;              // this run couples over the direct path
   std::int64_t direct_target = -1;  // the target of the direct request in flight (-1: none)
 
  private:

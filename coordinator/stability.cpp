@@ -9,7 +9,6 @@
 #include <set>
 #include <sstream>
 
-
 namespace coord {
 namespace stability {
 namespace {
@@ -180,9 +179,9 @@ bool same(double a, double b) { return std::abs(a - b) <= 1e-9 * std::max(std::a
 
 struct Region {
   bool covered = true;
-  std::string not_covered;            // which axis is outside and the map's range
-  std::string where;                  // "tau 0.65 between 0.6 and 0.8, ..."
-  std::vector<const MapRow*> near;    // the grid corners around the set-up
+  std::string not_covered;          // which axis is outside and the map's range
+  std::string where;                // "tau 0.65 between 0.6 and 0.8, ..."
+  std::vector<const MapRow*> near;  // the grid corners around the set-up
 };
 
 // The map points of `kind` around the set-up: on each axis the nearest map value at or below
@@ -208,8 +207,8 @@ Region locate(const std::vector<MapRow>& map, const std::string& kind, const std
     if (!inside) {
       reg.covered = false;
       if (!reg.not_covered.empty()) reg.not_covered += ", ";
-      reg.not_covered += std::string(a.label) + " " + g4(a.value) + " outside the map's " + g4(lo_map) + " .. " +
-                         g4(hi_map);
+      reg.not_covered +=
+          std::string(a.label) + " " + g4(a.value) + " outside the map's " + g4(lo_map) + " .. " + g4(hi_map);
       bracket.push_back({kNaN, kNaN});
       continue;
     }
@@ -244,8 +243,7 @@ std::string point_name(const MapRow& r) {
   if (r.kind == "duct") {
     o << "duct flow at tau " << g4(r.tau) << ", peak lattice velocity " << g4(r.u_lattice);
   } else if (r.kind == "sphere") {
-    o << "settling sphere at tau " << g4(r.tau) << ", density ratio " << g4(r.density_ratio) << ", Re_p "
-      << g4(r.re_p);
+    o << "settling sphere at tau " << g4(r.tau) << ", density ratio " << g4(r.density_ratio) << ", Re_p " << g4(r.re_p);
   } else {
     o << "adhesive suspension at surface energy " << g4(r.surface_energy * 1e3) << " mJ/m^2, solid fraction "
       << g4(r.solid_fraction * 100) << " %";
@@ -256,7 +254,8 @@ std::string point_name(const MapRow& r) {
 std::string outcome(const MapRow& r) {
   std::string m = r.message.size() > 220 ? r.message.substr(0, 217) + "..." : r.message;
   if (r.status == "missed")
-    return "finished (exit " + std::to_string(r.exit_code) + ") with output the instability detector did not flag: " + m;
+    return "finished (exit " + std::to_string(r.exit_code) +
+           ") with output the instability detector did not flag: " + m;
   return "went unstable (exit " + std::to_string(r.exit_code) + ", " +
          (r.caught == "caught" ? std::string("caught") : std::string("not caught")) + "): " + m;
 }
@@ -266,8 +265,9 @@ std::string outcome(const MapRow& r) {
 std::vector<std::string> warnings_against(const ResolvedScene& scene, const std::vector<MapRow>& map) {
   std::vector<std::string> out;
   if (map.empty()) {
-    out.push_back("stability map: no measured map was compiled in (data/stability_map.csv was missing at build "
-                  "time); the set-up is not compared");
+    out.push_back(
+        "stability map: no measured map was compiled in (data/stability_map.csv was missing at build "
+        "time); the set-up is not compared");
     return out;
   }
   const SetUp u = describe(scene);
@@ -277,16 +277,19 @@ std::vector<std::string> warnings_against(const ResolvedScene& scene, const std:
   };
   std::vector<Compared> cases;
   if (u.fluid && u.particles == 1) {
-    cases.push_back({"sphere", "settling sphere",
+    cases.push_back({"sphere",
+                     "settling sphere",
                      {{"tau", &MapRow::tau, u.tau},
                       {"density ratio", &MapRow::density_ratio, u.density_ratio},
                       {"Re_p", &MapRow::re_p, u.re_p}}});
   }
   if (u.fluid && u.u_lattice > 0)
-    cases.push_back({"duct", "duct flow",
+    cases.push_back({"duct",
+                     "duct flow",
                      {{"tau", &MapRow::tau, u.tau}, {"peak lattice velocity", &MapRow::u_lattice, u.u_lattice}}});
   if (u.particles > 1)
-    cases.push_back({"suspension", "adhesive suspension",
+    cases.push_back({"suspension",
+                     "adhesive suspension",
                      {{"surface energy [J/m^2]", &MapRow::surface_energy, u.surface_energy},
                       {"solid fraction", &MapRow::solid_fraction, u.solid_fraction}}});
   if (cases.empty()) {
@@ -315,8 +318,8 @@ std::vector<std::string> warnings_against(const ResolvedScene& scene, const std:
         // duct's reference is exact (a correct run is within 1-6 % from the wall slip); the
         // sphere's is the unbounded Abraham speed, which the 6-diameter box undercuts by 10-35 %.
         ++n_unstable;
-        out.push_back("stability map: the " + point_name(*r) + " stayed finite but its error against the reference is " +
-                      g4(r->error * 100) + " %" +
+        out.push_back("stability map: the " + point_name(*r) +
+                      " stayed finite but its error against the reference is " + g4(r->error * 100) + " %" +
                       (r->status == "not_steady" ? " (run capped before the steady state: " + r->message + ")" : "") +
                       " [this scene, " + c.label + ": " + reg.where + "]");
       } else if (r->status == "stable" || r->status == "not_steady") {

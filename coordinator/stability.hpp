@@ -19,8 +19,8 @@ namespace coord {
 // One warning per map point near the scene's set-up that went unstable (caught or missed by the
 // detector) or stayed finite far from its reference (duct error above 10 %, sphere above 50 %);
 // "near": on each axis the nearest map values at or below and at or above the scene's value
-// (the corners of the sweep's grid cell that holds the set-up). When there is none, one line saying that the scene lies inside the measured stable
-// region, or that the map does not cover it. Never empty.
+// (the corners of the sweep's grid cell that holds the set-up). When there is none, one line saying that the scene lies
+// inside the measured stable region, or that the map does not cover it. Never empty.
 std::vector<std::string> stability_warnings(const ResolvedScene& scene);
 
 namespace stability {
@@ -65,10 +65,10 @@ struct SetUp {
   double u_lattice = 0;  // expected peak lattice velocity (scene.cpp: exact channel/duct solution); 0 unknown
   std::string u_estimate;
   int particles = 0;
-  double density_ratio = 0;  // single sphere
-  double re_p = 0;           // single sphere: Abraham terminal speed x d / nu under the scene's gravity
-  double surface_energy = 0; // JKR surface_energy (0 for the non-adhesive models)
-  double solid_fraction = 0; // particle volume / fluid volume
+  double density_ratio = 0;   // single sphere
+  double re_p = 0;            // single sphere: Abraham terminal speed x d / nu under the scene's gravity
+  double surface_energy = 0;  // JKR surface_energy (0 for the non-adhesive models)
+  double solid_fraction = 0;  // particle volume / fluid volume
 };
 SetUp describe(const ResolvedScene& scene);
 

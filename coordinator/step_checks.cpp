@@ -43,7 +43,8 @@ std::string StepChecks::fluid_cause(double max_speed) const {
   if (s_.has_particles && s_.min_density_ratio > 0 && s_.min_density_ratio < 1.2)
     why.push_back("particles nearly as light as the fluid or lighter (density ratio " + num(s_.min_density_ratio) +
                   "): the explicit IMB coupling tolerates little added mass");
-  if (why.empty()) why.push_back("the flow outgrew the limits: check the driving force and the scene's stability limits");
+  if (why.empty())
+    why.push_back("the flow outgrew the limits: check the driving force and the scene's stability limits");
   c << "; likely cause: ";
   for (std::size_t i = 0; i < why.size(); ++i) c << (i ? "; or " : "") << why[i];
   return c.str();
@@ -70,7 +71,8 @@ std::string StepChecks::worst_cell(std::int64_t step, bool speed) const {
     if (!f.solid.empty() && f.solid[std::size_t(c)]) continue;
     double v;
     if (speed) {
-      const double ux = snap.velocity(int(3 * c)), uy = snap.velocity(int(3 * c + 1)), uz = snap.velocity(int(3 * c + 2));
+      const double ux = snap.velocity(int(3 * c)), uy = snap.velocity(int(3 * c + 1)),
+                   uz = snap.velocity(int(3 * c + 2));
       v = std::sqrt(ux * ux + uy * uy + uz * uz);
     } else {
       v = std::abs(snap.density(int(c)) - 1.0);
@@ -91,9 +93,8 @@ void StepChecks::fluid_health(const pb::Health& h, std::int64_t step) {
   if (!h.finite())
     throw Unstable(at + "non-finite populations" + at_cell(h.first_bad_index()) + "; " + fluid_cause(NAN));
   if (h.max_speed() > s_.max_lattice_speed)
-    throw Unstable(at + "lattice speed " + num(h.max_speed()) + " above the limit " +
-                   num(s_.max_lattice_speed) + " (stability.max_lattice_speed)" + worst_cell(step, true) +
-                   "; " + fluid_cause(h.max_speed()));
+    throw Unstable(at + "lattice speed " + num(h.max_speed()) + " above the limit " + num(s_.max_lattice_speed) +
+                   " (stability.max_lattice_speed)" + worst_cell(step, true) + "; " + fluid_cause(h.max_speed()));
   const double dev = std::max(std::abs(h.min_density() - 1.0), std::abs(h.max_density() - 1.0));
   if (dev > s_.max_density_deviation)
     throw Unstable(at + "density " + num(h.min_density()) + " .. " + num(h.max_density()) +
@@ -134,7 +135,8 @@ std::string StepChecks::dem_cause() const {
   if (s_.has_fluid && s_.min_density_ratio > 0 && s_.min_density_ratio < 1.2)
     why.push_back("a particle lighter than the explicit coupling tolerates (particle/fluid density ratio " +
                   num(s_.min_density_ratio) + ")");
-  if (why.empty()) why.push_back("loads beyond what the contact stiffness holds (raise the stiffness), or a DEM step too large");
+  if (why.empty())
+    why.push_back("loads beyond what the contact stiffness holds (raise the stiffness), or a DEM step too large");
   std::string out = "likely cause: ";
   for (std::size_t i = 0; i < why.size(); ++i) out += (i ? "; or " : "") + why[i];
   return out;
@@ -157,22 +159,26 @@ void StepChecks::dem_reply(const pb::Envelope& reply, std::int64_t target) {
   if (verdict == V::kNoStates) throw lbmdem::PeerError(dem_name_, target, "answered advance without a state reply");
   const auto& a = reply.advanced();
   if (verdict == V::kWrongStep)
-    throw lbmdem::PeerError(dem_name_, target, "reply is for step " + std::to_string(a.step()) + ", expected " +
-                                                   std::to_string(target));
+    throw lbmdem::PeerError(dem_name_, target,
+                            "reply is for step " + std::to_string(a.step()) + ", expected " + std::to_string(target));
   if (verdict == V::kWrongSubsteps)
-    throw lbmdem::PeerError(dem_name_, target, "took " + std::to_string(a.substeps_done()) + " sub-steps, expected " +
-                                                   std::to_string(s_.dem_substeps));
+    throw lbmdem::PeerError(
+        dem_name_, target,
+        "took " + std::to_string(a.substeps_done()) + " sub-steps, expected " + std::to_string(s_.dem_substeps));
   if (verdict == V::kWrongClock)
-    throw lbmdem::PeerError(dem_name_, target, "clock at sub-step " + std::to_string(a.clock_substeps()) +
-                                                   ", expected " + std::to_string(target * s_.dem_substeps));
-  if (verdict == V::kWrongSizes) throw lbmdem::PeerError(dem_name_, target, "returned particle arrays of the wrong size");
+    throw lbmdem::PeerError(dem_name_, target,
+                            "clock at sub-step " + std::to_string(a.clock_substeps()) + ", expected " +
+                                std::to_string(target * s_.dem_substeps));
+  if (verdict == V::kWrongSizes)
+    throw lbmdem::PeerError(dem_name_, target, "returned particle arrays of the wrong size");
   const auto& p = a.particles();
   const auto& h = a.health();
   st_.max_overlap = std::max(st_.max_overlap, h.max_overlap_ratio());
   st_.dem_health = h;
   const std::string at = "particles became unstable at step " + std::to_string(target) + ": ";
   auto id_at = [&](std::int64_t index) {
-    return index >= 0 && index < p.id_size() ? "particle " + std::to_string(p.id(int(index))) : std::string("a particle");
+    return index >= 0 && index < p.id_size() ? "particle " + std::to_string(p.id(int(index)))
+                                             : std::string("a particle");
   };
   if (verdict == V::kOk && !std::isfinite(h.kinetic_energy()))
     throw Unstable(at + "their kinetic energy is not finite; " + dem_cause());
@@ -180,8 +186,7 @@ void StepChecks::dem_reply(const pb::Envelope& reply, std::int64_t target) {
     throw Unstable(at + id_at(h.first_bad_index()) + " has a non-finite state; " + dem_cause());
   if (verdict == V::kOverlap)
     throw Unstable(at + "an overlap of " + num(h.max_overlap_ratio()) + " radii, above the limit " +
-                   num(s_.max_overlap) + " (stability.max_overlap)" + overlapping_pair(p) + "; " +
-                   dem_cause());
+                   num(s_.max_overlap) + " (stability.max_overlap)" + overlapping_pair(p) + "; " + dem_cause());
   if (verdict == V::kSpeed) {
     std::int64_t fastest = -1;
     double v2max = -1;

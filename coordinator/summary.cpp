@@ -34,7 +34,8 @@ void RunRecord::write_summary(const std::string& status, const std::string& mess
   sum.set_fluid_seconds(ledger_.fluid_seconds);
   sum.set_dem_seconds(ledger_.dem_seconds);
   sum.set_output_seconds(ledger_.output_seconds);
-  sum.set_coupling_seconds(std::max(0.0, wall - ledger_.fluid_seconds - (ledger_.dem_seconds - ledger_.dem_overlapped) - ledger_.output_seconds));
+  sum.set_coupling_seconds(std::max(
+      0.0, wall - ledger_.fluid_seconds - (ledger_.dem_seconds - ledger_.dem_overlapped) - ledger_.output_seconds));
   sum.set_dem_overlapped_seconds(ledger_.dem_overlapped);
   sum.set_coordinator_cpu_seconds(ledger_.coordinator_cpu());
   sum.set_messaging_cpu_seconds(ledger_.messaging_cpu());

@@ -13,7 +13,8 @@ namespace coord {
 
 class Timeline {
  public:
-  Timeline(const ResolvedScene& scene, const RunOptions& options) : s_(scene), checkpoint_every_(options.checkpoint_every) {}
+  Timeline(const ResolvedScene& scene, const RunOptions& options)
+      : s_(scene), checkpoint_every_(options.checkpoint_every) {}
 
   // The first step after n at which something is due (at most the last step).
   std::int64_t next_event(std::int64_t n) const {

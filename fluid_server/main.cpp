@@ -11,8 +11,7 @@ int main(int argc, char** argv) {
   std::string endpoint;
   double idle_timeout = 0;
   app.add_option("--bind", endpoint, "ZeroMQ endpoint to bind (tcp://*:5555, ipc://..., )")->required();
-  app.add_option("--idle-timeout", idle_timeout,
-                 "exit when no request arrives for this many seconds (0 = never)");
+  app.add_option("--idle-timeout", idle_timeout, "exit when no request arrives for this many seconds (0 = never)");
   CLI11_PARSE(app, argc, argv);
   try {
     const bool ok = fluid_service::serve(lbmdem::process_context(), endpoint,

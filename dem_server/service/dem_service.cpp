@@ -25,8 +25,8 @@ dem::Vec3 row(const google::protobuf::RepeatedField<double>& v, int i) {
 
 void check_rows(const google::protobuf::RepeatedField<double>& v, int n, const char* name) {
   if (v.size() != 3 * n && !(v.empty()))
-    throw std::invalid_argument(std::string(name) + " holds " + std::to_string(v.size()) +
-                                " numbers for " + std::to_string(n) + " particles (need 3 each)");
+    throw std::invalid_argument(std::string(name) + " holds " + std::to_string(v.size()) + " numbers for " +
+                                std::to_string(n) + " particles (need 3 each)");
 }
 
 void put(google::protobuf::RepeatedField<double>* out, const std::vector<dem::Vec3>& v) {
@@ -270,8 +270,8 @@ pb::Envelope DemService::on_setup(const pb::DemSetup& s) {
     if (!p.velocity().empty()) init.velocity = row(p.velocity(), i);
     if (!p.angular_velocity().empty()) init.angular_velocity = row(p.angular_velocity(), i);
     const int kind = s.kind_size() ? s.kind(i) : 0;
-    if (kind < 0 || kind > 2) throw std::invalid_argument("particle " + std::to_string(p.id(i)) + ": unknown kind " +
-                                                          std::to_string(kind));
+    if (kind < 0 || kind > 2)
+      throw std::invalid_argument("particle " + std::to_string(p.id(i)) + ": unknown kind " + std::to_string(kind));
     init.motion = static_cast<dem::Motion>(kind);  // 0 free, 1 fixed, 2 prescribed (same numbering)
     system->add_particle(init);
   }
@@ -297,8 +297,9 @@ pb::Envelope DemService::on_advance(const pb::Envelope& request) {
   const auto& loads = adv.loads();
   std::vector<dem::Vec3> force(n, dem::Vec3::Zero()), torque(n, dem::Vec3::Zero());
   if (loads.id_size() > 0) {
-    if (loads.id_size() != n) throw std::invalid_argument("loads for " + std::to_string(loads.id_size()) +
-                                                          " particles, system has " + std::to_string(n));
+    if (loads.id_size() != n)
+      throw std::invalid_argument("loads for " + std::to_string(loads.id_size()) + " particles, system has " +
+                                  std::to_string(n));
     check_rows(loads.force(), n, "loads.force");
     check_rows(loads.torque(), n, "loads.torque");
     for (int i = 0; i < n; ++i) {
@@ -328,8 +329,7 @@ pb::Envelope DemService::on_advance(const pb::Envelope& request) {
   double vmax = 0;
   std::int64_t bad = -1;
   for (int i = 0; i < n; ++i) {
-    const bool finite = ps.position[i].allFinite() && ps.velocity[i].allFinite() &&
-                        ps.angular_velocity[i].allFinite();
+    const bool finite = ps.position[i].allFinite() && ps.velocity[i].allFinite() && ps.angular_velocity[i].allFinite();
     if (!finite && bad < 0) bad = i;
     if (finite) vmax = std::max(vmax, ps.velocity[i].norm());
   }
@@ -364,8 +364,7 @@ bool serve(zmq::context_t& ctx, const std::string& endpoint, const std::string& 
   socket.set(zmq::sockopt::linger, 0);
   socket.bind(endpoint);
   return lbmdem::serve(
-      socket, [&](const pb::Envelope& r, lbmdem::ServeResult& res) { return service.handle(r, res); },
-      idle_timeout);
+      socket, [&](const pb::Envelope& r, lbmdem::ServeResult& res) { return service.handle(r, res); }, idle_timeout);
 }
 
 }  // namespace dem_service

@@ -27,19 +27,19 @@ namespace dem {
 
 // Kinematics of one contact as the force loop hands it to a contact model.
 struct ContactKinematics {
-  Eigen::Vector3d normal;             // unit, from the partner (or wall) towards this particle
-  double overlap;                     // [m]; > 0 when touching, < 0 for a JKR contact in tension
-  Eigen::Vector3d relative_velocity;  // contact-point velocity of this particle minus partner's,
-                                      // at the half step v(n+1/2) [m/s]
-  double normal_velocity;             // relative normal velocity predicted at the full step,
-                                      // (v_i - v_j)(n) + dt a(n), along normal [m/s]
-  double reduced_mass;                // m* [kg]; m for a wall or fixed partner
-  double twist_rate;                  // mean spin of the two bodies about normal [rad/s]: the
-                                      // contact frame turns with it (a wall does not spin)
-  double effective_radius;            // R* = R_i R_j / (R_i + R_j), R for a wall [m]
+  Eigen::Vector3d normal;                     // unit, from the partner (or wall) towards this particle
+  double overlap;                             // [m]; > 0 when touching, < 0 for a JKR contact in tension
+  Eigen::Vector3d relative_velocity;          // contact-point velocity of this particle minus partner's,
+                                              // at the half step v(n+1/2) [m/s]
+  double normal_velocity;                     // relative normal velocity predicted at the full step,
+                                              // (v_i - v_j)(n) + dt a(n), along normal [m/s]
+  double reduced_mass;                        // m* [kg]; m for a wall or fixed partner
+  double twist_rate;                          // mean spin of the two bodies about normal [rad/s]: the
+                                              // contact frame turns with it (a wall does not spin)
+  double effective_radius;                    // R* = R_i R_j / (R_i + R_j), R for a wall [m]
   Eigen::Vector3d relative_angular_velocity;  // omega_i - omega_j (omega_i for a wall), half step
                                               // [rad/s]
-  double surface_energy;              // gamma of the two surfaces [J/m^2]; 0 = non-adhesive
+  double surface_energy;                      // gamma of the two surfaces [J/m^2]; 0 = non-adhesive
 };
 
 // Load on this particle (the partner gets the opposite), tangential part separate for torques.
@@ -81,8 +81,7 @@ struct ContactHistory {
 // and about n by the rotation of the contact frame over the step, `frame_turn` = twist_rate dt
 // [rad] (so a pair turning as a rigid body carries its springs along: frame indifference).
 // The linear model's form (std::cos and std::sin, as it always had).
-inline void rotate_into_tangent_plane(Eigen::Vector3d& spring, const Eigen::Vector3d& n,
-                                      double frame_turn) {
+inline void rotate_into_tangent_plane(Eigen::Vector3d& spring, const Eigen::Vector3d& n, double frame_turn) {
   const double len2 = spring.squaredNorm();
   if (len2 > 0) {
     spring -= spring.dot(n) * n;
@@ -115,8 +114,7 @@ struct FrameTurn {
 
 // As rotate_into_tangent_plane with the turn given by its cos and sin (one evaluation for all
 // the springs of a contact).
-inline void rotate_into_tangent_plane(Eigen::Vector3d& spring, const Eigen::Vector3d& n,
-                                      const FrameTurn& turn) {
+inline void rotate_into_tangent_plane(Eigen::Vector3d& spring, const Eigen::Vector3d& n, const FrameTurn& turn) {
   const double len2 = spring.squaredNorm();
   if (len2 > 0) {
     spring -= spring.dot(n) * n;

@@ -60,16 +60,14 @@ inline std::vector<ContactModelInfo> contact_model_table() {
 // (listing the known ones) or a parameter out of range (naming it).
 inline ContactModel make_contact_model(std::string_view name, const ContactParams& params) {
   ContactModel model;
-  if (detail::make_contact_model(name, params, model,
-                                 std::make_index_sequence<std::variant_size_v<ContactModel>>{})) {
+  if (detail::make_contact_model(name, params, model, std::make_index_sequence<std::variant_size_v<ContactModel>>{})) {
     return model;
   }
   std::string known;
   for (const ContactModelInfo& m : contact_model_table()) {
     known += (known.empty() ? "" : ", ") + m.name;
   }
-  throw std::invalid_argument("contact_model must be one of " + known + " (got '" +
-                              std::string(name) + "')");
+  throw std::invalid_argument("contact_model must be one of " + known + " (got '" + std::string(name) + "')");
 }
 
 // Whether the model called `name` is adhesive (false for an unknown name).

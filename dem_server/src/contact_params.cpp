@@ -89,9 +89,12 @@ std::string contact_models_help() {
       out << "    " << p.name << std::string(24 - std::min<std::size_t>(23, p.name.size()), ' ') << p.symbol;
       if (!p.unit.empty()) out << " [" << p.unit << "]";
       out << " " << p.range.text("") << ", ";
-      if (p.default_value) out << "default " << *p.default_value;
-      else if (!p.default_rule.empty()) out << "default " << p.default_rule;
-      else out << "required";
+      if (p.default_value)
+        out << "default " << *p.default_value;
+      else if (!p.default_rule.empty())
+        out << "default " << p.default_rule;
+      else
+        out << "required";
       out << ": " << p.meaning << "\n";
     }
   }
@@ -101,8 +104,7 @@ std::string contact_models_help() {
 double contact_time(std::string_view model, const ContactParams& c, double min_mass, double min_radius) {
   const ContactModel law = make_contact_model(model, c);
   const double r_star = 0.5 * min_radius;  // a pair of the smallest particles
-  const double k_n =
-      std::visit([&](const auto& m) { return m.step_stiffness(r_star, c.surface_energy); }, law);
+  const double k_n = std::visit([&](const auto& m) { return m.step_stiffness(r_star, c.surface_energy); }, law);
   return std::sqrt(min_mass / k_n);
 }
 

@@ -91,7 +91,7 @@ struct PairContacts {
 };
 
 struct DemSystem::Impl {
-  ContactModel model;  // one alternative per model file (contact_models.hpp)
+  ContactModel model;                       // one alternative per model file (contact_models.hpp)
   double pair_surface_energy = 0;           // gamma of particle-particle contacts [J/m^2]
   std::vector<double> wall_surface_energy;  // gamma per wall (0: non-adhesive) [J/m^2]
   // How far beyond touching a formed pair contact may hold (largest break_separation of the
@@ -113,16 +113,16 @@ struct DemSystem::Impl {
   // have come within hold_margin of touching); a rebuild swaps it into `previous` and copies the
   // history of the pairs in contact.
   PairContacts contacts, previous;
-  double skin = 0;                    // [m]
+  double skin = 0;  // [m]
   // false: rebuild before the next force evaluation. Cleared by prepare() and by a sub-step in
   // which some particle has moved more than skin / 2 since the build (two particles that each
   // moved at most skin / 2 closed their gap by at most skin, so the list still holds every pair
   // that can be in contact).
   bool list_valid = false;
-  std::vector<Vec3> build_position;   // positions at the last build
-  std::size_t list_builds = 0;        // diagnostics (rebuild count)
-  std::size_t pair_contacts = 0;      // pairs in contact at the last force evaluation
-  std::vector<std::int64_t> history_ids;  // particle ids, by index, that `contacts` refers to
+  std::vector<Vec3> build_position;          // positions at the last build
+  std::size_t list_builds = 0;               // diagnostics (rebuild count)
+  std::size_t pair_contacts = 0;             // pairs in contact at the last force evaluation
+  std::vector<std::int64_t> history_ids;     // particle ids, by index, that `contacts` refers to
   std::vector<ContactHistory> wall_history;  // per (particle, wall): [i * walls + w]
   std::vector<std::uint8_t> wall_in_contact;
   // The wall counterpart of the Verlet list, rebuilt with it: the slots i * walls + w of free
@@ -177,10 +177,9 @@ DemSystem::DemSystem(const DemSetup& setup) : setup_(setup), impl_(std::make_uni
     fail("substep must be > 0 s (got ", setup.substep, ")");
   }
   for (int a = 0; a < 3; ++a) {
-    if (!finite(setup.domain_lo[a]) || !finite(setup.domain_hi[a]) ||
-        !(setup.domain_hi[a] > setup.domain_lo[a])) {
-      fail("domain_hi.", kAxisName[a], " must be > domain_lo.", kAxisName[a], " (got lo ",
-           setup.domain_lo[a], ", hi ", setup.domain_hi[a], ")");
+    if (!finite(setup.domain_lo[a]) || !finite(setup.domain_hi[a]) || !(setup.domain_hi[a] > setup.domain_lo[a])) {
+      fail("domain_hi.", kAxisName[a], " must be > domain_lo.", kAxisName[a], " (got lo ", setup.domain_lo[a], ", hi ",
+           setup.domain_hi[a], ")");
     }
   }
   if (!finite(setup.gravity)) fail("gravity must be finite (got ", str(setup.gravity), ")");
@@ -199,8 +198,8 @@ DemSystem::DemSystem(const DemSetup& setup) : setup_(setup), impl_(std::make_uni
     const PlaneWall& wall = setup.walls[w];
     const double len = wall.normal.norm();
     if (!finite(wall.point) || !finite(wall.normal) || !(len > 0)) {
-      fail("walls[", w, "]: normal must be a finite non-zero vector and point finite (got normal ",
-           str(wall.normal), ", point ", str(wall.point), ")");
+      fail("walls[", w, "]: normal must be a finite non-zero vector and point finite (got normal ", str(wall.normal),
+           ", point ", str(wall.point), ")");
     }
     setup_.walls[w].normal = wall.normal / len;
     if (wall.surface_energy) {
@@ -210,12 +209,11 @@ DemSystem::DemSystem(const DemSetup& setup) : setup_(setup), impl_(std::make_uni
         fail("walls[", w, "]: surface_energy must be ", declared.range.text(declared.unit), " (got ", gamma, ")");
       }
       if (!adhesive && gamma != 0) {
-        fail("walls[", w, "]: surface_energy > 0 needs an adhesive contact model; '",
-             setup.contact_model, "' is not adhesive (got ", gamma, ")");
+        fail("walls[", w, "]: surface_energy > 0 needs an adhesive contact model; '", setup.contact_model,
+             "' is not adhesive (got ", gamma, ")");
       }
     }
-    impl_->wall_surface_energy.push_back(
-        wall.adhesive ? wall.surface_energy.value_or(c.surface_energy) : 0.0);
+    impl_->wall_surface_energy.push_back(wall.adhesive ? wall.surface_energy.value_or(c.surface_energy) : 0.0);
   }
   impl_->pair_surface_energy = c.surface_energy;
 
@@ -251,14 +249,14 @@ void DemSystem::add_particle(const ParticleInit& p) {
   }
   for (int a = 0; a < 3; ++a) {
     if (!(p.position[a] >= setup_.domain_lo[a] && p.position[a] <= setup_.domain_hi[a])) {
-      fail("particle ", id, ": position.", kAxisName[a], " must be in [", setup_.domain_lo[a],
-           ", ", setup_.domain_hi[a], "] m (got ", p.position[a], ")");
+      fail("particle ", id, ": position.", kAxisName[a], " must be in [", setup_.domain_lo[a], ", ",
+           setup_.domain_hi[a], "] m (got ", p.position[a], ")");
     }
     // A pair may touch through one periodic image only: L >= 2 (r_i + r_j) for all pairs.
     const double length = setup_.domain_hi[a] - setup_.domain_lo[a];
     if (setup_.periodic[a] && 4.0 * p.radius > length) {
-      fail("particle ", id, ": radius must be <= 1/4 of the periodic domain length along ",
-           kAxisName[a], " (", 0.25 * length, " m) for the minimum image (got ", p.radius, ")");
+      fail("particle ", id, ": radius must be <= 1/4 of the periodic domain length along ", kAxisName[a], " (",
+           0.25 * length, " m) for the minimum image (got ", p.radius, ")");
     }
   }
   if (!finite(p.velocity) || !finite(p.angular_velocity)) {
@@ -287,12 +285,11 @@ void DemSystem::add_particle(const ParticleInit& p) {
   forces_valid_ = false;
 }
 
-void DemSystem::set_external_loads(const std::vector<Vec3>& force,
-                                   const std::vector<Vec3>& torque) {
+void DemSystem::set_external_loads(const std::vector<Vec3>& force, const std::vector<Vec3>& torque) {
   const std::size_t n = particles_.size();
   if (force.size() != n || torque.size() != n) {
-    fail("external loads: force and torque must have one entry per particle (", n, "), got ",
-         force.size(), " and ", torque.size());
+    fail("external loads: force and torque must have one entry per particle (", n, "), got ", force.size(), " and ",
+         torque.size());
   }
   for (std::size_t i = 0; i < n; ++i) {
     if (!finite(force[i]) || !finite(torque[i])) {
@@ -305,15 +302,13 @@ void DemSystem::set_external_loads(const std::vector<Vec3>& force,
 
 double DemSystem::contact_time_scale(double min_mass, double normal_stiffness) {
   if (!(min_mass > 0) || !(normal_stiffness > 0)) {
-    fail("contact_time_scale: min_mass must be > 0 kg and normal_stiffness > 0 N/m (got ",
-         min_mass, ", ", normal_stiffness, ")");
+    fail("contact_time_scale: min_mass must be > 0 kg and normal_stiffness > 0 N/m (got ", min_mass, ", ",
+         normal_stiffness, ")");
   }
   return std::sqrt(min_mass / normal_stiffness);
 }
 
-std::vector<ContactModelInfo> DemSystem::available_contact_models() {
-  return contact_model_table();
-}
+std::vector<ContactModelInfo> DemSystem::available_contact_models() { return contact_model_table(); }
 
 // ---------------------------------------------------------------------------------------------
 // Time integration
@@ -362,22 +357,20 @@ void DemSystem::refresh_derived() {
   m.predicted_velocity = p.velocity;
   // break_separation grows with R* and gamma: R* = max_radius bounds it for every pair.
   m.hold_margin = std::visit(
-      [&](const auto& model) { return model.break_separation(m.max_radius, m.pair_surface_energy); },
-      m.model);
+      [&](const auto& model) { return model.break_separation(m.max_radius, m.pair_surface_energy); }, m.model);
   m.wall_keeps_all_slots.assign(m.walls.size(), 0);
   for (std::size_t w = 0; w < m.walls.size(); ++w)
     for (int a = 0; a < 3; ++a)
       if (setup_.periodic[static_cast<std::size_t>(a)] && m.walls[w].normal[a] != 0) m.wall_keeps_all_slots[w] = 1;
   m.wall_hold_margin = 0;
   for (const double gamma : m.wall_surface_energy)
-    m.wall_hold_margin = std::max(m.wall_hold_margin, std::visit([&](const auto& model) {
-                                    return model.break_separation(m.max_radius, gamma);
-                                  }, m.model));
+    m.wall_hold_margin =
+        std::max(m.wall_hold_margin,
+                 std::visit([&](const auto& model) { return model.break_separation(m.max_radius, gamma); }, m.model));
   // Skin of the Verlet list: a fifth of the largest radius (tuned with bench/bench_dem: a thicker
   // skin rebuilds less often but carries more candidates that are not in contact).
   m.skin = 0.2 * m.max_radius;
-  m.grid.configure(setup_.domain_lo, setup_.domain_hi, setup_.periodic,
-                   2.0 * m.max_radius + m.hold_margin + m.skin, n);
+  m.grid.configure(setup_.domain_lo, setup_.domain_hi, setup_.periodic, 2.0 * m.max_radius + m.hold_margin + m.skin, n);
   m.sync_history(p);
   m.list_valid = false;
 }
@@ -385,8 +378,7 @@ void DemSystem::refresh_derived() {
 namespace {
 
 SpringState to_spring(const ContactHistory& h) {
-  return {h.tangential_displacement, h.rolling_displacement, h.twist_angle, h.contact_radius_root,
-          h.zero_load_radius};
+  return {h.tangential_displacement, h.rolling_displacement, h.twist_angle, h.contact_radius_root, h.zero_load_radius};
 }
 
 ContactHistory from_spring(const SpringState& s) {
@@ -428,14 +420,15 @@ void DemSystem::restore(const DemState& s) {
   const std::size_t n = p.size();
   auto same = [n](const auto& v) { return v.size() == n; };
   if (!(same(p.radius) && same(p.mass) && same(p.inertia) && same(p.position) && same(p.velocity) &&
-        same(p.angular_velocity) && same(p.external_force) && same(p.external_torque) &&
-        same(p.contact_force) && same(p.contact_torque) && same(p.motion))) {
+        same(p.angular_velocity) && same(p.external_force) && same(p.external_torque) && same(p.contact_force) &&
+        same(p.contact_torque) && same(p.motion))) {
     fail("restore: the particle arrays of the state differ in length");
   }
   std::unordered_map<std::int64_t, std::uint32_t> index;
   index.reserve(n);
   for (std::size_t i = 0; i < n; ++i) {
-    if (!index.emplace(p.id[i], static_cast<std::uint32_t>(i)).second) fail("restore: particle id ", p.id[i], " appears twice");
+    if (!index.emplace(p.id[i], static_cast<std::uint32_t>(i)).second)
+      fail("restore: particle id ", p.id[i], " appears twice");
   }
   auto lookup = [&](std::int64_t id) {
     const auto it = index.find(id);
@@ -520,12 +513,10 @@ void DemSystem::advance(std::int64_t substeps) {
     double moved2 = 0;
     for (std::size_t i = 0; i < n; ++i) {
       if (m.inv_mass[i] != 0) {  // free
-        const Vec3 dv = half * ((p.contact_force[i] + p.external_force[i]) * m.inv_mass[i] +
-                                m.buoyancy_factor[i] * g);
+        const Vec3 dv = half * ((p.contact_force[i] + p.external_force[i]) * m.inv_mass[i] + m.buoyancy_factor[i] * g);
         p.velocity[i] += dv;
         m.predicted_velocity[i] = p.velocity[i] + dv;
-        p.angular_velocity[i] +=
-            half * m.inv_inertia[i] * (p.contact_torque[i] + p.external_torque[i]);
+        p.angular_velocity[i] += half * m.inv_inertia[i] * (p.contact_torque[i] + p.external_torque[i]);
       }
       if (p.motion[i] == Motion::kFixed) continue;  // free and prescribed particles move
       Vec3& x = p.position[i];
@@ -550,10 +541,8 @@ void DemSystem::advance(std::int64_t substeps) {
   auto kick = [&]() {
     for (std::size_t i = 0; i < n; ++i) {
       if (m.inv_mass[i] == 0) continue;  // fixed
-      p.velocity[i] += half * ((p.contact_force[i] + p.external_force[i]) * m.inv_mass[i] +
-                               m.buoyancy_factor[i] * g);
-      p.angular_velocity[i] +=
-          half * m.inv_inertia[i] * (p.contact_torque[i] + p.external_torque[i]);
+      p.velocity[i] += half * ((p.contact_force[i] + p.external_force[i]) * m.inv_mass[i] + m.buoyancy_factor[i] * g);
+      p.angular_velocity[i] += half * m.inv_inertia[i] * (p.contact_torque[i] + p.external_torque[i]);
     }
   };
   for (std::int64_t s = 0; s < substeps; ++s) {
@@ -570,8 +559,7 @@ void DemSystem::advance(std::int64_t substeps) {
 void DemSystem::Impl::sync_history(const Particles& p) {
   const std::size_t n = p.size(), nw = walls.size();
   if (history_ids == p.id) return;
-  const bool appended = history_ids.size() <= n &&
-                        std::equal(history_ids.begin(), history_ids.end(), p.id.begin());
+  const bool appended = history_ids.size() <= n && std::equal(history_ids.begin(), history_ids.end(), p.id.begin());
   if (appended) {  // new particles without contacts yet
     contacts.row_start.resize(n + 1, contacts.row_start.back());
     wall_history.resize(n * nw);
@@ -610,8 +598,7 @@ void DemSystem::Impl::sync_history(const Particles& p) {
       entries.push_back(e);
     }
   }
-  std::stable_sort(entries.begin(), entries.end(),
-                   [](const Entry& a, const Entry& b) { return a.owner < b.owner; });
+  std::stable_sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.owner < b.owner; });
   contacts.clear_rows(n);
   for (const Entry& e : entries) {
     ++contacts.row_start[e.owner + 1];
@@ -707,8 +694,7 @@ void DemSystem::Impl::pair_forces(const Model& model, Particles& p, double histo
       // at most the model's break_separation (adhesive models: delta >= -delta_C).
       if (!(dist2 < reach * reach)) {
         bool holds = false;
-        if (contacts.in_contact[k] && hold_margin > 0 &&
-            dist2 <= (reach + hold_margin) * (reach + hold_margin)) {
+        if (contacts.in_contact[k] && hold_margin > 0 && dist2 <= (reach + hold_margin) * (reach + hold_margin)) {
           const double gap = std::sqrt(dist2) - reach;
           holds = gap <= model.break_separation(ri * rj / reach, pair_surface_energy);
         }
@@ -731,8 +717,8 @@ void DemSystem::Impl::pair_forces(const Model& model, Particles& p, double histo
       c.normal = normal;
       c.overlap = ri + rj - dist;
       // Contact point x_i - r_i n on i, x_j + r_j n on j.
-      c.relative_velocity = p.velocity[i] - p.velocity[j] -
-                            (ri * p.angular_velocity[i] + rj * p.angular_velocity[j]).cross(normal);
+      c.relative_velocity =
+          p.velocity[i] - p.velocity[j] - (ri * p.angular_velocity[i] + rj * p.angular_velocity[j]).cross(normal);
       c.normal_velocity = (predicted_velocity[i] - predicted_velocity[j]).dot(normal);
       c.reduced_mass = 1.0 / (inv_mass[i] + inv_mass[j]);
       c.twist_rate = 0.5 * (p.angular_velocity[i] + p.angular_velocity[j]).dot(normal);
@@ -826,8 +812,7 @@ double DemSystem::kinetic_energy() const {
   const Particles& p = particles_;
   double e = 0;
   for (std::size_t i = 0; i < p.size(); ++i) {
-    e += 0.5 * (p.mass[i] * p.velocity[i].squaredNorm() +
-                p.inertia[i] * p.angular_velocity[i].squaredNorm());
+    e += 0.5 * (p.mass[i] * p.velocity[i].squaredNorm() + p.inertia[i] * p.angular_velocity[i].squaredNorm());
   }
   return e;
 }
@@ -846,9 +831,7 @@ double DemSystem::potential_energy() const {
 
 double DemSystem::elastic_energy() const { return impl_->elastic_energy; }
 double DemSystem::max_overlap_ratio() const { return impl_->max_overlap_ratio; }
-std::size_t DemSystem::contact_count() const {
-  return impl_->pair_contacts + impl_->wall_contacts;
-}
+std::size_t DemSystem::contact_count() const { return impl_->pair_contacts + impl_->wall_contacts; }
 
 std::vector<std::pair<std::int64_t, std::int64_t>> DemSystem::contact_pairs() const {
   const PairContacts& c = impl_->contacts;

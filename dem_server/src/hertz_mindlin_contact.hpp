@@ -72,9 +72,7 @@ struct HertzMindlin {
     return m;
   }
 
-  double break_separation(double /*effective_radius*/, double /*surface_energy*/) const {
-    return 0.0;
-  }
+  double break_separation(double /*effective_radius*/, double /*surface_energy*/) const { return 0.0; }
 
   // The stiffness of the step limit (contact_time): k_N = (4/3) E* a at a = R*/10, an overlap of
   // 1 % of R*.

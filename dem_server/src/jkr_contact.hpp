@@ -69,14 +69,13 @@ namespace dem {
 // alpha(0.6) = 0.2533; alpha(1) is set to 0 (elastic; the polynomial leaves 3e-4).
 inline double tsuji_alpha(double e) {
   if (e >= 1.0) return 0.0;
-  return 1.2728 +
-         e * (-4.2783 + e * (11.087 + e * (-22.348 + e * (27.467 + e * (-18.022 + e * 4.8218)))));
+  return 1.2728 + e * (-4.2783 + e * (11.087 + e * (-22.348 + e * (27.467 + e * (-18.022 + e * 4.8218)))));
 }
 
 namespace jkr {
 
-inline constexpr double kCbrt6 = 1.8171205928321397;         // 6^(1/3)
-inline constexpr double kBreakRoot = 0.5503212081491045;     // s = sqrt(a/a0) at delta = -delta_C
+inline constexpr double kCbrt6 = 1.8171205928321397;          // 6^(1/3)
+inline constexpr double kBreakRoot = 0.5503212081491045;      // s = sqrt(a/a0) at delta = -delta_C
 inline constexpr double kFormationRoot = 0.8735804647362989;  // s at delta = 0: (2/3)^(1/3)
 
 struct Scales {
@@ -86,22 +85,20 @@ struct Scales {
 };
 
 // a0 for the effective radius R and modulus E, gamma > 0 (a cube root).
-inline double zero_load_radius(double effective_radius, double effective_modulus,
-                               double surface_energy) {
+inline double zero_load_radius(double effective_radius, double effective_modulus, double surface_energy) {
   const double r = effective_radius;
   return std::cbrt(9.0 * std::numbers::pi * surface_energy * r * r / effective_modulus);
 }
 
 // The scales from a0 (no cube root).
-inline Scales scales_from(double zero_load_radius_value, double effective_radius,
-                          double surface_energy) {
+inline Scales scales_from(double zero_load_radius_value, double effective_radius, double surface_energy) {
   const double a0 = zero_load_radius_value, r = effective_radius;
   return {3.0 * std::numbers::pi * surface_energy * r, a0, a0 * a0 / (2.0 * kCbrt6 * r)};
 }
 
 inline Scales scales(double effective_radius, double effective_modulus, double surface_energy) {
-  return scales_from(zero_load_radius(effective_radius, effective_modulus, surface_energy),
-                     effective_radius, surface_energy);
+  return scales_from(zero_load_radius(effective_radius, effective_modulus, surface_energy), effective_radius,
+                     surface_energy);
 }
 
 // delta / delta_C and F_ne / F_C as functions of s = sqrt(a / a0).
@@ -118,19 +115,16 @@ constexpr double energy_polynomial(double s) {
   const double s2 = s * s, s4 = s2 * s2;
   return kCbrt6 * ((16.0 / 5.0) * s4 * s4 * s2 - (16.0 / 3.0) * s4 * s2 * s + (4.0 / 3.0) * s4);
 }
-constexpr double energy_ratio(double s) {
-  return energy_polynomial(s) - energy_polynomial(kFormationRoot);
-}
+constexpr double energy_ratio(double s) { return energy_polynomial(s) - energy_polynomial(kFormationRoot); }
 
 // Solves overlap_ratio(s) = delta / delta_C on the stable branch s >= kBreakRoot. `warm_start` is
 // the root of the last sub-step (0 or anything out of range: none). Returns kBreakRoot for
 // delta / delta_C <= -1 (the breaking point, reached only by round-off). `iterations`, if given,
 // receives the number of Newton (plus bisection) steps taken.
-inline double solve_radius_root(double overlap_ratio_value, double warm_start,
-                                int* iterations = nullptr) {
-  constexpr int kMaxNewton = 40;  // from the bound near the double root at the breaking point
-                                  // Newton halves the error; 40 steps reach 1e-12 from there
-  constexpr double kTolerance = 1e-12;  // relative error of s left after the last step
+inline double solve_radius_root(double overlap_ratio_value, double warm_start, int* iterations = nullptr) {
+  constexpr int kMaxNewton = 40;                       // from the bound near the double root at the breaking point
+                                                       // Newton halves the error; 40 steps reach 1e-12 from there
+  constexpr double kTolerance = 1e-12;                 // relative error of s left after the last step
   const double target = overlap_ratio_value / kCbrt6;  // 2 s^4 - (4/3) s, >= -kBreakRoot
   int count = 0;
   auto done = [&](double s) {
@@ -217,8 +211,7 @@ struct JkrContact {
         history.zero_load_radius = jkr::zero_load_radius(r, effective_modulus, c.surface_energy);
       }
       const jkr::Scales sc = jkr::scales_from(history.zero_load_radius, r, c.surface_energy);
-      const double s = jkr::solve_radius_root(c.overlap / sc.critical_overlap,
-                                              history.contact_radius_root);
+      const double s = jkr::solve_radius_root(c.overlap / sc.critical_overlap, history.contact_radius_root);
       history.contact_radius_root = s;
       pull_off = sc.pull_off_force;
       root32 = s * s * s;  // (a/a0)^(3/2)
@@ -277,8 +270,7 @@ struct JkrContact {
       rolling_energy = 0.5 * kr / r * xr.squaredNorm();
     }
 
-    const double energy = normal_energy + 0.5 * kt * xi.squaredNorm() + 0.5 * kq * theta * theta +
-                          rolling_energy;
+    const double energy = normal_energy + 0.5 * kt * xi.squaredNorm() + 0.5 * kq * theta * theta + rolling_energy;
     return {fn * n, ft, energy, torque};
   }
 };

@@ -81,30 +81,24 @@ struct LinearSpringDashpot {
     require_contact_params(kName, c);
     LinearSpringDashpot m;
     m.normal_stiffness = c.normal_stiffness;
-    m.tangential_stiffness =
-        c.tangential_stiffness > 0 ? c.tangential_stiffness : (2.0 / 7.0) * c.normal_stiffness;
+    m.tangential_stiffness = c.tangential_stiffness > 0 ? c.tangential_stiffness : (2.0 / 7.0) * c.normal_stiffness;
     m.damping_ratio = clamped_damping_ratio(c.restitution);
     m.friction = c.friction;
     return m;
   }
 
   // The stiffness of the step limit (contact_time): k_N itself.
-  double step_stiffness(double /*effective_radius*/, double /*surface_energy*/) const {
-    return normal_stiffness;
-  }
+  double step_stiffness(double /*effective_radius*/, double /*surface_energy*/) const { return normal_stiffness; }
 
   // A contact breaks as soon as the overlap is gone.
-  double break_separation(double /*effective_radius*/, double /*surface_energy*/) const {
-    return 0.0;
-  }
+  double break_separation(double /*effective_radius*/, double /*surface_energy*/) const { return 0.0; }
 
   // `history.tangential_displacement` is xi, updated in place; `dt` is the step over which it
   // accumulates (0 when the forces of an unchanged state are only re-evaluated).
   ContactLoad operator()(const ContactKinematics& c, double dt, ContactHistory& history) const {
     const Eigen::Vector3d& n = c.normal;
     const double eta = 2.0 * damping_ratio * std::sqrt(c.reduced_mass * normal_stiffness);
-    const double fn =
-        std::max(0.0, normal_stiffness * c.overlap - eta * c.normal_velocity);  // no tension
+    const double fn = std::max(0.0, normal_stiffness * c.overlap - eta * c.normal_velocity);  // no tension
     const Eigen::Vector3d vt = c.relative_velocity - c.relative_velocity.dot(n) * n;
 
     Eigen::Vector3d& xi = history.tangential_displacement;
@@ -115,11 +109,10 @@ struct LinearSpringDashpot {
     const double ft_len2 = ft.squaredNorm();
     if (ft_len2 > ft_max * ft_max) {  // sliding: force at the Coulomb limit, spring rescaled to it
       ft *= ft_max / std::sqrt(ft_len2);
-      xi = tangential_stiffness > 0 ? Eigen::Vector3d(-ft / tangential_stiffness)
-                                    : Eigen::Vector3d::Zero();
+      xi = tangential_stiffness > 0 ? Eigen::Vector3d(-ft / tangential_stiffness) : Eigen::Vector3d::Zero();
     }
-    const double energy = 0.5 * normal_stiffness * c.overlap * c.overlap +
-                          0.5 * tangential_stiffness * xi.squaredNorm();
+    const double energy =
+        0.5 * normal_stiffness * c.overlap * c.overlap + 0.5 * tangential_stiffness * xi.squaredNorm();
     return {fn * n, ft, energy};
   }
 };

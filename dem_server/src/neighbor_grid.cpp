@@ -5,9 +5,8 @@
 
 namespace dem {
 
-void NeighborGrid::configure(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
-                             const std::array<bool, 3>& periodic, double min_cell_size,
-                             std::size_t n_particles) {
+void NeighborGrid::configure(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, const std::array<bool, 3>& periodic,
+                             double min_cell_size, std::size_t n_particles) {
   const Eigen::Vector3d length = hi - lo;
   const double max_cells = std::max(64.0, 8.0 * static_cast<double>(n_particles));
   double cell = min_cell_size > 0 ? min_cell_size : length.maxCoeff();
@@ -48,11 +47,10 @@ void NeighborGrid::configure(const Eigen::Vector3d& lo, const Eigen::Vector3d& h
                 }
               }
               if (!inside) continue;
-              const std::uint32_t other =
-                  static_cast<std::uint32_t>((q[2] * n_[1] + q[1]) * n_[0] + q[0]);
+              const std::uint32_t other = static_cast<std::uint32_t>((q[2] * n_[1] + q[1]) * n_[0] + q[0]);
               if (other <= c) continue;  // self and backward cells are visited from the other side
-              if (std::find(neighbor_cells_.begin() + static_cast<std::ptrdiff_t>(first),
-                            neighbor_cells_.end(), other) != neighbor_cells_.end()) {
+              if (std::find(neighbor_cells_.begin() + static_cast<std::ptrdiff_t>(first), neighbor_cells_.end(),
+                            other) != neighbor_cells_.end()) {
                 continue;  // the same cell reached through two wrapped offsets
               }
               neighbor_cells_.push_back(other);
@@ -73,8 +71,7 @@ std::uint32_t NeighborGrid::cell_of(const Eigen::Vector3d& x) const {
     if (f > n_[d] - 1) f = n_[d] - 1;
     idx[d] = static_cast<std::uint32_t>(f);
   }
-  return (idx[2] * static_cast<std::uint32_t>(n_[1]) + idx[1]) * static_cast<std::uint32_t>(n_[0]) +
-         idx[0];
+  return (idx[2] * static_cast<std::uint32_t>(n_[1]) + idx[1]) * static_cast<std::uint32_t>(n_[0]) + idx[0];
 }
 
 void NeighborGrid::bin(const std::vector<Eigen::Vector3d>& positions) {

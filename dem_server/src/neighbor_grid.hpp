@@ -24,9 +24,8 @@ class NeighborGrid {
  public:
   // (Re)builds the cell geometry. The cell count is capped near max(64, 8 n_particles) by growing
   // the cells, so a sparse system in a large box does not allocate a huge grid.
-  void configure(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
-                 const std::array<bool, 3>& periodic, double min_cell_size,
-                 std::size_t n_particles);
+  void configure(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, const std::array<bool, 3>& periodic,
+                 double min_cell_size, std::size_t n_particles);
 
   // Sorts the particles into cells.
   void bin(const std::vector<Eigen::Vector3d>& positions);
@@ -60,9 +59,9 @@ class NeighborGrid {
   Eigen::Vector3d lo_{0, 0, 0};
   Eigen::Vector3d inv_cell_size_{1, 1, 1};
   std::array<int, 3> n_{1, 1, 1};
-  std::vector<std::uint32_t> cell_start_{0, 0};     // CSR over cells, size cells + 1
-  std::vector<std::uint32_t> cell_particles_;       // particle indices sorted by cell
-  std::vector<std::uint32_t> particle_cell_;        // cell of each particle
+  std::vector<std::uint32_t> cell_start_{0, 0};      // CSR over cells, size cells + 1
+  std::vector<std::uint32_t> cell_particles_;        // particle indices sorted by cell
+  std::vector<std::uint32_t> particle_cell_;         // cell of each particle
   std::vector<std::uint32_t> neighbor_start_{0, 0};  // CSR of forward neighbour cells
   std::vector<std::uint32_t> neighbor_cells_;
 };

@@ -100,9 +100,12 @@ pb::Envelope FluidService::on_setup(const pb::FluidSetup& s) {
     throw std::invalid_argument("unknown solid fraction method '" + s.solid_fraction() + "'");
   if (s.sampling_points() > 0) setup.sampling_points = s.sampling_points();
   fluid::Precision precision;
-  if (s.precision() == "float") precision = fluid::Precision::kFloat;
-  else if (s.precision() == "double" || s.precision().empty()) precision = fluid::Precision::kDouble;
-  else throw std::invalid_argument("unknown precision '" + s.precision() + "'");
+  if (s.precision() == "float")
+    precision = fluid::Precision::kFloat;
+  else if (s.precision() == "double" || s.precision().empty())
+    precision = fluid::Precision::kDouble;
+  else
+    throw std::invalid_argument("unknown precision '" + s.precision() + "'");
   solver_ = fluid::make_fluid_solver(setup, precision);  // throws std::invalid_argument
   deferred_seconds_ = 0;
   had_particles_ = false;
@@ -352,7 +355,8 @@ pb::Envelope FluidService::on_coupled_advance(const pb::Envelope& request) {
     }
     const auto t = std::chrono::steady_clock::now();
     const bool acceptable = o.verdict == lbmdem::DemVerdict::kOk;
-    if (acceptable && !last) halves.lattice = lbmdem::states_to_lattice(dem_reply.advanced().particles(), settings.units);
+    if (acceptable && !last)
+      halves.lattice = lbmdem::states_to_lattice(dem_reply.advanced().particles(), settings.units);
     halves.codec += seconds_since(t);
     if (!acceptable || (!last && seconds_since(t_request) >= link.batch_seconds())) break;
   }
@@ -430,7 +434,8 @@ pb::Envelope FluidService::on_restore(const pb::Restore& request) {
                                 " lattice, this one is " + std::to_string(setup.nx) + "x" + std::to_string(setup.ny) +
                                 "x" + std::to_string(setup.nz));
   if (state.precision() != precision)
-    throw std::invalid_argument("restore: the state is in " + state.precision() + " precision, this run in " + precision);
+    throw std::invalid_argument("restore: the state is in " + state.precision() + " precision, this run in " +
+                                precision);
   const std::string& bytes = state.populations();
   if (bytes.size() % sizeof(double) != 0) throw std::invalid_argument("restore: populations are not whole doubles");
   std::vector<double> f(bytes.size() / sizeof(double));
@@ -463,8 +468,7 @@ bool serve(zmq::context_t& ctx, const std::string& endpoint, std::chrono::millis
   socket.bind(endpoint);
   FluidService service(&ctx);
   return lbmdem::serve(
-      socket, [&](const pb::Envelope& r, lbmdem::ServeResult& res) { return service.handle(r, res); },
-      idle_timeout);
+      socket, [&](const pb::Envelope& r, lbmdem::ServeResult& res) { return service.handle(r, res); }, idle_timeout);
 }
 
 }  // namespace fluid_service

@@ -28,9 +28,9 @@ class FluidService {
   lbmdem::pb::Envelope on_advance(const lbmdem::pb::Envelope& request, lbmdem::ServeResult& result);
   lbmdem::pb::Envelope on_coupled_advance(const lbmdem::pb::Envelope& request);
   bool connect_dem(const std::string& endpoint, std::chrono::milliseconds timeout, lbmdem::pb::CoupledSteps* coupled);
-  class DirectHalves;  // the direct path's halves of a coupling step
+  class DirectHalves;                                           // the direct path's halves of a coupling step
   void check_clock(const lbmdem::pb::Envelope& request) const;  // the advance's steps end at its step
-  void read_particles(const lbmdem::pb::ParticleStates& ps);  // codec -> particles_
+  void read_particles(const lbmdem::pb::ParticleStates& ps);    // codec -> particles_
   void fill_loads(const lbmdem::pb::ParticleStates& ps, lbmdem::pb::HydroLoads* out) const;
   lbmdem::pb::Envelope on_snapshot(const lbmdem::pb::SnapshotRequest& request);
   lbmdem::pb::Envelope on_checkpoint();

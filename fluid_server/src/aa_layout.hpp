@@ -24,7 +24,8 @@ inline std::int64_t neighbour_slot(const Geometry& g, std::int64_t stride, int x
   if (mask & (1u << p)) return p * stride + cell;
   const int xs = wrap_once(x - D3Q19::kC[p][0], g.nx), ys = wrap_once(y - D3Q19::kC[p][1], g.ny),
             zs = wrap_once(z - D3Q19::kC[p][2], g.nz);
-  return D3Q19::opposite(p) * stride + xs + static_cast<std::int64_t>(g.nx) * (ys + static_cast<std::int64_t>(g.ny) * zs);
+  return D3Q19::opposite(p) * stride + xs +
+         static_cast<std::int64_t>(g.nx) * (ys + static_cast<std::int64_t>(g.ny) * zs);
 }
 
 // Offset of the slot that feeds direction p of this step's collision, for either layout.

@@ -55,7 +55,7 @@ double coverage_reach(SolidFractionMethod method, double radius) {
   if (method == SolidFractionMethod::kLinear)
     reach = radius + jones_williams_offset(radius);  // eps = f_r(R) - (d - R) > 0  <=>  d < R + f_r(R)
   else if (method == SolidFractionMethod::kPlain)
-    reach = radius + 0.5;  // eps = 1/2 - (d - R) > 0
+    reach = radius + 0.5;       // eps = 1/2 - (d - R) > 0
   return reach * (1.0 + 1e-9);  // round-off of d and of the caller's distances
 }
 
@@ -123,13 +123,13 @@ void validate_particles(const Geometry& g, const std::vector<ParticleState>& par
     // lattice, its centre within one lattice length of it.
     const int longest = std::max({n[0], n[1], n[2]});
     if (!(p.radius <= longest))
-      throw std::invalid_argument(who + ": radius must be at most the longest lattice side (" + std::to_string(longest) +
-                                  " cells), got " + std::to_string(p.radius));
+      throw std::invalid_argument(who + ": radius must be at most the longest lattice side (" +
+                                  std::to_string(longest) + " cells), got " + std::to_string(p.radius));
     for (int a = 0; a < 3; ++a)
       if (!(p.position[a] >= -double(n[a]) && p.position[a] <= 2.0 * n[a]))
-        throw std::invalid_argument(who + ": position on axis " + std::to_string(a) + " must be within one lattice length of the lattice [" +
-                                    std::to_string(-n[a]) + ", " + std::to_string(2 * n[a]) + "] cells, got " +
-                                    std::to_string(p.position[a]));
+        throw std::invalid_argument(who + ": position on axis " + std::to_string(a) +
+                                    " must be within one lattice length of the lattice [" + std::to_string(-n[a]) +
+                                    ", " + std::to_string(2 * n[a]) + "] cells, got " + std::to_string(p.position[a]));
     if (method == SolidFractionMethod::kLinear && !(p.radius > std::sqrt(0.5)))
       throw std::invalid_argument(who + ": radius must be > 1/sqrt(2) cells for SolidFractionMethod::kLinear, got " +
                                   std::to_string(p.radius));
@@ -273,7 +273,8 @@ bool assign_slots(std::int64_t np, Coverage& coverage) {
     std::vector<CoverCandidate>& list = found[static_cast<std::size_t>(pi)];
     const std::size_t nl = list.size();
     constexpr std::size_t kAhead = 16;  // the slot map is out of cache after a sweep: its misses overlap
-    for (std::size_t i = 0; i < std::min(nl, kAhead); ++i) __builtin_prefetch(&coverage.slot[static_cast<std::size_t>(list[i].cell)], 1);
+    for (std::size_t i = 0; i < std::min(nl, kAhead); ++i)
+      __builtin_prefetch(&coverage.slot[static_cast<std::size_t>(list[i].cell)], 1);
     for (std::size_t i = 0; i < nl; ++i) {
       if (i + kAhead < nl) __builtin_prefetch(&coverage.slot[static_cast<std::size_t>(list[i + kAhead].cell)], 1);
       CoverCandidate& cand = list[i];
@@ -296,7 +297,11 @@ bool assign_slots(std::int64_t np, Coverage& coverage) {
 class CellRecords {
  public:
   CellRecords(const Geometry& g, const std::vector<ParticleState>& particles, double tau, Coverage& coverage)
-      : g_(g), particles_(particles), t_(tau - 0.5), coverage_(coverage), n_{g.nx, g.ny, g.nz},
+      : g_(g),
+        particles_(particles),
+        t_(tau - 0.5),
+        coverage_(coverage),
+        n_{g.nx, g.ny, g.nz},
         no_solids_(g.fluid_cells == g.cells) {
     const std::size_t nc = coverage.entry_count.size();
     coverage.cells.resize(nc);  // kept elements are overwritten below
@@ -407,7 +412,8 @@ void build_coverage(const Geometry& g, const std::vector<ParticleState>& particl
   if (found.size() < particles.size()) found.resize(particles.size());
 #pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (np >= kMinParticlesForThreads)
   for (std::int64_t pi = 0; pi < np; ++pi)
-    find_cells(g, particles[static_cast<std::size_t>(pi)], method, sampling_points, found[static_cast<std::size_t>(pi)]);
+    find_cells(g, particles[static_cast<std::size_t>(pi)], method, sampling_points,
+               found[static_cast<std::size_t>(pi)]);
   const bool overfull = assign_slots(np, coverage);
   CellRecords records(g, particles, tau, coverage);
   if (!overfull)

@@ -62,10 +62,10 @@ struct FreeRows {
 
 // One particle's share of a covered cell.
 struct CoverEntry {
-  std::int32_t particle = -1;            // index into the particle list of set_particles()
-  double eps = 0;                        // eps_p
-  double weight = 0;                     // B_p (Eq. 10, rescaled so that B <= 1)
-  std::array<double, 3> offset{};        // r = x_cell - x_p for the image that covers the cell
+  std::int32_t particle = -1;              // index into the particle list of set_particles()
+  double eps = 0;                          // eps_p
+  double weight = 0;                       // B_p (Eq. 10, rescaled so that B <= 1)
+  std::array<double, 3> offset{};          // r = x_cell - x_p for the image that covers the cell
   std::array<double, 3> solid_velocity{};  // u_s = v + omega x r
 };
 
@@ -106,7 +106,7 @@ struct Coverage {
   // after a build without dropped entries, scratch[p] lists particle p's cells (target, rank:
   // its entry), which is how the loads are summed per particle.
   std::vector<std::vector<CoverCandidate>> scratch;
-  std::vector<std::int32_t> entry_count;  // the merge's entries per covered cell
+  std::vector<std::int32_t> entry_count;   // the merge's entries per covered cell
   std::vector<std::int32_t> shared_cells;  // the merge's cells of more than one particle
 
   bool covered(std::int64_t cell) const { return !slot.empty() && slot[static_cast<std::size_t>(cell)] >= 0; }

@@ -20,7 +20,7 @@ std::uint32_t link_mask(const Geometry& g, int x, int y, int z) {
     bool link = false;
     for (int a = 0; a < 3; ++a) {
       if (s[a] < 0 || s[a] >= n[a]) {
-        if (!g.periodic[a]) link = true;  // wall on the domain face
+        if (!g.periodic[a]) link = true;              // wall on the domain face
         s[a] = s[a] < 0 ? s[a] + n[a] : s[a] - n[a];  // |c| <= 1: one period at most
       }
     }

@@ -18,7 +18,7 @@ void ImbCollision::operator()(const double* fin, double* fout, const CoveredCell
 
 void add_exchange_loads(const Coverage& coverage, const std::vector<ParticleState>& particles,
                         const std::vector<Exchange>& exchange, std::vector<HydroLoad>& sum, int threads) {
-  auto add = [](HydroLoad& load, const std::array<double, 3>& x, const double (&r)[3]) {
+  auto add = [](HydroLoad& load, const std::array<double, 3>& x, const double(&r)[3]) {
     for (int a = 0; a < 3; ++a) load.force[a] -= x[a];  // Eq. 12
     load.torque[0] -= r[1] * x[2] - r[2] * x[1];        // Eq. 13
     load.torque[1] -= r[2] * x[0] - r[0] * x[2];

@@ -50,15 +50,15 @@ using Exchange = std::array<std::array<double, 3>, kMaxParticlesPerCell>;
 struct ImbBatch {
   static constexpr int kLanes = 8;
   static constexpr int kQ = D3Q19::kQ;
-  alignas(64) double fin[kQ][kLanes];   // in: pre-collision populations
-  alignas(64) double fout[kQ][kLanes];  // out: post-collision populations
-  alignas(64) double weight[kLanes];    // in: B
-  alignas(64) double entry_weight[kMaxParticlesPerCell][kLanes];         // in: B_p (0 when unused)
-  alignas(64) double solid_velocity[kMaxParticlesPerCell][3][kLanes];    // in: u_s,p
-  alignas(64) double exchange[kMaxParticlesPerCell][3][kLanes];          // out: X_p
-  alignas(64) double feq[kQ][kLanes];   // scratch: f^eq(rho, u)
-  alignas(64) double rho[kLanes];       // scratch
-  int entries = 0;                      // in: the largest count of the batch's cells
+  alignas(64) double fin[kQ][kLanes];                                  // in: pre-collision populations
+  alignas(64) double fout[kQ][kLanes];                                 // out: post-collision populations
+  alignas(64) double weight[kLanes];                                   // in: B
+  alignas(64) double entry_weight[kMaxParticlesPerCell][kLanes];       // in: B_p (0 when unused)
+  alignas(64) double solid_velocity[kMaxParticlesPerCell][3][kLanes];  // in: u_s,p
+  alignas(64) double exchange[kMaxParticlesPerCell][3][kLanes];        // out: X_p
+  alignas(64) double feq[kQ][kLanes];                                  // scratch: f^eq(rho, u)
+  alignas(64) double rho[kLanes];                                      // scratch
+  int entries = 0;                                                     // in: the largest count of the batch's cells
 
   // Lane `lane` from cell c (pre-collision populations fin_c).
   void load(int lane, const CoveredCell& c) {
@@ -229,14 +229,15 @@ struct CoveredSlots {
   // CoveredCell or a CoveredKey.
   template <class Cell>
   void operator()(const Cell& c, std::int64_t (&slot)[D3Q19::kQ]) const {
-    const bool interior = layout == AaLayout::kStreamed ||
-                          (c.link_mask == 0 && c.x >= 1 && c.x <= g->nx - 2 && c.y >= 1 && c.y <= g->ny - 2 &&
-                           c.z >= 1 && c.z <= g->nz - 2);
+    const bool interior =
+        layout == AaLayout::kStreamed || (c.link_mask == 0 && c.x >= 1 && c.x <= g->nx - 2 && c.y >= 1 &&
+                                          c.y <= g->ny - 2 && c.z >= 1 && c.z <= g->nz - 2);
     if (interior) {
 #pragma GCC unroll 19
       for (int p = 0; p < D3Q19::kQ; ++p) slot[p] = c.cell + delta[p];
     } else {
-      for (int p = 0; p < D3Q19::kQ; ++p) slot[p] = input_slot(*g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask);
+      for (int p = 0; p < D3Q19::kQ; ++p)
+        slot[p] = input_slot(*g, layout, stride, c.x, c.y, c.z, c.cell, p, c.link_mask);
     }
   }
 };
@@ -381,7 +382,8 @@ struct ImbScatterBlock {
   void operator()(std::int64_t b) const {
     constexpr int kQ = D3Q19::kQ;
     std::int64_t slot[kQ];
-    for (std::int64_t i = by_block->start[static_cast<std::size_t>(b)]; i < by_block->start[static_cast<std::size_t>(b + 1)]; ++i) {
+    for (std::int64_t i = by_block->start[static_cast<std::size_t>(b)];
+         i < by_block->start[static_cast<std::size_t>(b + 1)]; ++i) {
       slots_of(by_block->key[static_cast<std::size_t>(i)], slot);
       const Real* o = out + i * kQ;
 #pragma GCC unroll 19

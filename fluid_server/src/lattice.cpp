@@ -15,7 +15,6 @@
 #include <thread>
 #include <utility>
 
-
 namespace fluid {
 
 static_assert(D3Q19::kQ == kPopulationsPerCell);
@@ -465,8 +464,8 @@ Health LatticeSolver<Real>::health() const {
         const Real* src[kQ];
         for (int q = 0; q < kQ; ++q)
           src[q] = a + state_slot(geometry_, layout, stride_, x0, y, z, row + x0, q, mask) - x0;
-        // All 19 directions of a cell at once (constant c_q: the products fold into adds), the
-        // x loop vectorised; the checks in a second, scalar loop (a vectorised one was no faster).
+          // All 19 directions of a cell at once (constant c_q: the products fold into adds), the
+          // x loop vectorised; the checks in a second, scalar loop (a vectorised one was no faster).
 #pragma GCC ivdep
         for (int x = x0; x < x1; ++x) {
           double m_rho = 0, m_x = 0, m_y = 0, m_z = 0;
@@ -535,9 +534,8 @@ Precision LatticeSolver<Real>::precision() const {
 template <class Real>
 std::size_t LatticeSolver<Real>::bytes_allocated() const {
   return static_cast<std::size_t>(D3Q19::kQ * stride_) * sizeof(Real) + geometry_.table_bytes() + segments_.bytes() +
-         setup_.solid.capacity() * sizeof(std::uint8_t) + coverage_.bytes() +
-         exchange_.capacity() * sizeof(Exchange) + imb_out_.capacity() * sizeof(Real) + covered_by_block_.bytes() +
-         free_rows_.bytes() + row_done_.capacity();
+         setup_.solid.capacity() * sizeof(std::uint8_t) + coverage_.bytes() + exchange_.capacity() * sizeof(Exchange) +
+         imb_out_.capacity() * sizeof(Real) + covered_by_block_.bytes() + free_rows_.bytes() + row_done_.capacity();
 }
 
 template <class Real>
@@ -590,9 +588,9 @@ void LatticeSolver<Real>::restore(std::int64_t step, const std::vector<double>& 
   require_no_pending("restore", true);
   if (step < 0) throw std::invalid_argument("restore: step must be >= 0, got " + std::to_string(step));
   if (static_cast<std::int64_t>(f.size()) != D3Q19::kQ * geometry_.cells)
-    throw std::invalid_argument("restore: populations must hold 19*nx*ny*nz = " +
-                                std::to_string(D3Q19::kQ * geometry_.cells) + " values, got " +
-                                std::to_string(f.size()));
+    throw std::invalid_argument(
+        "restore: populations must hold 19*nx*ny*nz = " + std::to_string(D3Q19::kQ * geometry_.cells) +
+        " values, got " + std::to_string(f.size()));
   steps_ = step;  // first: where the populations are stored may depend on the step's parity
   set_populations(f);
 }

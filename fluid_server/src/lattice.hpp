@@ -90,7 +90,7 @@ class LatticeSolver final : public FluidSolver {
   double force_[3];
   int threads_;
   std::int64_t stride_;
-  FluidSegments segments_;  // fluid stretches per row (the local step)
+  FluidSegments segments_;                        // fluid stretches per row (the local step)
   std::unique_ptr<Real[], FreeDeleter> storage_;  // the one population array A
   AaLayout layout_ = AaLayout::kCollided;
   std::int64_t steps_ = 0;
@@ -107,20 +107,20 @@ class LatticeSolver final : public FluidSolver {
   ParticlePhases phases_;            // particle_phases()
   std::vector<HydroLoad> load_sum_;  // Eq. 12-13 sums over the steps of the current advance
   std::vector<HydroLoad> loads_;
-  bool coverage_stale_ = false;           // particles_ set, coverage_ not rebuilt yet
+  bool coverage_stale_ = false;  // particles_ set, coverage_ not rebuilt yet
   // Rows no particle reaches, swept by first_half while it builds the coverage (set_particles();
   // empty unless two threads and enough of them).
   FreeRows free_rows_;
-  std::vector<std::uint8_t> row_done_;    // per row: swept by first_half in the pending step
-  std::int64_t rows_swept_early_ = 0;     // how many, in the pending or latest step (until its sweep)
-  std::int64_t early_rows_hold_ = 0;      // hold_coverage_for_early_rows()
-  std::string broken_;                    // why a step failed half done (empty: it did not)
-  bool fail_next_coverage_ = false;       // fail_next_coverage_build()
+  std::vector<std::uint8_t> row_done_;  // per row: swept by first_half in the pending step
+  std::int64_t rows_swept_early_ = 0;   // how many, in the pending or latest step (until its sweep)
+  std::int64_t early_rows_hold_ = 0;    // hold_coverage_for_early_rows()
+  std::string broken_;                  // why a step failed half done (empty: it did not)
+  bool fail_next_coverage_ = false;     // fail_next_coverage_build()
 
  public:
   // For the tests: the rows no particle of the latest set_particles() reaches (empty unless the
-  // solver runs on two threads and they are at least 1/16 of the rows), and how many of them the pending step (begin_step() done,
-  // end_step() not yet) swept while the coverage was built.
+  // solver runs on two threads and they are at least 1/16 of the rows), and how many of them the pending step
+  // (begin_step() done, end_step() not yet) swept while the coverage was built.
   const std::vector<std::int32_t>& free_rows() const { return free_rows_.rows; }
   std::int64_t rows_swept_early() const { return rows_swept_early_; }
   // For the tests: the thread that builds the coverage waits until the other has swept this

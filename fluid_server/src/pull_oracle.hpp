@@ -25,8 +25,8 @@ std::vector<double> pull_steps_fast_collision(const FluidSetup& setup, const std
                                               const std::vector<ParticleState>& particles = {},
                                               std::vector<HydroLoad>* loads = nullptr);
 
-extern template std::vector<double> pull_steps_fast_collision<float>(const FluidSetup&, const std::vector<double>&,
-                                                                     int, const std::vector<ParticleState>&,
+extern template std::vector<double> pull_steps_fast_collision<float>(const FluidSetup&, const std::vector<double>&, int,
+                                                                     const std::vector<ParticleState>&,
                                                                      std::vector<HydroLoad>*);
 extern template std::vector<double> pull_steps_fast_collision<double>(const FluidSetup&, const std::vector<double>&,
                                                                       int, const std::vector<ParticleState>&,

@@ -51,8 +51,8 @@ namespace fluid {
 // Maximal runs of fluid cells per row, masks ignored: the local step needs no neighbour, so it
 // streams whole fluid stretches, x = 0 and nx - 1 included.
 struct FluidSegments {
-  std::vector<std::int64_t> begin;                 // per row, CSR into seg (rows + 1)
-  std::vector<std::array<std::int32_t, 2>> seg;    // [x0, x1)
+  std::vector<std::int64_t> begin;               // per row, CSR into seg (rows + 1)
+  std::vector<std::array<std::int32_t, 2>> seg;  // [x0, x1)
   std::size_t bytes() const {
     return begin.capacity() * sizeof(std::int64_t) + seg.capacity() * sizeof(std::array<std::int32_t, 2>);
   }
@@ -110,10 +110,9 @@ template <class Real, int... Q>
 // Neighbour step, one run starting at cell `first` = row + x0: slot row of direction Q is the
 // shifted row's opposite block, or (link) the run's own block Q.
 template <class Real, int... Q>
-[[gnu::always_inline]] inline void aa_neighbour_run(const BgkGuoCollision<Real>& collide, Real* a,
-                                                    std::int64_t stride, std::int64_t first, int n,
-                                                    const std::int64_t* src_first, std::uint32_t mask,
-                                                    std::integer_sequence<int, Q...> seq) {
+[[gnu::always_inline]] inline void aa_neighbour_run(const BgkGuoCollision<Real>& collide, Real* a, std::int64_t stride,
+                                                    std::int64_t first, int n, const std::int64_t* src_first,
+                                                    std::uint32_t mask, std::integer_sequence<int, Q...> seq) {
   aa_run_body<Real>(collide, n, seq, (mask & (1u << Q) ? a + Q * stride + first : a + src_first[Q])...);
 }
 
@@ -122,8 +121,8 @@ template <class Real, int... Q>
 // directions, FMAs contracted elsewhere) into other roundings than the loop's, and a cell's
 // bits would depend on whether it sits in a run.
 template <class Real, int N, int... Q>
-[[gnu::always_inline]] inline void aa_buffer_run(const BgkGuoCollision<Real>& collide, Real (&buf)[D3Q19::kQ][N],
-                                                 int n, std::integer_sequence<int, Q...> seq) {
+[[gnu::always_inline]] inline void aa_buffer_run(const BgkGuoCollision<Real>& collide, Real (&buf)[D3Q19::kQ][N], int n,
+                                                 std::integer_sequence<int, Q...> seq) {
   aa_run_body<Real>(collide, n, seq, &buf[Q][0]...);
 }
 
@@ -195,8 +194,7 @@ template <class Real>
     const int x = g.dirty[k].x;
     const std::uint32_t mask = g.dirty[k].link_mask;
     for (int q = 0; q < kQ; ++q) {
-      const std::int64_t s =
-          mask & (1u << q) ? q * stride + row + x : src_row[q] + wrap_once(x - D3Q19::kC[q][0], nx);
+      const std::int64_t s = mask & (1u << q) ? q * stride + row + x : src_row[q] + wrap_once(x - D3Q19::kC[q][0], nx);
       dirty.slot[q][dirty.n] = s;
       dirty.buf[q][dirty.n] = a[s];
     }
@@ -220,9 +218,9 @@ inline void aa_neighbour_row(const Geometry& g, std::int64_t r, Real* a, std::in
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 template <>
 [[gnu::target("prefer-vector-width=256")]] inline void aa_neighbour_row<float>(const Geometry& g, std::int64_t r,
-                                                                             float* a, std::int64_t stride,
-                                                                             const BgkGuoCollision<float>& collide,
-                                                                             DirtyCells<float>& dirty) {
+                                                                               float* a, std::int64_t stride,
+                                                                               const BgkGuoCollision<float>& collide,
+                                                                               DirtyCells<float>& dirty) {
   aa_neighbour_row_body(g, r, a, stride, collide, dirty);
 }
 #endif
@@ -254,9 +252,9 @@ inline void aa_row(const Geometry& g, const FluidSegments& segments, AaLayout la
 // still called for every block.
 // \post layout flips (the caller keeps it).
 template <class Real, class AfterBlock = NoBlockWork>
-void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayout layout, Real* a,
-                       std::int64_t stride, const BgkGuoCollision<Real>& collide, int threads,
-                       const AfterBlock& after_block = AfterBlock{}, const std::uint8_t* done_rows = nullptr) {
+void stream_collide_aa(const Geometry& g, const FluidSegments& segments, AaLayout layout, Real* a, std::int64_t stride,
+                       const BgkGuoCollision<Real>& collide, int threads, const AfterBlock& after_block = AfterBlock{},
+                       const std::uint8_t* done_rows = nullptr) {
   const std::int64_t rows = g.rows();
   const std::int64_t blocks = (rows + kRowBlock - 1) / kRowBlock;
   if (layout == AaLayout::kStreamed) {

@@ -115,8 +115,8 @@ class DemProcess {
   // For Client's `alive` callback.
   void check_alive() {
     if (!running())
-      throw ProcessExited("DEM process exited with status " + std::to_string(exit_status_.value_or(-1)) +
-                          " (" + command_ + "); its output: " + log());
+      throw ProcessExited("DEM process exited with status " + std::to_string(exit_status_.value_or(-1)) + " (" +
+                          command_ + "); its output: " + log());
   }
 
   // SIGTERM to the group, SIGKILL after 2 s; reaps. Safe to call twice.
@@ -192,9 +192,8 @@ inline std::vector<std::int64_t> repeated_int64(const google::protobuf::Message&
 }
 
 // Appends one particle (SI) to a DEM set-up.
-inline void add_particle(pb::DemSetup& s, std::int64_t id, double radius, double density,
-                         std::array<double, 3> x, std::array<double, 3> v = {0, 0, 0},
-                         std::array<double, 3> w = {0, 0, 0}, int kind = 0) {
+inline void add_particle(pb::DemSetup& s, std::int64_t id, double radius, double density, std::array<double, 3> x,
+                         std::array<double, 3> v = {0, 0, 0}, std::array<double, 3> w = {0, 0, 0}, int kind = 0) {
   auto* p = s.mutable_particles();
   p->add_id(id);
   p->add_radius(radius);

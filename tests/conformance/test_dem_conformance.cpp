@@ -47,8 +47,8 @@ std::vector<DemCommand> dem_commands() {
                               : python + " examples/python_dem/dem_server.py --bind {endpoint} --proto-dir " +
                                     LBMDEM_BINARY_DIR + "/python",
                "linear", false, "no Python 3 with pyzmq and protobuf was found at configure time (LBMDEM_PYTHON)"});
-  c.push_back({"custom", env_or("LBMDEM_CONFORMANCE_COMMAND", ""), env_or("LBMDEM_CONFORMANCE_MODEL", "linear"),
-               false, "LBMDEM_CONFORMANCE_COMMAND is not set"});
+  c.push_back({"custom", env_or("LBMDEM_CONFORMANCE_COMMAND", ""), env_or("LBMDEM_CONFORMANCE_MODEL", "linear"), false,
+               "LBMDEM_CONFORMANCE_COMMAND is not set"});
   return c;
 }
 
@@ -79,13 +79,13 @@ class DemConformance : public ::testing::TestWithParam<DemCommand> {
       client_->set_timeout(10000ms);
     } catch (const ProcessExited&) {
       const std::string log = process_.log();
-      const bool unknown_model = lower_contains(log, p.model) &&
-                                 (lower_contains(log, "unknown") || lower_contains(log, "must be one of") ||
-                                  lower_contains(log, "not supported") || lower_contains(log, "no such"));
+      const bool unknown_model =
+          lower_contains(log, p.model) && (lower_contains(log, "unknown") || lower_contains(log, "must be one of") ||
+                                           lower_contains(log, "not supported") || lower_contains(log, "no such"));
       if (p.may_lack_model && unknown_model)
         GTEST_SKIP() << "this build's DEM process has no contact model '" << p.model << "': " << log;
-      FAIL() << "the DEM process exited before answering hello (status "
-             << process_.exit_status().value_or(-1) << "): " << log;
+      FAIL() << "the DEM process exited before answering hello (status " << process_.exit_status().value_or(-1)
+             << "): " << log;
     } catch (const std::exception& e) {
       FAIL() << "no answer to hello: " << e.what() << "; process output: " << process_.log();
     }
@@ -260,10 +260,10 @@ TEST_P(DemConformance, WrongStepIsRefused) {
 
 TEST_P(DemConformance, MalformedMessageIsAnsweredWithAnError) {
   const std::vector<std::string> garbage = {
-      std::string("\xff\xff\xff\xff\xff", 5),          // an unterminated varint tag
-      std::string("not a protocol buffer at all"),    // wire type 6 in the first tag
-      std::string("\x12\x7f\x01", 3),                  // a length-delimited field past the end
-      std::string(),                                   // empty: no version
+      std::string("\xff\xff\xff\xff\xff", 5),       // an unterminated varint tag
+      std::string("not a protocol buffer at all"),  // wire type 6 in the first tag
+      std::string("\x12\x7f\x01", 3),               // a length-delimited field past the end
+      std::string(),                                // empty: no version
   };
   for (std::size_t k = 0; k < garbage.size(); ++k)
     expect_error_reply(garbage[k], "malformed message #" + std::to_string(k));

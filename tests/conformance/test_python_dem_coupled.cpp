@@ -39,8 +39,9 @@ TEST(PythonDemCoupled, WritesTheSameFramesOnTheHubAndOnTheDirectPath) {
     coord::RunOptions opt;
     opt.out_dir = dirs[k] = it::out_dir(k == 0 ? "python_hub" : "python_direct");
     opt.server_dir = LBMDEM_BINARY_DIR;
-    opt.dem_command = python + " " + LBMDEM_SOURCE_DIR + "/examples/python_dem/dem_server.py --bind {endpoint} --proto-dir " +
-                      LBMDEM_BINARY_DIR + "/python";
+    opt.dem_command = python + " " + LBMDEM_SOURCE_DIR +
+                      "/examples/python_dem/dem_server.py --bind {endpoint} --proto-dir " + LBMDEM_BINARY_DIR +
+                      "/python";
     opt.coupling = paths[k];
     opt.timeout = 30;  // the interpreter's start
     opt.progress = false;

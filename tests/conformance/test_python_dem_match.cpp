@@ -127,8 +127,8 @@ TEST(PythonDemMatchesLinear, TrajectoriesAgreeAfter1000Substeps) {
   if (python.empty()) GTEST_SKIP() << "no Python 3 with pyzmq and protobuf was found at configure time";
   Server cpp, py;
   cpp.start("cpp", std::string(LBMDEM_BINARY_DIR) + "/dem_server --contact linear --bind {endpoint}");
-  py.start("python", python + " examples/python_dem/dem_server.py --bind {endpoint} --proto-dir " +
-                         LBMDEM_BINARY_DIR + "/python");
+  py.start("python", python + " examples/python_dem/dem_server.py --bind {endpoint} --proto-dir " + LBMDEM_BINARY_DIR +
+                         "/python");
   pb::Envelope hello;
   hello.mutable_hello()->set_client_name("python_dem_match");
   ASSERT_EQ(cpp.client->request(hello).capabilities().role(), "dem");
@@ -190,8 +190,7 @@ TEST(PythonDemMatchesLinear, TrajectoriesAgreeAfter1000Substeps) {
   std::cout << "python_dem vs dem_server (linear), " << kSteps * kSubstepsPerStep
             << " sub-steps: max relative deviation position " << max_dev[0] << ", velocity " << max_dev[1]
             << ", angular velocity " << max_dev[2] << "; worst per-particle " << worst_particle
-            << "; max overlap ratio " << max_overlap << "; steps ending in pair contact " << contact_pair_steps
-            << "\n";
+            << "; max overlap ratio " << max_overlap << "; steps ending in pair contact " << contact_pair_steps << "\n";
   RecordProperty("max_relative_deviation_position", std::to_string(max_dev[0]));
   RecordProperty("max_relative_deviation_velocity", std::to_string(max_dev[1]));
   RecordProperty("max_relative_deviation_angular_velocity", std::to_string(max_dev[2]));

@@ -16,7 +16,7 @@ namespace pb = lbmdem::pb;
 
 // Work limits (off with LBMDEM_FUZZ_NO_LIMITS=1): requests that are valid protocol but ask for
 // more computing than a fuzzer iteration can afford. They skip the rest of the session.
-constexpr std::int64_t kMaxCells = 4096;        // lattice cells per set-up
+constexpr std::int64_t kMaxCells = 4096;         // lattice cells per set-up
 constexpr std::int64_t kMaxCellSteps = 1 << 16;  // cells x steps per advance
 constexpr int kMaxParticles = 64;
 constexpr int kMaxSamplingPoints = 8;

@@ -187,21 +187,21 @@ std::vector<std::pair<std::string, std::vector<std::string>>> dem_sessions(const
   const pb::DemSetup pair = base;
   std::vector<std::pair<std::string, std::vector<std::string>>> out;
   out.push_back({"hello", {hello()}});
-  out.push_back({"pair", {hello(), dem_setup(pair), dem_advance(pair, 1, 1, true, true),
-                          dem_advance(pair, 3, 2, true, true), snapshot(false, true), shutdown()}});
+  out.push_back({"pair",
+                 {hello(), dem_setup(pair), dem_advance(pair, 1, 1, true, true), dem_advance(pair, 3, 2, true, true),
+                  snapshot(false, true), shutdown()}});
   out.push_back({"no_loads", {dem_setup(pair), dem_advance(pair, 1, 1, false, false), snapshot(false, true)}});
   {
     auto e = envelope(4);  // clock mismatch, then wrong sub-steps
     e.mutable_advance()->set_steps(1);
     e.mutable_advance()->set_substeps(pair.substeps_per_step() + 1);
-    out.push_back({"refusals", {snapshot(false, true), dem_setup(pair), bytes(e), dem_advance(pair, 2, 1, true, false)}});
+    out.push_back(
+        {"refusals", {snapshot(false, true), dem_setup(pair), bytes(e), dem_advance(pair, 2, 1, true, false)}});
   }
   return out;
 }
 
-void write(const fs::path& file, const std::string& data) {
-  std::ofstream(file, std::ios::binary) << data;
-}
+void write(const fs::path& file, const std::string& data) { std::ofstream(file, std::ios::binary) << data; }
 
 template <class Service>
 void replay(const std::string& name, const std::string& model, const std::vector<std::string>& msgs, Service& service) {
@@ -236,8 +236,10 @@ int main(int argc, char** argv) {
   const auto models = dem::DemSystem::available_contact_models();
   for (std::size_t m = 0; m < models.size(); ++m) {
     pb::DemSetup d = default_dem(4, true);
-    if (models[m].name == "linear") d = as_linear(d);
-    else d.set_contact_model(models[m].name);
+    if (models[m].name == "linear")
+      d = as_linear(d);
+    else
+      d.set_contact_model(models[m].name);
     if (!models[m].adhesive) d.set_surface_energy(0);
     for (const auto& [name, msgs] : dem_sessions(d)) {
       const std::string session = std::string(1, static_cast<char>(m)) + lbmdem_fuzz::join_messages(msgs);
@@ -265,7 +267,10 @@ int main(int argc, char** argv) {
           e.mutable_status()->set_code(pb::Status::ERROR);
           e.mutable_status()->set_message("advance before setup");
         }));
-  write(dir / "client_reply" / "wrong_sequence.bin", reply([](pb::Envelope& e) { e.set_sequence(2); e.mutable_ack(); }));
+  write(dir / "client_reply" / "wrong_sequence.bin", reply([](pb::Envelope& e) {
+          e.set_sequence(2);
+          e.mutable_ack();
+        }));
   write(dir / "client_reply" / "capabilities.bin", reply([](pb::Envelope& e) {
           auto* c = e.mutable_capabilities();
           c->set_server_name("dem_server");

@@ -127,7 +127,7 @@ struct Proc {
 
 // `env`: extra environment variables (name, value) of the child.
 inline Proc start_coordinator(const std::vector<std::string>& args,
-                       const std::vector<std::pair<std::string, std::string>>& env = {}) {
+                              const std::vector<std::pair<std::string, std::string>>& env = {}) {
   int fds[2];
   EXPECT_EQ(pipe(fds), 0);
   Proc p;

@@ -72,8 +72,7 @@ TEST(Checkpoint, KilledDuringACheckpointWriteAndResumedIsBitIdentical) {
   bool in_second_write = false;
   while (std::chrono::steady_clock::now() < deadline && !in_second_write) {
     c.read_some();
-    in_second_write = c.err.find("checkpoint at step 50") != std::string::npos &&
-                      fs::exists(run / "checkpoint.pb.tmp");
+    in_second_write = c.err.find("checkpoint at step 50") != std::string::npos && fs::exists(run / "checkpoint.pb.tmp");
     std::this_thread::sleep_for(20ms);
   }
   ASSERT_TRUE(in_second_write) << c.err;
@@ -168,7 +167,6 @@ TEST(Checkpoint, MissingOrDamagedCheckpointIsRefusedWithExit2) {
   fs::remove_all(dir);
 }
 
-
 // A checkpoint is checked whole before anything in its directory changes (issue 24 class 7): one
 // flipped byte in the populations, a file cut short, one copied from another scene's run and
 // a directory in its place are each refused with exit 2, and the finished run's frames, series
@@ -232,8 +230,10 @@ TEST(Checkpoint, DamagedForeignOrCutCheckpointsAreRefusedLeavingTheRunIntact) {
                     })
                 .find("checksum"),
             std::string::npos);
-  EXPECT_NE(damaged("foreign", [&](const fs::path& f) { fs::copy_file(dir / "other" / "checkpoint.pb", f,
-                                                                      fs::copy_options::overwrite_existing); })
+  EXPECT_NE(damaged("foreign",
+                    [&](const fs::path& f) {
+                      fs::copy_file(dir / "other" / "checkpoint.pb", f, fs::copy_options::overwrite_existing);
+                    })
                 .find("another run"),
             std::string::npos);
   EXPECT_NE(damaged("directory",

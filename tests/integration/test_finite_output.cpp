@@ -71,7 +71,8 @@ std::vector<std::string> non_finite_in_text(const fs::path& file) {
       char* end = nullptr;
       const double v = std::strtod(w.c_str(), &end);
       if (end && *end == '\0' && !std::isfinite(v)) bad.push_back(file.filename().string() + ": " + w);
-      if (lower == "infinity" || lower == "-infinity" || lower == "nan") bad.push_back(file.filename().string() + ": " + w);
+      if (lower == "infinity" || lower == "-infinity" || lower == "nan")
+        bad.push_back(file.filename().string() + ": " + w);
     }
   }
   return bad;
@@ -149,7 +150,7 @@ output { particle_interval: 1 report_interval: 1 }
       log << e.what();
     }
     EXPECT_TRUE(code == coord::kExitBadInput || code == coord::kExitUnstable) << what << ": exit " << code << "\n"
-                                                                                << log.str();
+                                                                              << log.str();
     EXPECT_EQ(log.str().find("Expected"), std::string::npos) << what << ": a syntax error, not the case: " << log.str();
     expect_all_finite(out, what);
     fs::remove_all(out);

@@ -228,7 +228,8 @@ TEST_P(FaultyDem, CoordinatorRefusesTheReplyWithExit3NamingServerAndStep) {
 // A slow but answering server is waited for (within the timeout), not declared dead.
 TEST(Integration, SlowButAnsweringServerIsWaitedFor) {
   const auto t0 = std::chrono::steady_clock::now();
-  const FaultyRun r = run_with_faulty_dem(Fault::kSlow, false, coord::CouplingPath::kAuto, "slow", 2);  // each slow reply: a fifth of it
+  const FaultyRun r = run_with_faulty_dem(Fault::kSlow, false, coord::CouplingPath::kAuto, "slow",
+                                          2);  // each slow reply: a fifth of it
   const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_EQ(r.code, 0) << r.log;
   EXPECT_GT(took, 3 * 0.4);  // it did wait for the three slow replies
@@ -284,25 +285,25 @@ TEST(Integration, AFailedRunEndsAlikeOnBothPaths) {
           run_with_faulty_dem(f.fault, true, paths[k], k == 0 ? "failed_hub" : "failed_direct", 5, f.from);
       dirs[k] = r.out;
       EXPECT_EQ(r.code, 3) << r.log;
-      const auto at = r.log.find("coordinator: " + std::string(f.fault == Fault::kFarAway ? "fluid" : "dem") + "_server at step ");
+      const auto at =
+          r.log.find("coordinator: " + std::string(f.fault == Fault::kFarAway ? "fluid" : "dem") + "_server at step ");
       ASSERT_NE(at, std::string::npos) << r.log;
       messages[k] = r.log.substr(at, r.log.find('\n', at) - at);
     }
     EXPECT_EQ(messages[0].rfind(f.message, 0), 0u) << messages[0];
     EXPECT_EQ(messages[0], messages[1]);
-    for (const char* key : {"steps", "dem_substeps_total", "kinetic_energy", "max_overlap_ratio", "max_particle_speed",
-                            "status"})
+    for (const char* key :
+         {"steps", "dem_substeps_total", "kinetic_energy", "max_overlap_ratio", "max_particle_speed", "status"})
       EXPECT_EQ(summary_field(dirs[0], key), summary_field(dirs[1], key)) << key << ", fault from step " << f.from;
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Faults, FaultyDem,
-    ::testing::Values(std::make_pair(Fault::kWrongSubsteps, "took 99 sub-steps, expected 100"),
-                      std::make_pair(Fault::kWrongClock, "clock at sub-step 301, expected 300"),
-                      std::make_pair(Fault::kWrongVersion, "protocol version 99"),
-                      std::make_pair(Fault::kGarbled, "garbled reply")),
-    fault_name);
+INSTANTIATE_TEST_SUITE_P(Faults, FaultyDem,
+                         ::testing::Values(std::make_pair(Fault::kWrongSubsteps, "took 99 sub-steps, expected 100"),
+                                           std::make_pair(Fault::kWrongClock, "clock at sub-step 301, expected 300"),
+                                           std::make_pair(Fault::kWrongVersion, "protocol version 99"),
+                                           std::make_pair(Fault::kGarbled, "garbled reply")),
+                         fault_name);
 
 // ---- child processes over ipc ------------------------------------------------------------------
 
@@ -356,7 +357,8 @@ void kill_child_and_expect_exit3(const char* scene_text, const char* child_name,
   }
   for (pid_t p : all_children) EXPECT_FALSE(alive(p)) << "process " << p << " left behind";
   // run.h5 readable up to the last completed output.
-  const auto groups = h5_groups(dir / "out" / "run.h5", child_name == std::string("fluid_server") ? "/fields" : "/particles");
+  const auto groups =
+      h5_groups(dir / "out" / "run.h5", child_name == std::string("fluid_server") ? "/fields" : "/particles");
   ASSERT_FALSE(groups.empty());
   EXPECT_NE(groups.front(), "<unreadable>");
   close(c.err_fd);
@@ -374,7 +376,8 @@ output { field_interval: 100 report_interval: 100 }
 TEST(Integration, KillMinus9OfDemServerGivesExit3) {
   std::string scene = kDemBox;
   scene.replace(scene.find("steps: 200"), 10, "steps: 100000000");
-  scene.replace(scene.find("particle_interval: 50 report_interval: 50"), 41, "particle_interval: 10 report_interval: 10");
+  scene.replace(scene.find("particle_interval: 50 report_interval: 50"), 41,
+                "particle_interval: 10 report_interval: 10");
   kill_child_and_expect_exit3(scene.c_str(), "dem_server", "kill_dem");
 }
 
@@ -564,7 +567,8 @@ TEST(Integration, RunsLeaveNoSocketFilesBehind) {
   {  // the DEM server killed: exit 3
     const fs::path long_scene = dir / "long.pbtxt";
     std::ofstream(long_scene) << kLongFluidAndSphere;
-    Proc c = start_coordinator({"run", long_scene.string(), "--out", (dir / "killed").string(), "--timeout", "10"}, env);
+    Proc c =
+        start_coordinator({"run", long_scene.string(), "--out", (dir / "killed").string(), "--timeout", "10"}, env);
     const std::regex started("started dem_server \\(pid ([0-9]+)\\)");
     std::smatch m;
     const auto deadline = std::chrono::steady_clock::now() + 30s;
@@ -610,10 +614,10 @@ TEST(Integration, AWrapperCommandsChildEndsWithTheRun) {
   text.replace(text.find("steps: 200"), 10, "steps: 100000000");
   std::ofstream(scene) << text;
   const std::string dem = std::string(LBMDEM_BINARY_DIR) + "/dem_server";
-  const std::string wrapper = "sh -c '" + dem + " --bind {endpoint} --contact linear & echo $! > " +
-                              pid_file.string() + "; wait'";
-  Proc c = start_coordinator({"run", scene.string(), "--out", (dir / "out").string(), "--timeout", "2",
-                              "--dem-command", wrapper});
+  const std::string wrapper =
+      "sh -c '" + dem + " --bind {endpoint} --contact linear & echo $! > " + pid_file.string() + "; wait'";
+  Proc c = start_coordinator(
+      {"run", scene.string(), "--out", (dir / "out").string(), "--timeout", "2", "--dem-command", wrapper});
   const auto deadline = std::chrono::steady_clock::now() + 30s;
   while (std::chrono::steady_clock::now() < deadline && c.err.find("step ") == std::string::npos) {
     c.read_some();
@@ -693,8 +697,8 @@ TEST(Integration, CoupledRunOverTcp) {
   const auto dir = out_dir("tcp");
   fs::create_directories(dir);
   std::ofstream(dir / "scene.pbtxt") << kDemBox;
-  Proc c = start_coordinator({"run", (dir / "scene.pbtxt").string(), "--out", (dir / "out").string(), "--transport",
-                              "tcp", "--quiet"});
+  Proc c = start_coordinator(
+      {"run", (dir / "scene.pbtxt").string(), "--out", (dir / "out").string(), "--transport", "tcp", "--quiet"});
   double waited = 0;
   EXPECT_EQ(wait_exit(c, 60s, &waited), 0) << c.err;
   EXPECT_NE(c.err.find("on tcp://127.0.0.1:"), std::string::npos) << c.err;
@@ -705,7 +709,8 @@ TEST(Integration, CoupledRunOverTcp) {
 TEST(Integration, InstabilityStopsWithExit4) {
   auto dir = out_dir("unstable");
   fs::create_directories(dir);
-  std::ofstream(dir / "scene.pbtxt") << R"(domain { size { x: 8e-6 y: 8e-6 z: 8e-6 } periodic_x: true periodic_y: true periodic_z: true }
+  std::ofstream(dir / "scene.pbtxt")
+      << R"(domain { size { x: 8e-6 y: 8e-6 z: 8e-6 } periodic_x: true periodic_y: true periodic_z: true }
 fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e8 } }
 time { steps: 100000 }
 output { field_interval: 100000 report_interval: 50 }
@@ -765,8 +770,8 @@ TEST(Integration, OutputThatCannotBeWrittenExitsWith5) {
     const fs::path dir = out_dir(std::string("blocked_") + blocked);
     fs::create_directories(dir / blocked / "x");  // a non-empty directory: no rename over it
     std::string log;
-    EXPECT_EQ(run_inproc(kDemBox, coord::CouplingPath::kAuto, dir, &log), coord::kExitOutputFailed)
-        << blocked << "\n" << log;
+    EXPECT_EQ(run_inproc(kDemBox, coord::CouplingPath::kAuto, dir, &log), coord::kExitOutputFailed) << blocked << "\n"
+                                                                                                    << log;
     if (std::string(blocked) == "run.xdmf.tmp") {
       const std::string summary = slurp(dir / "summary.json");
       EXPECT_NE(summary.find("\"status\": \"output_failed\""), std::string::npos) << summary;
@@ -813,8 +818,8 @@ TEST(DirectPath, WritesTheHubsFramesBitForBitWithOneRequestPerEvent) {
     it::expect_same_frames(hub / "run.h5", other / "run.h5");
     EXPECT_EQ(series_without_timing(hub / "series.csv"), series_without_timing(other / "series.csv"));
     const std::string sh = slurp(hub / "summary.json"), so = slurp(other / "summary.json");
-    for (const char* key : {"\"max_overlap_ratio\"", "\"max_particle_speed\"", "\"kinetic_energy\"", "\"agglomerate_count\"",
-                            "\"steps\"", "\"dem_substeps_total\""}) {
+    for (const char* key : {"\"max_overlap_ratio\"", "\"max_particle_speed\"", "\"kinetic_energy\"",
+                            "\"agglomerate_count\"", "\"steps\"", "\"dem_substeps_total\""}) {
       auto value = [key](const std::string& json) {
         const auto at = json.find(key);
         return at == std::string::npos ? std::string("<none>") : json.substr(at, json.find('\n', at) - at);
@@ -921,7 +926,8 @@ int run_against_given_servers(const std::string& fluid_ep, const std::string& de
 TEST(DirectPath, IsRefusedWhereTheFluidServerIsNotTheCoordinatorsThread) {
   for (const auto path : {coord::CouplingPath::kDirect, coord::CouplingPath::kAuto}) {
     static std::atomic<int> n{0};
-    const std::string fluid_ep = "inproc://outside-fluid-" + std::to_string(n), dem_ep = "inproc://outside-dem-" + std::to_string(n++);
+    const std::string fluid_ep = "inproc://outside-fluid-" + std::to_string(n),
+                      dem_ep = "inproc://outside-dem-" + std::to_string(n++);
     const fs::path dir = out_dir("outside");
     std::string log;
     const int code = run_against_given_servers(fluid_ep, dem_ep, path, dir, &log);
@@ -941,11 +947,12 @@ TEST(DirectPath, IsRefusedWhereTheFluidServerIsNotTheCoordinatorsThread) {
 // auto takes the hub, since it cannot know that they reach each other; direct takes the path.
 TEST(DirectPath, AutoTakesTheHubForServersGivenByEndpoint) {
   for (const auto path : {coord::CouplingPath::kAuto, coord::CouplingPath::kDirect}) {
-    const std::string stem = (fs::temp_directory_path() / ("lbmdem_given_" + std::to_string(getpid()) + "_" +
-                                                           std::to_string(int(path)))).string();
+    const std::string stem =
+        (fs::temp_directory_path() / ("lbmdem_given_" + std::to_string(getpid()) + "_" + std::to_string(int(path))))
+            .string();
     std::string log;
-    const int code = run_against_given_servers("ipc://" + stem + "-fluid", "ipc://" + stem + "-dem", path,
-                                               out_dir("given"), &log);
+    const int code =
+        run_against_given_servers("ipc://" + stem + "-fluid", "ipc://" + stem + "-dem", path, out_dir("given"), &log);
     EXPECT_EQ(code, 0) << log;
     if (path == coord::CouplingPath::kAuto) {
       EXPECT_NE(log.find("coupling over the hub (no direct path: servers given by endpoint"), std::string::npos) << log;

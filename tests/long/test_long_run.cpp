@@ -23,7 +23,8 @@ TEST(LongRun, HundredThousandCoupledStepsKeepAFlatMemoryFootprint) {
   const auto dir = it::out_dir("long_memory");
   std::filesystem::create_directories(dir);
   std::ofstream(dir / "scene.pbtxt") << kLongDuct;
-  it::Proc c = it::start_coordinator({"run", (dir / "scene.pbtxt").string(), "--out", (dir / "out").string(), "--quiet"});
+  it::Proc c =
+      it::start_coordinator({"run", (dir / "scene.pbtxt").string(), "--out", (dir / "out").string(), "--quiet"});
   int status = 0;
   const auto t0 = std::chrono::steady_clock::now();
   while (waitpid(c.pid, &status, WNOHANG) == 0 && std::chrono::steady_clock::now() - t0 < 1800s) {
@@ -32,8 +33,9 @@ TEST(LongRun, HundredThousandCoupledStepsKeepAFlatMemoryFootprint) {
   }
   c.read_some();
   ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << c.err;
-  const std::regex line("memory at step ([0-9]+): coordinator ([0-9.]+) MiB, fluid_server ([0-9.]+) MiB, "
-                        "dem_server ([0-9.]+) MiB");
+  const std::regex line(
+      "memory at step ([0-9]+): coordinator ([0-9.]+) MiB, fluid_server ([0-9.]+) MiB, "
+      "dem_server ([0-9.]+) MiB");
   std::vector<std::array<double, 4>> samples;
   for (std::sregex_iterator it(c.err.begin(), c.err.end(), line), end; it != end; ++it)
     samples.push_back({std::stod((*it)[1]), std::stod((*it)[2]), std::stod((*it)[3]), std::stod((*it)[4])});

@@ -212,8 +212,8 @@ TEST(Dkt, AdhesivePairStaysBondedAndSettlesFaster) {
       if (row.at("mean_z") < 5e-3) return row.at("time");
     return 1e9;
   };
-  std::printf("DKT adhesive: bonded from frame %zu, widest gap after %.3g radii; arrival %.3f s against %.3f s\n",
-              kiss, widest / radius, arrival(sticky), arrival(plain));
+  std::printf("DKT adhesive: bonded from frame %zu, widest gap after %.3g radii; arrival %.3f s against %.3f s\n", kiss,
+              widest / radius, arrival(sticky), arrival(plain));
   EXPECT_LT(arrival(sticky), arrival(plain));
 }
 

@@ -51,8 +51,9 @@ TEST(BadScenes, EachIsRefusedWithExit2NamingFileLineAndField) {
     ASSERT_TRUE(WIFEXITED(status)) << entry.path() << " crashed:\n" << output;
     EXPECT_EQ(WEXITSTATUS(status), 2) << entry.path() << ":\n" << output;
     EXPECT_NE(output.find(entry.path().string()), std::string::npos) << "file not named: " << output;
-    EXPECT_NE(output.find(expect), std::string::npos) << entry.path().filename() << ": expected \"" << expect
-                                                      << "\" in:\n" << output;
+    EXPECT_NE(output.find(expect), std::string::npos)
+        << entry.path().filename() << ": expected \"" << expect << "\" in:\n"
+        << output;
     EXPECT_EQ(output.find("started"), std::string::npos) << "a server was started: " << output;
     EXPECT_FALSE(fs::exists(out)) << "output written for a refused scene";
   }
@@ -86,7 +87,6 @@ TEST(BadScenes, UnwritableOutputDirectoryIsRefusedBeforeAnyServerStarts) {
   fs::remove(scene);
 }
 
-
 // An --out the system cannot hold (issue 24 class 6): under a file system that takes no files, a
 // name over NAME_MAX, a path over PATH_MAX. Each refused with exit 2 before any server starts.
 TEST(BadScenes, OutputPathsTheSystemCannotHoldAreRefusedBeforeAnyServerStarts) {
@@ -113,7 +113,6 @@ TEST(BadScenes, OutputPathsTheSystemCannotHoldAreRefusedBeforeAnyServerStarts) {
   }
   fs::remove(scene);
 }
-
 
 // Command-line values are checked as given (issue 24 class 9): an option given empty, a NaN or
 // a count of zero is bad input with a message naming the option, never a silent default.

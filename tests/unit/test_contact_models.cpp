@@ -139,8 +139,7 @@ TEST(ContactModelTable, ListsTheModelsWithTheirAdhesionFlags) {
   EXPECT_TRUE(std::holds_alternative<dem::HertzMindlin>(dem::make_contact_model("hertz-mindlin", p)));
   EXPECT_TRUE(std::holds_alternative<dem::JkrContact>(dem::make_contact_model("jkr", p)));
   p.normal_stiffness = 1e3;
-  EXPECT_TRUE(
-      std::holds_alternative<dem::LinearSpringDashpot>(dem::make_contact_model("linear", p)));
+  EXPECT_TRUE(std::holds_alternative<dem::LinearSpringDashpot>(dem::make_contact_model("linear", p)));
 }
 
 DemSetup material_setup(const std::string& model) {
@@ -174,27 +173,30 @@ TEST(ContactModelTable, BadModelOrParameterThrowsNamingIt) {
   }
   expect_invalid([&] { DemSystem(with("jkr", [](DemSetup& s) { s.contact.surface_energy = -0.1; })); },
                  "contact.surface_energy must be >= 0 J/m^2");
-  expect_invalid(
-      [&] { DemSystem(with("jkr", [](DemSetup& s) { s.contact.critical_rolling_angle = -1; })); },
-      "contact.critical_rolling_angle must be >= 0 rad");
+  expect_invalid([&] { DemSystem(with("jkr", [](DemSetup& s) { s.contact.critical_rolling_angle = -1; })); },
+                 "contact.critical_rolling_angle must be >= 0 rad");
   for (const char* model : {"linear", "hertz-mindlin"}) {
     expect_invalid([&] { DemSystem(with(model, [](DemSetup& s) { s.contact.surface_energy = 0.1; })); },
                    "needs an adhesive contact model");
-    expect_invalid([&] {
-      DemSystem(with(model, [](DemSetup& s) {
-        PlaneWall w = floor_wall();
-        w.surface_energy = 0.1;
-        s.walls = {w};
-      }));
-    }, "walls[0]: surface_energy > 0 needs an adhesive contact model");
+    expect_invalid(
+        [&] {
+          DemSystem(with(model, [](DemSetup& s) {
+            PlaneWall w = floor_wall();
+            w.surface_energy = 0.1;
+            s.walls = {w};
+          }));
+        },
+        "walls[0]: surface_energy > 0 needs an adhesive contact model");
   }
-  expect_invalid([&] {
-    DemSystem(with("jkr", [](DemSetup& s) {
-      PlaneWall w = floor_wall();
-      w.surface_energy = -1;
-      s.walls = {w};
-    }));
-  }, "walls[0]: surface_energy must be >= 0 J/m^2");
+  expect_invalid(
+      [&] {
+        DemSystem(with("jkr", [](DemSetup& s) {
+          PlaneWall w = floor_wall();
+          w.surface_energy = -1;
+          s.walls = {w};
+        }));
+      },
+      "walls[0]: surface_energy must be >= 0 J/m^2");
   // The linear model does not read the material.
   EXPECT_NO_THROW(DemSystem(with("linear", [](DemSetup& s) { s.contact.youngs_modulus = 0; })));
 }
@@ -269,8 +271,7 @@ Rebound hertz_wall_rebound(double e, double v0, int steps_per_contact) {
   s.substep = t_c / steps_per_contact;
   s.walls = {floor_wall()};
   DemSystem sys(s);
-  sys.add_particle(make_particle(1, r, rho, Vec3(5e-5, 5e-5, r + 1e-3 * v0 * s.substep),
-                                 Vec3(0, 0, -v0)));
+  sys.add_particle(make_particle(1, r, rho, Vec3(5e-5, 5e-5, r + 1e-3 * v0 * s.substep), Vec3(0, 0, -v0)));
   int first = -1, last = -1;
   for (int step = 0; step < 100 * steps_per_contact; ++step) {
     sys.advance(1);
@@ -363,9 +364,9 @@ DemSystem adhesive_suspension(const std::string& model) {
     for (int y = 0; y < side; ++y) {
       for (int z = 0; z < side; ++z) {
         const Vec3 jitter(unit(rng), unit(rng), unit(rng));
-        ParticleInit p = make_particle(id++, r, rho, (Vec3(x, y, z) + Vec3::Constant(0.5)) * pitch +
-                                                         0.1 * pitch * jitter,
-                                       0.2 * Vec3(unit(rng), unit(rng), unit(rng)));
+        ParticleInit p =
+            make_particle(id++, r, rho, (Vec3(x, y, z) + Vec3::Constant(0.5)) * pitch + 0.1 * pitch * jitter,
+                          0.2 * Vec3(unit(rng), unit(rng), unit(rng)));
         p.angular_velocity = 1e4 * Vec3(unit(rng), unit(rng), unit(rng));
         sys.add_particle(p);
       }
@@ -426,7 +427,7 @@ TEST(ContactModelLoop, VerletListFindsExactlyTheOverlappingPairs) {
   }
   const dem::Particles& p = sys.particles();
   for (std::size_t i = 0; i < p.size(); ++i) travelled = std::max(travelled, image(p.position[i] - start[i]).norm());
-  EXPECT_GT(checked, 1000u);               // contacts did occur
+  EXPECT_GT(checked, 1000u);              // contacts did occur
   EXPECT_GT(travelled, 10 * 0.2 * 5e-6);  // at least ten skins (R / 5) of travel
 }
 
@@ -466,8 +467,8 @@ TEST(ContactModelLoop, RestoredStateKeepsWallContacts) {
   s.walls.push_back(floor);
   DemSystem a(s);
   for (int i = 0; i < 6; ++i)
-    a.add_particle(make_particle(i, 5e-6, 1400, Vec3(8e-6 + 9e-6 * i, 30e-6, 5.0e-6 + 1e-8 * i),
-                                 Vec3(0.01 * (i % 3), 0, -0.02)));
+    a.add_particle(
+        make_particle(i, 5e-6, 1400, Vec3(8e-6 + 9e-6 * i, 30e-6, 5.0e-6 + 1e-8 * i), Vec3(0.01 * (i % 3), 0, -0.02)));
   a.advance(4000);
   const dem::DemState saved = a.state();
   ASSERT_GT(saved.walls.size(), 0u);

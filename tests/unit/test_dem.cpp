@@ -101,8 +101,7 @@ TEST(DemFreeFlight, BuoyancyCancelsGravityAtEqualDensity) {
   EXPECT_LT((sys.particles().velocity[1] - a * t).norm(), 1e-12 * (a * t).norm());
   EXPECT_LT((sys.particles().position[1] - (x1 + 0.5 * a * t * t)).norm(), 1e-12);
   EXPECT_NEAR(sys.potential_energy(),
-              -(sphere_mass(1e-3, 4000) - sphere_mass(1e-3, 1000)) * s.gravity.dot(
-                  sys.particles().position[1]),
+              -(sphere_mass(1e-3, 4000) - sphere_mass(1e-3, 1000)) * s.gravity.dot(sys.particles().position[1]),
               1e-12 * std::abs(sys.potential_energy()));
 }
 
@@ -201,7 +200,7 @@ TEST(DemNormalContact, ReboundErrorForArbitraryOnsetIsFirstOrder) {
     worst50 = std::max(worst50, std::abs(wall_rebound_restitution(e, onset, 50) / e - 1));
     worst100 = std::max(worst100, std::abs(wall_rebound_restitution(e, onset, 100) / e - 1));
   }
-  EXPECT_LT(worst50, 0.06);  // zeta omega_0 dt = 0.046 plus the second-order part
+  EXPECT_LT(worst50, 0.06);            // zeta omega_0 dt = 0.046 plus the second-order part
   EXPECT_GT(worst50 / worst100, 1.7);  // first order: ratio 2, less the second-order part
   EXPECT_LT(worst50 / worst100, 2.3);
 }
@@ -213,7 +212,7 @@ TEST(DemNormalContact, HeadOnPairConservesMomentumAndShowsRestitution) {
   const double reduced = m1 * m2 / (m1 + m2);
   DemSetup s = base_setup(k, e, 0.3, kPi * DemSystem::contact_time_scale(reduced, k) / 50);
   DemSystem sys(s);
-  const Vec3 v1(0.08, 0.01, 0), v2(-0.12, 0.01, 0);  // also a common transverse drift
+  const Vec3 v1(0.08, 0.01, 0), v2(-0.12, 0.01, 0);              // also a common transverse drift
   const double half_gap = 0.25 * (v1.x() - v2.x()) * s.substep;  // first touch at mid-step
   sys.add_particle(make_particle(1, r1, rho, Vec3(0.5 - r1 - half_gap, 0.5, 0.5), v1));
   sys.add_particle(make_particle(2, r2, rho, Vec3(0.5 + r2 + half_gap, 0.5, 0.5), v2));
@@ -428,8 +427,7 @@ double oscillation_error(int steps_per_period) {
 }
 
 TEST(DemIntegrator, SecondOrderInTime) {
-  const double e40 = oscillation_error(40), e80 = oscillation_error(80),
-               e160 = oscillation_error(160);
+  const double e40 = oscillation_error(40), e80 = oscillation_error(80), e160 = oscillation_error(160);
   const double order_coarse = std::log2(e40 / e80), order_fine = std::log2(e80 / e160);
   // Velocity Verlet is second order: halving the step divides the error by 4 (order 2); the
   // range 1.8-2.2 allows for the higher-order terms at these resolutions.
@@ -481,7 +479,7 @@ TEST(DemTangentialContact, SlidesAboveCoulombLimitWithKineticFriction) {
   SlidingCase c = sphere_on_floor();
   const double f = 2.0 * c.mu * c.m * c.g;
   c.sys.set_external_loads({Vec3(f, 0, 0)}, {Vec3(0, -c.r * f, 0)});  // push at contact height
-  c.sys.advance(500);  // slip established
+  c.sys.advance(500);                                                 // slip established
   const double v1 = c.sys.particles().velocity[0].x();
   const std::int64_t steps = 2000;
   c.sys.advance(steps);
@@ -548,8 +546,7 @@ DemSystem oblique_pair(bool periodic, double x10) {
   const double x20 = x10 + 2 * r + 1e-9;
   sys.add_particle(make_particle(10, r, rho, Vec3(x10, 5e-3, 5e-3), drift + half_relative));
   sys.add_particle(make_particle(
-      20, r, rho, Vec3(x20 - s.domain_hi.x() * std::floor(x20 / s.domain_hi.x()), 5e-3, 5e-3),
-      drift - half_relative));
+      20, r, rho, Vec3(x20 - s.domain_hi.x() * std::floor(x20 / s.domain_hi.x()), 5e-3, 5e-3), drift - half_relative));
   return sys;
 }
 
@@ -574,9 +571,8 @@ TEST(DemPeriodic, PairAcrossBoundaryFeelsInteriorForceAndKeepsHistory) {
       tangential_at_wrap = std::abs(across.particles().contact_force[0].y());
     }
     for (int i = 0; i < 2; ++i) {
-      max_force_difference = std::max(max_force_difference,
-                                       (across.particles().contact_force[i] -
-                                        interior.particles().contact_force[i]).norm());
+      max_force_difference = std::max(
+          max_force_difference, (across.particles().contact_force[i] - interior.particles().contact_force[i]).norm());
       max_force = std::max(max_force, interior.particles().contact_force[i].norm());
     }
   }
@@ -590,10 +586,8 @@ TEST(DemPeriodic, PairAcrossBoundaryFeelsInteriorForceAndKeepsHistory) {
   // 1e-2 m coordinates against micrometre overlaps (~1e-18 m / 1e-5 m): 1e-9 is generous.
   EXPECT_LT(max_force_difference, 1e-9 * max_force);
   for (int i = 0; i < 2; ++i) {
-    EXPECT_LT((across.particles().velocity[i] - interior.particles().velocity[i]).norm(),
-              1e-9 * kPairDrift);
-    EXPECT_LT((across.particles().angular_velocity[i] - interior.particles().angular_velocity[i])
-                  .norm(),
+    EXPECT_LT((across.particles().velocity[i] - interior.particles().velocity[i]).norm(), 1e-9 * kPairDrift);
+    EXPECT_LT((across.particles().angular_velocity[i] - interior.particles().angular_velocity[i]).norm(),
               1e-9 * kPairDrift / kPairRadius);
   }
 }
@@ -678,9 +672,7 @@ TEST(DemPacking, PouredSpheresComeToRestWithSmallOverlap) {
     sys.add_particle(make_particle(i, r, rho, x));
   }
   sys.advance(0);
-  auto total_energy = [&] {
-    return sys.kinetic_energy() + sys.potential_energy() + sys.elastic_energy();
-  };
+  auto total_energy = [&] { return sys.kinetic_energy() + sys.potential_energy() + sys.elastic_energy(); };
   double energy = total_energy();
   const double initial_energy = energy;
   const double energy_scale = count * m * g * r;  // potential energy of all dropping by r
@@ -737,9 +729,9 @@ TEST(DemDeterminism, RunsAndCopiesAreBitIdentical) {
     for (int x = 0; x < 5; ++x) {
       for (int y = 0; y < 5; ++y) {
         for (int z = 0; z < 5; ++z) {
-          sys.add_particle(make_particle(
-              id++, 5e-4, 2500, Vec3(0.6e-3 + 1.2e-3 * x, 0.6e-3 + 1.2e-3 * y, 0.6e-3 + 1.2e-3 * z),
-              Vec3(unit(rng), unit(rng), unit(rng)) * 0.2));
+          sys.add_particle(make_particle(id++, 5e-4, 2500,
+                                         Vec3(0.6e-3 + 1.2e-3 * x, 0.6e-3 + 1.2e-3 * y, 0.6e-3 + 1.2e-3 * z),
+                                         Vec3(unit(rng), unit(rng), unit(rng)) * 0.2));
         }
       }
     }
@@ -807,13 +799,10 @@ TEST(DemValidation, BadInputThrowsNamingTheParameter) {
                  "normal_stiffness must be > 0 N/m");
   expect_invalid([&] { DemSystem(with([](DemSetup& s) { s.contact.tangential_stiffness = -1; })); },
                  "tangential_stiffness must be >= 0");
-  expect_invalid([&] { DemSystem(with([](DemSetup& s) { s.contact.friction = -0.1; })); },
-                 "friction must be >= 0");
-  expect_invalid([&] { DemSystem(with([](DemSetup& s) { s.fluid_density = -1; })); },
-                 "fluid_density must be >= 0");
-  expect_invalid(
-      [&] { DemSystem(with([](DemSetup& s) { s.walls.push_back(wall(Vec3::Zero(), Vec3::Zero())); })); },
-      "walls[0]: normal");
+  expect_invalid([&] { DemSystem(with([](DemSetup& s) { s.contact.friction = -0.1; })); }, "friction must be >= 0");
+  expect_invalid([&] { DemSystem(with([](DemSetup& s) { s.fluid_density = -1; })); }, "fluid_density must be >= 0");
+  expect_invalid([&] { DemSystem(with([](DemSetup& s) { s.walls.push_back(wall(Vec3::Zero(), Vec3::Zero())); })); },
+                 "walls[0]: normal");
 
   DemSetup periodic = good;
   periodic.periodic = {false, true, false};

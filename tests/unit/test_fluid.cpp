@@ -30,8 +30,8 @@ namespace {
 
 constexpr int kQ = D3Q19::kQ;
 
-using fluid_test::random_populations;
 using fluid_test::lattice_setup;
+using fluid_test::random_populations;
 
 // A box with a wall pair in z (domain faces), periodic x and y, a solid block and a sprinkle of
 // single solid cells: every kind of link the kernels know.
@@ -194,9 +194,9 @@ std::vector<std::pair<std::string, FluidSetup>> kernel_cases(int nx, int ny, int
     FluidSetup s = walled_box(nx, ny, nz, 9);
     s.periodic = periodic;
     s.body_force = {1e-4, 2e-5, -3e-5};
-    out.push_back({std::string("solids, periodic ") + char('0' + periodic[0]) + char('0' + periodic[1]) +
-                       char('0' + periodic[2]),
-                   s});
+    out.push_back(
+        {std::string("solids, periodic ") + char('0' + periodic[0]) + char('0' + periodic[1]) + char('0' + periodic[2]),
+         s});
   }
   FluidSetup duct;
   duct.nx = nx;
@@ -252,9 +252,8 @@ TEST_P(BothPrecisions, FastKernelMatchesPullKernelBitForBit) {
         const auto f0 = random_populations(nx * ny * nz, 31);
         fast->set_populations(f0);
         fast->advance(steps);
-        const auto expected = GetParam() == Precision::kDouble
-                                  ? pull_steps_fast_collision<double>(s, f0, steps)
-                                  : pull_steps_fast_collision<float>(s, f0, steps);
+        const auto expected = GetParam() == Precision::kDouble ? pull_steps_fast_collision<double>(s, f0, steps)
+                                                               : pull_steps_fast_collision<float>(s, f0, steps);
         EXPECT_EQ(fast->populations(), expected) << name << ", nx " << nx << ", " << steps << " steps";
       }
     }
@@ -331,7 +330,7 @@ TEST_P(BothPrecisions, ResultDoesNotDependOnThreadCount) {
   one->advance(3);
   two->advance(3);
   EXPECT_EQ(one->populations(), two->populations());  // every cell takes the same path: bit for bit
-  one->advance(1);  // and after an even number of steps (the other storage layout)
+  one->advance(1);                                    // and after an even number of steps (the other storage layout)
   two->advance(1);
   EXPECT_EQ(one->populations(), two->populations());
 }
@@ -342,8 +341,7 @@ void shifted_lattice_gives_shifted_result(Precision precision, int nx, int ny, i
   auto shifted = [&](const std::vector<double>& f) {
     std::vector<double> g(f.size());
     for (int q = 0; q < kQ; ++q)
-      for (std::int64_t c = 0; c < cells; ++c)
-        g[q * cells + c / nx * nx + (c % nx + 1) % nx] = f[q * cells + c];
+      for (std::int64_t c = 0; c < cells; ++c) g[q * cells + c / nx * nx + (c % nx + 1) % nx] = f[q * cells + c];
     return g;
   };
   for (const auto& [name, s] : kernel_cases(nx, ny, nz)) {
@@ -365,8 +363,7 @@ TEST_P(BothPrecisions, ShiftedLatticeGivesShiftedResultBitForBit) {
   // A lattice periodic in x, shifted by one cell: cells at x = 0 and nx - 1 (the gathered dirty
   // cells) trade places with cells inside the vectorised runs (main loop and remainder), so
   // every path of the fast kernel must give a cell the same bits. At each of kKernelTestSizes.
-  for (const auto [nx, ny, nz] : kKernelTestSizes)
-    shifted_lattice_gives_shifted_result(GetParam(), nx, ny, nz);
+  for (const auto [nx, ny, nz] : kKernelTestSizes) shifted_lattice_gives_shifted_result(GetParam(), nx, ny, nz);
 }
 
 INSTANTIATE_TEST_SUITE_P(Fluid, BothPrecisions, ::testing::Values(Precision::kDouble, Precision::kFloat),

@@ -34,8 +34,8 @@ constexpr double kPi = 3.14159265358979323846;
 
 double sphere_volume(double r) { return 4.0 / 3.0 * kPi * r * r * r; }
 
-using fluid_test::random_populations;
 using fluid_test::lattice_setup;
+using fluid_test::random_populations;
 
 FluidSetup periodic_box(int n, double tau = 0.8) {
   FluidSetup s;
@@ -178,7 +178,7 @@ TEST(SolidFraction, FieldIsClampedSumAndOneInWalls) {
   auto walled = make_fluid_solver(s, Precision::kDouble);
   walled->set_particles({sphere(2.5, {6, 6, 2.2})});
   const Fields g = walled->fields();
-  EXPECT_EQ(g.solid_fraction[5 + 12 * 5], 1.0);   // z = 0: a wall cell under the sphere
+  EXPECT_EQ(g.solid_fraction[5 + 12 * 5], 1.0);            // z = 0: a wall cell under the sphere
   EXPECT_EQ(g.solid_fraction[0 + 12 * 0 + 144 * 7], 0.0);  // far from the sphere and its images
 }
 
@@ -322,7 +322,8 @@ TEST(Coverage, EveryCellWithASolidFractionIsCoveredAndNoOther) {
   const Geometry g = build_geometry(s);
   const std::vector<ParticleState> ps = {sphere(2.5, {0.3, 17.6, 7.0}), sphere(3.2, {9.1, 9.4, 1.2}),
                                          sphere(1.3, {12.2, 3.7, 9.9}), sphere(2.0, {13.0, 4.5, 10.5})};
-  for (SolidFractionMethod m : {SolidFractionMethod::kLinear, SolidFractionMethod::kPlain, SolidFractionMethod::kSampling}) {
+  for (SolidFractionMethod m :
+       {SolidFractionMethod::kLinear, SolidFractionMethod::kPlain, SolidFractionMethod::kSampling}) {
     Coverage c;
     build_coverage(g, ps, m, 4, s.tau, c, 2);
     std::size_t expected_entries = 0, entries = 0;
@@ -710,39 +711,39 @@ TEST_P(ImbBothPrecisions, FastKernelMatchesReferenceKernel) {
     // Odd and even step counts: the in-place kernel gathers and scatters the covered cells with
     // the rules of the storage layout of each step.
     for (int steps : {5, 6}) {
-    auto fast = make_fluid_solver(s, GetParam());
-    auto ref = make_fluid_solver(s, GetParam());
-    const auto f0 = random_populations(nx * ny * nz, 13);
-    fast->set_populations(f0);
-    ref->set_populations(f0);
-    for (int step = 0; step < steps; ++step) {
-      fast->set_particles(ps);
-      ref->set_particles(ps);
-      fast->advance(1);
-      ref->advance_reference(1);
-    }
-    const auto a = fast->populations(), b = ref->populations();
-    double diff = 0, scale = 0;
-    for (std::size_t i = 0; i < a.size(); ++i) {
-      diff = std::max(diff, std::abs(a[i] - b[i]));
-      scale = std::max(scale, std::abs(b[i]));
-    }
-    // As in test_fluid.cpp: round-off of another operation order, double 1e-13, float 1e-5
-    // relative to the largest population.
-    const bool dbl = GetParam() == Precision::kDouble;
-    EXPECT_LT(diff / scale, dbl ? 1e-13 : 1e-5) << "periodic " << periodic[0] << periodic[1] << periodic[2];
-    const auto la = fast->hydro_loads(), lb = ref->hydro_loads();
-    ASSERT_EQ(la.size(), ps.size());
-    for (std::size_t p = 0; p < ps.size(); ++p) {
-      double lscale = 0;
-      for (int d = 0; d < 3; ++d) lscale = std::max({lscale, std::abs(lb[p].force[d]), std::abs(lb[p].torque[d])});
-      // Loads are sums of ~100 exchanges of size ~1e-3 computed in double in both kernels: double
-      // 1e-11 relative; float inherits the 1e-5 of the float populations around the sphere.
-      for (int d = 0; d < 3; ++d) {
-        EXPECT_NEAR(la[p].force[d], lb[p].force[d], (dbl ? 1e-11 : 1e-4) * lscale) << "particle " << p;
-        EXPECT_NEAR(la[p].torque[d], lb[p].torque[d], (dbl ? 1e-11 : 1e-4) * lscale) << "particle " << p;
+      auto fast = make_fluid_solver(s, GetParam());
+      auto ref = make_fluid_solver(s, GetParam());
+      const auto f0 = random_populations(nx * ny * nz, 13);
+      fast->set_populations(f0);
+      ref->set_populations(f0);
+      for (int step = 0; step < steps; ++step) {
+        fast->set_particles(ps);
+        ref->set_particles(ps);
+        fast->advance(1);
+        ref->advance_reference(1);
       }
-    }
+      const auto a = fast->populations(), b = ref->populations();
+      double diff = 0, scale = 0;
+      for (std::size_t i = 0; i < a.size(); ++i) {
+        diff = std::max(diff, std::abs(a[i] - b[i]));
+        scale = std::max(scale, std::abs(b[i]));
+      }
+      // As in test_fluid.cpp: round-off of another operation order, double 1e-13, float 1e-5
+      // relative to the largest population.
+      const bool dbl = GetParam() == Precision::kDouble;
+      EXPECT_LT(diff / scale, dbl ? 1e-13 : 1e-5) << "periodic " << periodic[0] << periodic[1] << periodic[2];
+      const auto la = fast->hydro_loads(), lb = ref->hydro_loads();
+      ASSERT_EQ(la.size(), ps.size());
+      for (std::size_t p = 0; p < ps.size(); ++p) {
+        double lscale = 0;
+        for (int d = 0; d < 3; ++d) lscale = std::max({lscale, std::abs(lb[p].force[d]), std::abs(lb[p].torque[d])});
+        // Loads are sums of ~100 exchanges of size ~1e-3 computed in double in both kernels: double
+        // 1e-11 relative; float inherits the 1e-5 of the float populations around the sphere.
+        for (int d = 0; d < 3; ++d) {
+          EXPECT_NEAR(la[p].force[d], lb[p].force[d], (dbl ? 1e-11 : 1e-4) * lscale) << "particle " << p;
+          EXPECT_NEAR(la[p].torque[d], lb[p].torque[d], (dbl ? 1e-11 : 1e-4) * lscale) << "particle " << p;
+        }
+      }
     }
   }
 }
@@ -799,7 +800,8 @@ TEST_P(ImbBothPrecisions, MovingParticlesOnTwoThreadsMatchPullKernelBitForBit) {
   // the reused buffers of the previous step.
   std::vector<ParticleState> ps;
   for (int i = 0; i < 16; ++i)
-    ps.push_back(sphere(2.0 + 0.05 * i, {1.0 + 1.9 * i, 1.0 + 1.45 * i, 2.5 + 1.2 * i}, {0.01, 0.0, 0.005}, {0, 0.01, 0}));
+    ps.push_back(
+        sphere(2.0 + 0.05 * i, {1.0 + 1.9 * i, 1.0 + 1.45 * i, 2.5 + 1.2 * i}, {0.01, 0.0, 0.005}, {0, 0.01, 0}));
   const auto f0 = random_populations(s.nx * s.ny * s.nz, 29);
   auto fast = make_fluid_solver(s, GetParam());
   fast->set_populations(f0);
@@ -912,7 +914,7 @@ TEST(Solver, HalfDoneStepRefusesEveryStateChange) {
   solver->end_step();
   EXPECT_EQ(solver->step_count(), 1);
   EXPECT_EQ(solver->populations(), twin->populations());  // nothing changed by the refused calls
-  solver->advance(1);  // and the solver goes on
+  solver->advance(1);                                     // and the solver goes on
   EXPECT_EQ(solver->step_count(), 2);
 }
 
@@ -936,8 +938,7 @@ void expect_early_rows_give_one_sweep(const FluidSetup& s, const std::vector<std
         aa_row<Real>(g, segments, layout, r, split.data(), g.cells, collide);
         done[static_cast<std::size_t>(r)] = 1;
       }
-      stream_collide_aa<Real>(g, segments, layout, split.data(), g.cells, collide, threads, NoBlockWork{},
-                              done.data());
+      stream_collide_aa<Real>(g, segments, layout, split.data(), g.cells, collide, threads, NoBlockWork{}, done.data());
       std::int64_t differ = 0;
       for (std::size_t i = 0; i < whole.size(); ++i) differ += whole[i] != split[i] ? 1 : 0;
       EXPECT_EQ(differ, 0) << (layout == AaLayout::kCollided ? "neighbour step" : "local step") << ", " << threads
@@ -968,8 +969,8 @@ TEST(EarlyRows, NoCoveredCellLiesInAFreeRow) {
   // Every rule of the solid fraction, spheres across the periodic faces of y and z (their images
   // reach the other side) and against the walls of a duct: the rows set_particles() calls free
   // hold no covered cell, and the rows it does not are reached (within coverage_reach in y-z).
-  for (SolidFractionMethod method : {SolidFractionMethod::kLinear, SolidFractionMethod::kPlain,
-                                     SolidFractionMethod::kSampling})
+  for (SolidFractionMethod method :
+       {SolidFractionMethod::kLinear, SolidFractionMethod::kPlain, SolidFractionMethod::kSampling})
     for (bool periodic_yz : {true, false}) {
       FluidSetup s = lattice_setup(40, 32, 24, {true, periodic_yz, periodic_yz}, 0.7, {1e-5, 0, 0});
       s.threads = 2;

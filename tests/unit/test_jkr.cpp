@@ -62,9 +62,8 @@ TEST(JkrTheory, ForceOverlapTableOfPhysicsMd) {
   struct Row {
     double radius_ratio, overlap_ratio, force_ratio;
   };
-  const Row table[] = {{0.3029, -1.0000, -0.5556}, {0.5000, -0.8046, -0.9142},
-                       {0.6300, -0.4807, -1.0000}, {0.8000, +0.1589, -0.8142},
-                       {1.0000, +1.2114, 0.0000},  {1.2000, +2.5792, +1.6539},
+  const Row table[] = {{0.3029, -1.0000, -0.5556}, {0.5000, -0.8046, -0.9142}, {0.6300, -0.4807, -1.0000},
+                       {0.8000, +0.1589, -0.8142}, {1.0000, +1.2114, 0.0000},  {1.2000, +2.5792, +1.6539},
                        {1.5000, +5.2097, +6.1515}};
   for (const Row& row : table) {
     // Forward, a/a0 -> delta/delta_C and F/F_C: the table is printed to 4 decimals (half a unit,
@@ -72,13 +71,13 @@ TEST(JkrTheory, ForceOverlapTableOfPhysicsMd) {
     const double s = std::sqrt(row.radius_ratio);
     const double ds = 1e-6;
     const double d_slope = std::abs(jkr::overlap_ratio(std::sqrt(row.radius_ratio + ds)) -
-                                    jkr::overlap_ratio(std::sqrt(row.radius_ratio - ds))) / (2 * ds);
+                                    jkr::overlap_ratio(std::sqrt(row.radius_ratio - ds))) /
+                           (2 * ds);
     const double f_slope = std::abs(jkr::force_ratio(std::sqrt(row.radius_ratio + ds)) -
-                                    jkr::force_ratio(std::sqrt(row.radius_ratio - ds))) / (2 * ds);
-    EXPECT_NEAR(jkr::overlap_ratio(s), row.overlap_ratio, 5e-5 + 5e-5 * d_slope)
-        << "a/a0 = " << row.radius_ratio;
-    EXPECT_NEAR(jkr::force_ratio(s), row.force_ratio, 5e-5 + 5e-5 * f_slope)
-        << "a/a0 = " << row.radius_ratio;
+                                    jkr::force_ratio(std::sqrt(row.radius_ratio - ds))) /
+                           (2 * ds);
+    EXPECT_NEAR(jkr::overlap_ratio(s), row.overlap_ratio, 5e-5 + 5e-5 * d_slope) << "a/a0 = " << row.radius_ratio;
+    EXPECT_NEAR(jkr::force_ratio(s), row.force_ratio, 5e-5 + 5e-5 * f_slope) << "a/a0 = " << row.radius_ratio;
 
     // Inverse, delta/delta_C -> a/a0 -> F/F_C by the model's Newton solve (cold start): it must
     // give back a/a0 to 1e-6 relative (the brief's bound; it converges to 1e-10 or better), and
@@ -167,8 +166,7 @@ TEST(JkrKernel, NormalForceFollowsEq20) {
     const dem::ContactLoad load = model(at_rest(d * sc.critical_overlap, r, gamma, m), 0.0, h);
     const double s = jkr::solve_radius_root(d, 0.0);
     // The kernel's force against the relations above: round-off (1e-12 of F_C).
-    EXPECT_NEAR(load.normal_force.z(), sc.pull_off_force * jkr::force_ratio(s),
-                1e-12 * sc.pull_off_force)
+    EXPECT_NEAR(load.normal_force.z(), sc.pull_off_force * jkr::force_ratio(s), 1e-12 * sc.pull_off_force)
         << "delta/delta_C = " << d;
     EXPECT_NEAR(h.contact_radius_root, s, 1e-12);  // kept for the warm start
     EXPECT_EQ(load.tangential_force, Vec3::Zero());
@@ -191,7 +189,7 @@ TEST(JkrKernel, WithoutSurfaceEnergyItIsHertz) {
     // Hertz (4/3) E* sqrt(R) delta^(3/2): the same product in another order, 1e-14 relative.
     const double hertz = 4.0 / 3.0 * 1e7 * std::sqrt(r) * std::pow(delta, 1.5);
     EXPECT_NEAR(load.normal_force.z(), hertz, 1e-14 * hertz);
-    EXPECT_EQ(h.contact_radius_root, 0.0);  // no root solve without adhesion
+    EXPECT_EQ(h.contact_radius_root, 0.0);            // no root solve without adhesion
     EXPECT_EQ(load.resistance_torque, Vec3::Zero());  // k_R = 4 F_C (a/a0)^1.5 = 0
   }
 }
@@ -220,8 +218,8 @@ TEST(JkrKernel, SlidingTwistingRollingLimits) {
   // Torque on this particle: twist -k_Q theta along n plus rolling k_R n x xi_R.
   const Vec3 rolling = kr * Vec3::UnitZ().cross(h.rolling_displacement);
   EXPECT_NEAR(load.resistance_torque.z(), -0.5 * (2.0 / 3.0) * a * limit, 1e-12 * a * limit);
-  EXPECT_NEAR((load.resistance_torque - Vec3(0, 0, load.resistance_torque.z()) - rolling).norm(),
-              0.0, 1e-12 * kr * xi_crit);
+  EXPECT_NEAR((load.resistance_torque - Vec3(0, 0, load.resistance_torque.z()) - rolling).norm(), 0.0,
+              1e-12 * kr * xi_crit);
   EXPECT_NEAR(rolling.norm(), 0.5 * kr * xi_crit, 1e-12 * kr * xi_crit);
 
   // Above them: the loads sit at the limits and the springs are rescaled to carry them. This
@@ -237,8 +235,7 @@ TEST(JkrKernel, SlidingTwistingRollingLimits) {
   EXPECT_NEAR(load.resistance_torque.z(), (2.0 / 3.0) * a * limit, tol * a * limit);
   EXPECT_NEAR(h.twist_angle, -(2.0 / 3.0) * a * limit / kq, tol * a * limit / kq);
   EXPECT_NEAR(h.rolling_displacement.norm(), xi_crit, 1e-12 * xi_crit);  // M_r,crit = k_R xi_crit
-  EXPECT_NEAR(std::hypot(load.resistance_torque.x(), load.resistance_torque.y()), kr * xi_crit,
-              tol * kr * xi_crit);
+  EXPECT_NEAR(std::hypot(load.resistance_torque.x(), load.resistance_torque.y()), kr * xi_crit, tol * kr * xi_crit);
 }
 
 TEST(JkrKernel, DashpotsAreTheNormalOneAndItsTwistingMoment) {
@@ -266,8 +263,7 @@ TEST(JkrKernel, DashpotsAreTheNormalOneAndItsTwistingMoment) {
     EXPECT_NEAR(load.normal_force.z(), fne - eta * vn, 1e-12 * sc.pull_off_force) << "delta/delta_C = " << d;
     EXPECT_NEAR(load.tangential_force.x(), -eta * vt, 1e-12 * eta * vt) << "delta/delta_C = " << d;
     EXPECT_NEAR(load.tangential_force.y(), 0.0, 1e-12 * eta * vt);
-    EXPECT_NEAR(load.resistance_torque.z(), -0.5 * eta * a * a * w, 1e-12 * eta * a * a * w)
-        << "delta/delta_C = " << d;
+    EXPECT_NEAR(load.resistance_torque.z(), -0.5 * eta * a * a * w, 1e-12 * eta * a * a * w) << "delta/delta_C = " << d;
   }
 }
 
@@ -513,8 +509,7 @@ TEST(JkrSystem, StaysOnAnAdhesiveWallAndReboundsFromANonAdhesiveOne) {
       // Captured: in contact at the zero-load overlap 1.2114 delta_C, at rest (the oscillation
       // has decayed by exp(-400 zeta) over 20000 steps): 1e-6 relative.
       EXPECT_EQ(sys.contact_count(), 1u);
-      const double delta0 =
-          jkr::overlap_ratio(1.0) * jkr::scales(kRadius, kEStar, kGamma).critical_overlap;
+      const double delta0 = jkr::overlap_ratio(1.0) * jkr::scales(kRadius, kEStar, kGamma).critical_overlap;
       EXPECT_NEAR(kRadius - sys.particles().position[0].z(), delta0, 1e-6 * delta0);
     } else {
       // A Hertz contact: rebounds and flies off.
@@ -537,8 +532,7 @@ TEST(JkrSystem, WallSurfaceEnergyOverridesTheParticles) {
   sys.add_particle(particle(1, Vec3(1e-4, 1e-4, kRadius - 1e-9)));
   sys.advance(20000);
   ASSERT_EQ(sys.contact_count(), 1u);
-  const double delta0 =
-      jkr::overlap_ratio(1.0) * jkr::scales(kRadius, kEStar, gamma_wall).critical_overlap;
+  const double delta0 = jkr::overlap_ratio(1.0) * jkr::scales(kRadius, kEStar, gamma_wall).critical_overlap;
   EXPECT_NEAR(kRadius - sys.particles().position[0].z(), delta0, 1e-6 * delta0);
 }
 
@@ -710,11 +704,11 @@ TEST(JkrSystem, SpringsSurviveAPeriodicCrossing) {
       tangential_share = std::abs(across.particles().contact_force[0].y());
     }
     for (int i = 0; i < 2; ++i) {
-      max_force_difference = std::max(max_force_difference, (across.particles().contact_force[i] -
-                                                             interior.particles().contact_force[i]).norm());
+      max_force_difference = std::max(
+          max_force_difference, (across.particles().contact_force[i] - interior.particles().contact_force[i]).norm());
       max_torque_difference =
-          std::max(max_torque_difference, (across.particles().contact_torque[i] -
-                                           interior.particles().contact_torque[i]).norm());
+          std::max(max_torque_difference,
+                   (across.particles().contact_torque[i] - interior.particles().contact_torque[i]).norm());
       max_force = std::max(max_force, interior.particles().contact_force[i].norm());
       max_torque = std::max(max_torque, interior.particles().contact_torque[i].norm());
     }

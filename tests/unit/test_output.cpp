@@ -147,8 +147,7 @@ std::string read_text(const fs::path& p) {
 
 size_t count_of(const std::string& hay, const std::string& needle) {
   size_t n = 0;
-  for (size_t pos = hay.find(needle); pos != std::string::npos; pos = hay.find(needle, pos + 1))
-    ++n;
+  for (size_t pos = hay.find(needle); pos != std::string::npos; pos = hay.find(needle, pos + 1)) ++n;
   return n;
 }
 
@@ -165,12 +164,10 @@ size_t count_of(const std::string& hay, const std::string& needle) {
     i = end + 1;
     if (tag.empty()) return ::testing::AssertionFailure() << "empty tag";
     if (tag[0] == '?' || tag[0] == '!') continue;
-    if (count_of(tag, "\"") % 2 != 0)
-      return ::testing::AssertionFailure() << "unbalanced quotes in <" << tag << ">";
+    if (count_of(tag, "\"") % 2 != 0) return ::testing::AssertionFailure() << "unbalanced quotes in <" << tag << ">";
     if (tag[0] == '/') {
       const std::string name = tag.substr(1);
-      if (stack.empty() || stack.back() != name)
-        return ::testing::AssertionFailure() << "unexpected </" << name << ">";
+      if (stack.empty() || stack.back() != name) return ::testing::AssertionFailure() << "unexpected </" << name << ">";
       stack.pop_back();
       continue;
     }
@@ -211,8 +208,7 @@ FieldFrame make_fields(const RunAttributes& a, std::int64_t step, double time) {
       for (int x = 0; x < a.nx; ++x) {
         f.density.push_back(1000.0 + x + 10.0 * y + 100.0 * z + static_cast<double>(step));
         f.solid_fraction.push_back(0.01 * (x + a.nx * (y + a.ny * z)));
-        for (int c = 0; c < 3; ++c)
-          f.velocity.push_back(c + 10.0 * x + 100.0 * y + 1000.0 * z + 1e-3 * step);
+        for (int c = 0; c < 3; ++c) f.velocity.push_back(c + 10.0 * x + 100.0 * y + 1000.0 * z + 1e-3 * step);
       }
   return f;
 }
@@ -246,10 +242,8 @@ void expect_fields_group(hid_t file, const RunAttributes& a, const FieldFrame& f
   EXPECT_EQ(attribute_names(g), (std::set<std::string>{"step", "time"}));
   EXPECT_EQ(attr_int(g, "step"), f.step);
   EXPECT_EQ(attr_double(g, "time"), f.time);
-  EXPECT_EQ(member_names(file, name),
-            (std::vector<std::string>{"density", "solid_fraction", "velocity"}));
-  const auto nz = static_cast<hsize_t>(a.nz), ny = static_cast<hsize_t>(a.ny),
-             nx = static_cast<hsize_t>(a.nx);
+  EXPECT_EQ(member_names(file, name), (std::vector<std::string>{"density", "solid_fraction", "velocity"}));
+  const auto nz = static_cast<hsize_t>(a.nz), ny = static_cast<hsize_t>(a.ny), nx = static_cast<hsize_t>(a.nx);
   const std::string base = name;
   auto density = read_dataset<double>(file, base + "/density");
   EXPECT_EQ(density.dims, (std::vector<hsize_t>{nz, ny, nx}));
@@ -279,8 +273,8 @@ void expect_particles_group(hid_t file, const ParticleFrame& p) {
   EXPECT_EQ(attr_int(g, "step"), p.step);
   EXPECT_EQ(attr_double(g, "time"), p.time);
   EXPECT_EQ(member_names(file, name),
-            (std::vector<std::string>{"angular_velocity", "contact_force", "hydro_force",
-                                      "hydro_torque", "id", "position", "radius", "velocity"}));
+            (std::vector<std::string>{"angular_velocity", "contact_force", "hydro_force", "hydro_torque", "id",
+                                      "position", "radius", "velocity"}));
   const auto n = static_cast<hsize_t>(p.id.size());
   const std::string base = name;
   auto id = read_dataset<std::int64_t>(file, base + "/id");
@@ -293,9 +287,8 @@ void expect_particles_group(hid_t file, const ParticleFrame& p) {
   EXPECT_EQ(radius.type_class, H5T_FLOAT);
   EXPECT_EQ(radius.values, p.radius);
   const std::pair<const char*, const std::vector<double>*> vectors[] = {
-      {"position", &p.position},       {"velocity", &p.velocity},
-      {"angular_velocity", &p.angular_velocity}, {"hydro_force", &p.hydro_force},
-      {"hydro_torque", &p.hydro_torque}, {"contact_force", &p.contact_force}};
+      {"position", &p.position},       {"velocity", &p.velocity},         {"angular_velocity", &p.angular_velocity},
+      {"hydro_force", &p.hydro_force}, {"hydro_torque", &p.hydro_torque}, {"contact_force", &p.contact_force}};
   for (const auto& [vname, values] : vectors) {
     auto d = read_dataset<double>(file, base + "/" + vname);
     EXPECT_EQ(d.dims, (std::vector<hsize_t>{n, 3})) << vname;
@@ -308,8 +301,8 @@ void expect_particles_group(hid_t file, const ParticleFrame& p) {
 void expect_root_attributes(hid_t file, const RunAttributes& a) {
   H root(H5Gopen2(file, "/", H5P_DEFAULT), H5Gclose);
   ASSERT_GE(root.id, 0);
-  EXPECT_EQ(attribute_names(root), (std::set<std::string>{"dem_substeps", "dt", "dx", "nx", "ny",
-                                                          "nz", "origin", "rho0", "scene"}));
+  EXPECT_EQ(attribute_names(root),
+            (std::set<std::string>{"dem_substeps", "dt", "dx", "nx", "ny", "nz", "origin", "rho0", "scene"}));
   EXPECT_EQ(attr_double(root, "dx"), a.dx);
   EXPECT_EQ(attr_double(root, "dt"), a.dt);
   EXPECT_EQ(attr_double(root, "rho0"), a.rho0);
@@ -340,8 +333,7 @@ void expect_root_attributes(hid_t file, const RunAttributes& a) {
 
 int reader_child(const char* path) {
   int want_fields = -1, want_particles = -1;
-  if (const char* e = std::getenv("COORD_OUTPUT_TEST_EXPECT"))
-    std::sscanf(e, "%d %d", &want_fields, &want_particles);
+  if (const char* e = std::getenv("COORD_OUTPUT_TEST_EXPECT")) std::sscanf(e, "%d %d", &want_fields, &want_particles);
   const hid_t file = H5Fopen(path, H5F_ACC_RDONLY, H5P_DEFAULT);
   if (file < 0) {
     std::fprintf(stderr, "reader child: H5Fopen(%s) failed\n", path);
@@ -350,10 +342,9 @@ int reader_child(const char* path) {
   int rc = 0;
   const auto fields = member_names(file, "/fields");
   const auto particles = member_names(file, "/particles");
-  if (static_cast<int>(fields.size()) != want_fields ||
-      static_cast<int>(particles.size()) != want_particles) {
-    std::fprintf(stderr, "reader child: %zu field and %zu particle frames, expected %d and %d\n",
-                 fields.size(), particles.size(), want_fields, want_particles);
+  if (static_cast<int>(fields.size()) != want_fields || static_cast<int>(particles.size()) != want_particles) {
+    std::fprintf(stderr, "reader child: %zu field and %zu particle frames, expected %d and %d\n", fields.size(),
+                 particles.size(), want_fields, want_particles);
     rc = 11;
   } else if (!fields.empty()) {
     const std::string ds_path = "/fields/" + fields.front() + "/density";
@@ -364,8 +355,7 @@ int reader_child(const char* path) {
       v.resize(static_cast<size_t>(std::max<hssize_t>(0, H5Sget_simple_extent_npoints(space))));
       H5Sclose(space);
     }
-    if (ds < 0 || v.empty() ||
-        H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0 ||
+    if (ds < 0 || v.empty() || H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0 ||
         v[0] != 1000.0) {
       std::fprintf(stderr, "reader child: cannot read %s\n", ds_path.c_str());
       rc = 12;
@@ -393,8 +383,7 @@ int run_reader_process(const fs::path& file, int fields, int particles) {
   // Without it the child's H5Fopen fails with "unable to lock file, errno = 11".
   env_store.emplace_back("HDF5_USE_FILE_LOCKING=FALSE");
   env_store.push_back("COORD_OUTPUT_TEST_READER=" + file.string());
-  env_store.push_back("COORD_OUTPUT_TEST_EXPECT=" + std::to_string(fields) + " " +
-                      std::to_string(particles));
+  env_store.push_back("COORD_OUTPUT_TEST_EXPECT=" + std::to_string(fields) + " " + std::to_string(particles));
   std::vector<char*> envp;
   for (auto& s : env_store) envp.push_back(s.data());
   envp.push_back(nullptr);
@@ -413,8 +402,7 @@ class RunWriterTest : public ::testing::Test {
  protected:
   void SetUp() override {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() /
-           ("coord_output_test_" + std::to_string(getpid()) + "_" + info->name());
+    dir_ = fs::temp_directory_path() / ("coord_output_test_" + std::to_string(getpid()) + "_" + info->name());
     fs::remove_all(dir_);
   }
   void TearDown() override {
@@ -454,10 +442,8 @@ TEST_F(RunWriterTest, WritesFieldsAndParticlesAndReadsThemBack) {
   ASSERT_GE(file, 0);
   expect_root_attributes(file, a);
   EXPECT_EQ(member_names(file, "/"), (std::vector<std::string>{"fields", "particles"}));
-  EXPECT_EQ(member_names(file, "/fields"),
-            (std::vector<std::string>{"0000000000", "0000000100"}));
-  EXPECT_EQ(member_names(file, "/particles"),
-            (std::vector<std::string>{"0000000000", "0000000100"}));
+  EXPECT_EQ(member_names(file, "/fields"), (std::vector<std::string>{"0000000000", "0000000100"}));
+  EXPECT_EQ(member_names(file, "/particles"), (std::vector<std::string>{"0000000000", "0000000100"}));
   expect_fields_group(file, a, f0);
   expect_fields_group(file, a, f1);
   expect_particles_group(file, p0);
@@ -481,13 +467,16 @@ TEST_F(RunWriterTest, WritesFieldsAndParticlesAndReadsThemBack) {
   for (const char* step : {"0000000000", "0000000100"}) {
     const std::string fp = std::string("run.h5:/fields/") + step + "/";
     EXPECT_NE(x.find("Dimensions=\"2 3 4\" NumberType=\"Float\" Precision=\"8\" "
-                     "Format=\"HDF\">" + fp + "density<"),
+                     "Format=\"HDF\">" +
+                     fp + "density<"),
               std::string::npos);
     EXPECT_NE(x.find("Dimensions=\"2 3 4 3\" NumberType=\"Float\" Precision=\"8\" "
-                     "Format=\"HDF\">" + fp + "velocity<"),
+                     "Format=\"HDF\">" +
+                     fp + "velocity<"),
               std::string::npos);
     EXPECT_NE(x.find("Dimensions=\"2 3 4\" NumberType=\"Float\" Precision=\"8\" "
-                     "Format=\"HDF\">" + fp + "solid_fraction<"),
+                     "Format=\"HDF\">" +
+                     fp + "solid_fraction<"),
               std::string::npos);
   }
   EXPECT_EQ(count_of(x, "Center=\"Cell\""), 6u);
@@ -495,21 +484,28 @@ TEST_F(RunWriterTest, WritesFieldsAndParticlesAndReadsThemBack) {
   for (const auto& [step, n] : {std::pair{"0000000000", 3}, std::pair{"0000000100", 5}}) {
     const std::string pp = std::string("run.h5:/particles/") + step + "/";
     const std::string N = std::to_string(n);
-    EXPECT_NE(x.find("TopologyType=\"Polyvertex\" NumberOfElements=\"" + N + "\""),
-              std::string::npos);
-    EXPECT_NE(x.find("Dimensions=\"" + N + " 3\" NumberType=\"Float\" Precision=\"8\" "
-                     "Format=\"HDF\">" + pp + "position<"),
+    EXPECT_NE(x.find("TopologyType=\"Polyvertex\" NumberOfElements=\"" + N + "\""), std::string::npos);
+    EXPECT_NE(x.find("Dimensions=\"" + N +
+                     " 3\" NumberType=\"Float\" Precision=\"8\" "
+                     "Format=\"HDF\">" +
+                     pp + "position<"),
               std::string::npos);
     for (const char* v : {"velocity", "hydro_force", "contact_force"})
-      EXPECT_NE(x.find("Dimensions=\"" + N + " 3\" NumberType=\"Float\" Precision=\"8\" "
-                       "Format=\"HDF\">" + pp + v + "<"),
+      EXPECT_NE(x.find("Dimensions=\"" + N +
+                       " 3\" NumberType=\"Float\" Precision=\"8\" "
+                       "Format=\"HDF\">" +
+                       pp + v + "<"),
                 std::string::npos)
           << v;
-    EXPECT_NE(x.find("Dimensions=\"" + N + "\" NumberType=\"Float\" Precision=\"8\" "
-                     "Format=\"HDF\">" + pp + "radius<"),
+    EXPECT_NE(x.find("Dimensions=\"" + N +
+                     "\" NumberType=\"Float\" Precision=\"8\" "
+                     "Format=\"HDF\">" +
+                     pp + "radius<"),
               std::string::npos);
-    EXPECT_NE(x.find("Dimensions=\"" + N + "\" NumberType=\"Int\" Precision=\"8\" "
-                     "Format=\"HDF\">" + pp + "id<"),
+    EXPECT_NE(x.find("Dimensions=\"" + N +
+                     "\" NumberType=\"Int\" Precision=\"8\" "
+                     "Format=\"HDF\">" +
+                     pp + "id<"),
               std::string::npos);
   }
   EXPECT_EQ(count_of(x, "GeometryType=\"XYZ\""), 2u);
@@ -534,8 +530,7 @@ TEST_F(RunWriterTest, ParticleOnlyRun) {
   ASSERT_GE(file, 0);
   expect_root_attributes(file, a);
   EXPECT_TRUE(member_names(file, "/fields").empty());
-  EXPECT_EQ(member_names(file, "/particles"),
-            (std::vector<std::string>{"0000000000", "0000000007"}));
+  EXPECT_EQ(member_names(file, "/particles"), (std::vector<std::string>{"0000000000", "0000000007"}));
   expect_particles_group(file, p0);
   expect_particles_group(file, p1);
   EXPECT_GE(H5Fclose(file), 0);
@@ -591,9 +586,8 @@ TEST_F(RunWriterTest, RejectsInconsistentFrames) {
   }
   for (int which = 0; which < 7; ++which) {
     ParticleFrame p = make_particles(1, 0.0, 3);
-    std::vector<double>* arrays[] = {&p.radius,      &p.position,     &p.velocity,
-                                     &p.angular_velocity, &p.hydro_force, &p.hydro_torque,
-                                     &p.contact_force};
+    std::vector<double>* arrays[] = {&p.radius,      &p.position,     &p.velocity,     &p.angular_velocity,
+                                     &p.hydro_force, &p.hydro_torque, &p.contact_force};
     arrays[which]->pop_back();
     EXPECT_THROW(w.write_particles(p), std::invalid_argument) << which;
   }
@@ -649,8 +643,7 @@ TEST_F(RunWriterTest, HdfFailureThrowsOutputErrorNamingFile) {
     RunWriter w(dir_, grid_attributes());
     FAIL() << "no exception";
   } catch (const OutputError& e) {
-    EXPECT_NE(std::string(e.what()).find((dir_ / "run.h5").string()), std::string::npos)
-        << e.what();
+    EXPECT_NE(std::string(e.what()).find((dir_ / "run.h5").string()), std::string::npos) << e.what();
   }
 }
 

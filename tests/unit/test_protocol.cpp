@@ -347,7 +347,6 @@ TEST(Protocol, FluidServiceAnswersLoadsBeforeTheSweepWithTheBitsOfAWholeStep) {
     ASSERT_EQ(reply.snapshot().velocity(i), expected.velocity[std::size_t(i)]) << "entry " << i;
 }
 
-
 // The direct path at the fluid service (Advance.dem_link) against a real DEM service: it takes
 // the steps asked for, and stops early where the coordinator would refuse the DEM's reply and
 // when its batch time is up; an incomplete link, or a service without a context, is refused.

@@ -98,23 +98,24 @@ TEST(Scene, MemoryEstimateCountsOnePopulationSet) {
 
 TEST(Scene, ForceAlongAWalledAxisDrivesNoThroughFlow) {
   // x periodic, the force along y (walled): the walls hold it, no duct or channel flow to estimate.
-  const auto s = coord::parse_scene(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e7 }"),
-                                    "d.pbtxt");
+  const auto s =
+      coord::parse_scene(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e7 }"), "d.pbtxt");
   EXPECT_EQ(s.fluid.expected_max_velocity, 0.0);
   EXPECT_NE(s.fluid.flow_estimate.find("no through-flow"), std::string::npos) << s.fluid.flow_estimate;
   for (const auto& w : s.warnings) EXPECT_EQ(w.find("accelerates without bound"), std::string::npos) << w;
   // Held by the walls: rho spans 3 |G*| (ny - 1), +-1.5 |G*| (ny - 1) about rho0 at rest.
   // G* = G dt^2 / (rho0 dx) = 2.5e-4 here (G = 1e8 Pa/m): +-0.010875, a warning (the refusal is
   // in RefusesBadInputNamingFileLineAndField).
-  const auto held = coord::parse_scene(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e8 }"),
-                                       "d.pbtxt");
+  const auto held =
+      coord::parse_scene(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e8 }"), "d.pbtxt");
   EXPECT_TRUE(std::any_of(held.warnings.begin(), held.warnings.end(), [](const std::string& w) {
     return w.find("hydrostatic density gradient of +-0.010875") != std::string::npos;
   }));
   // The same force with y periodic too: a plane channel between the z walls, as before.
-  const auto p = coord::parse_scene(replace(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e7 }"),
-                                            "periodic_x: true", "periodic_x: true periodic_y: true"),
-                                    "d.pbtxt");
+  const auto p =
+      coord::parse_scene(replace(replace(kDuct, "pressure_gradient { x: 1e7 }", "pressure_gradient { y: 1e7 }"),
+                                 "periodic_x: true", "periodic_x: true periodic_y: true"),
+                         "d.pbtxt");
   EXPECT_NEAR(p.fluid.expected_max_velocity, 1e7 * 30e-6 * 30e-6 / (8 * 1e-3), 1e-12);
 }
 
@@ -155,7 +156,8 @@ TEST(Scene, RefusesBadInputNamingFileLineAndField) {
       {"particle cuts wall", replace(kDem, "x: 2e-4 y: 5e-4", "x: 0.5e-4 y: 5e-4"), "cuts the wall"},
       {"overlap", replace(kDem, "x: 2e-4 y: 5e-4", "x: 4e-4 y: 5e-4"),
        "s.pbtxt:7: particles.particle[1].position: overlaps particle[0]"},
-      {"zero radius", replace(kDem, "radius: 1e-4 density: 2500 position { x: 2e-4", "radius: 0 density: 2500 position { x: 2e-4"),
+      {"zero radius",
+       replace(kDem, "radius: 1e-4 density: 2500 position { x: 2e-4", "radius: 0 density: 2500 position { x: 2e-4"),
        "particles.particle[1].radius: must be > 0"},
       {"DEM step too large", replace(kDem, "normal_stiffness: 10", "normal_stiffness: 1e9"),
        "s.pbtxt:5: particles.normal_stiffness: the DEM step"},
@@ -196,13 +198,15 @@ TEST(Scene, RefusesBadInputNamingFileLineAndField) {
        replace(kDem, "normal_stiffness: 10", "contact_model: JKR youngs_modulus: 1e7 wall_surface_energy: inf"),
        "s.pbtxt:5: particles.wall_surface_energy: must be >= 0"},
       {"NaN half-space point",
-       replace(kDuct, "periodic_x: true", "periodic_x: true obstacles { half_space { point { x: nan } normal { z: 1 } } }"),
+       replace(kDuct, "periodic_x: true",
+               "periodic_x: true obstacles { half_space { point { x: nan } normal { z: 1 } } }"),
        "s.pbtxt:4: domain.obstacles[0].half_space.point: must be finite"},
       {"infinite box corner",
        replace(kDuct, "periodic_x: true",
                "periodic_x: true obstacles { box { lo { x: -inf } hi { x: 1e-5 y: 1e-5 z: 1e-5 } } }"),
        "s.pbtxt:4: domain.obstacles[0].box.lo: must be finite"},
-      {"NaN particle wall point", replace(kDem, "normal_stiffness: 10", "normal_stiffness: 10 wall { point { z: nan } normal { z: 1 } }"),
+      {"NaN particle wall point",
+       replace(kDem, "normal_stiffness: 10", "normal_stiffness: 10 wall { point { z: nan } normal { z: 1 } }"),
        "s.pbtxt:5: particles.wall[0].point: must be finite"},
       {"timeout below a millisecond", replace(kDuct, "steps: 10", "steps: 10 server_timeout: 1e-4"),
        "s.pbtxt:13: time.server_timeout: must be in [0.001, 1e+06] s"},
@@ -241,9 +245,10 @@ TEST(Scene, ContactParametersAreFieldsOfTheSceneAndTheSetup) {
   for (int i = 0; i < models->value_count(); ++i) {
     const auto model = lbmdem::scene::Particles::ContactModel(models->value(i)->number());
     std::string text(kDem);
-    const std::string params = model == lbmdem::scene::Particles::HERTZ_MINDLIN || model == lbmdem::scene::Particles::JKR
-                                   ? "youngs_modulus: 1e4"
-                                   : "normal_stiffness: 10";
+    const std::string params =
+        model == lbmdem::scene::Particles::HERTZ_MINDLIN || model == lbmdem::scene::Particles::JKR
+            ? "youngs_modulus: 1e4"
+            : "normal_stiffness: 10";
     text.replace(text.find("normal_stiffness: 10"), 20, "contact_model: " + models->value(i)->name() + " " + params);
     const auto s = coord::parse_scene(text, "s.pbtxt");
     EXPECT_NE(std::find(dem::kContactModelNames.begin(), dem::kContactModelNames.end(), s.dem.contact_model()),

@@ -65,10 +65,12 @@ TEST(StabilityMap, WarnsNearUnstableAndMissedPoints) {
   // Between the grid lines: every corner that went wrong is named, the missed one too.
   w = st::warnings_against(duct(0.55, 0.2), map);
   EXPECT_TRUE(any_contains(w, "tau 0.5005, peak lattice velocity 0.25 went unstable")) << join(w);
-  EXPECT_TRUE(any_contains(w, "tau 0.5005, peak lattice velocity 0.1 finished (exit 0) with output the instability "
-                              "detector did not flag"))
+  EXPECT_TRUE(any_contains(w,
+                           "tau 0.5005, peak lattice velocity 0.1 finished (exit 0) with output the instability "
+                           "detector did not flag"))
       << join(w);
-  EXPECT_EQ(std::count_if(w.begin(), w.end(), [](auto& s) { return s.find("stability map: the ") == 0; }), 2) << join(w);
+  EXPECT_EQ(std::count_if(w.begin(), w.end(), [](auto& s) { return s.find("stability map: the ") == 0; }), 2)
+      << join(w);
 }
 
 TEST(StabilityMap, SaysInsideOrNotCovered) {

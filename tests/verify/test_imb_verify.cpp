@@ -205,9 +205,10 @@ TEST(RotatingSphere, TorqueMatchesStokesAfterBoxCorrection) {
   EXPECT_NEAR(r32 / r40, 1.0, 3e-3);
   RecordProperty("torque_over_stokes_L32", std::to_string(r32));
   RecordProperty("torque_over_stokes_L40", std::to_string(r40));
-  std::printf("rotating sphere: T (1 - phi) / (8 pi mu R^3 omega) = %.4f (L = 32, %lld steps), %.4f (L = 40, "
-              "%lld steps)\n",
-              r32, static_cast<long long>(steps32), r40, static_cast<long long>(steps40));
+  std::printf(
+      "rotating sphere: T (1 - phi) / (8 pi mu R^3 omega) = %.4f (L = 32, %lld steps), %.4f (L = 40, "
+      "%lld steps)\n",
+      r32, static_cast<long long>(steps32), r40, static_cast<long long>(steps40));
 }
 
 }  // namespace

@@ -47,8 +47,8 @@ struct PlaneWall {
   Vec3 normal{0, 0, 1};  // pointing into the domain; normalised by DemSystem, must be non-zero
   // Adhesive contact models only ("jkr"): a wall marked non-adhesive has no surface energy (a
   // Hertz contact); an adhesive one has `surface_energy` [J/m^2] (wall_surface_energy of
-  // kContactParams) when given, else that of the particles (contact.surface_energy). The wall has the particles' E and Poisson ratio and
-  // an infinite radius, so R* = R of the particle.
+  // kContactParams) when given, else that of the particles (contact.surface_energy). The wall has the particles' E and
+  // Poisson ratio and an infinite radius, so R* = R of the particle.
   bool adhesive = true;
   std::optional<double> surface_energy = std::nullopt;
 };
@@ -75,8 +75,8 @@ struct DemSetup {
 };
 
 enum class Motion : std::uint8_t {
-  kFree = 0,   // integrated
-  kFixed = 1,  // held in place, velocity and spin kept at zero; exerts contact forces on others
+  kFree = 0,        // integrated
+  kFixed = 1,       // held in place, velocity and spin kept at zero; exerts contact forces on others
   kPrescribed = 2,  // moves with its given velocity and spin, whatever the loads (validation cases)
 };
 
@@ -104,9 +104,9 @@ struct Particles {
 
 // The springs of one contact (the contact history), as DemState carries them.
 struct SpringState {
-  Vec3 tangential{0, 0, 0};  // sliding spring xi_s of the owner relative to the partner [m]
-  Vec3 rolling{0, 0, 0};     // rolling spring xi_R [m]
-  double twist = 0;          // twist angle [rad]
+  Vec3 tangential{0, 0, 0};        // sliding spring xi_s of the owner relative to the partner [m]
+  Vec3 rolling{0, 0, 0};           // rolling spring xi_R [m]
+  double twist = 0;                // twist angle [rad]
   double contact_radius_root = 0;  // JKR: sqrt(a / a0) of the last evaluation (solver warm start)
   double zero_load_radius = 0;     // JKR: a0 [m] (0: not computed yet)
 };
@@ -116,11 +116,11 @@ struct SpringState {
 struct DemState {
   Particles particles;  // every array, in the system's order (contact forces of the last evaluation)
   std::int64_t substep_count = 0;
-  struct Pair {  // a particle-particle contact; springs of `owner` relative to `partner`
+  struct Pair {                           // a particle-particle contact; springs of `owner` relative to `partner`
     std::int64_t owner = 0, partner = 0;  // ids
     SpringState spring;
   };
-  struct Wall {  // a particle-wall contact
+  struct Wall {                 // a particle-wall contact
     std::int64_t particle = 0;  // id
     std::uint32_t wall = 0;     // index into DemSetup::walls
     SpringState spring;
@@ -163,8 +163,8 @@ class DemSystem {
 
   // Diagnostics. Kinetic and potential energy are of the current state; the contact quantities
   // are those of the last force evaluation (the current positions after advance()).
-  double kinetic_energy() const;     // translational + rotational [J]
-  double potential_energy() const;   // -(m - rho_f V) g . x summed over free particles [J]
+  double kinetic_energy() const;    // translational + rotational [J]
+  double potential_energy() const;  // -(m - rho_f V) g . x summed over free particles [J]
   // Stored in the contact springs [J]: normal, tangential, and for "jkr" twisting and rolling;
   // the JKR normal part is the work of the elastic-adhesive force since the contact formed at
   // zero overlap (negative in the adhesive well), so K + U + elastic does not increase.
@@ -191,7 +191,7 @@ class DemSystem {
   static std::vector<ContactModelInfo> available_contact_models();
 
  private:
-  void prepare();  // refresh derived data and forces after construction or state changes
+  void prepare();          // refresh derived data and forces after construction or state changes
   void refresh_derived();  // the derived per-particle data, grid and history keys of prepare()
   void compute_forces(double history_dt);
 

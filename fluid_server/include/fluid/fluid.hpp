@@ -40,9 +40,9 @@ enum class SolidFractionMethod { kLinear, kSampling, kPlain };
 struct FluidSetup {
   int nx = 0, ny = 0, nz = 0;
   std::array<bool, 3> periodic{true, true, true};
-  double tau = 0.6;                      // BGK relaxation time, > 1/2
-  std::array<double, 3> body_force{};    // force density (lattice units), e.g. pressure gradient G
-  std::vector<std::uint8_t> solid;       // nx*ny*nz flags (1 = solid wall cell); empty = all fluid
+  double tau = 0.6;                    // BGK relaxation time, > 1/2
+  std::array<double, 3> body_force{};  // force density (lattice units), e.g. pressure gradient G
+  std::vector<std::uint8_t> solid;     // nx*ny*nz flags (1 = solid wall cell); empty = all fluid
   double initial_density = 1.0;
   std::array<double, 3> initial_velocity{};
   int threads = 0;  // OpenMP threads; 0 = runtime default (lattices under 16384 fluid cells use 1)
@@ -54,10 +54,10 @@ struct FluidSetup {
 // Positions: cell (i, j, k) has its centre at (i + 1/2, j + 1/2, k + 1/2); on a periodic axis any
 // value is allowed (the sphere and its periodic images are used), across a wall it is clipped.
 struct ParticleState {
-  std::int64_t id = 0;                     // caller's tag, not interpreted
-  double radius = 0;                       // R, cells; kLinear needs R > 1/sqrt(2)
-  std::array<double, 3> position{};        // centre x_p, cells
-  std::array<double, 3> velocity{};        // v, cells / step
+  std::int64_t id = 0;                       // caller's tag, not interpreted
+  double radius = 0;                         // R, cells; kLinear needs R > 1/sqrt(2)
+  std::array<double, 3> position{};          // centre x_p, cells
+  std::array<double, 3> velocity{};          // v, cells / step
   std::array<double, 3> angular_velocity{};  // omega, rad / step
 };
 
@@ -114,7 +114,7 @@ class FluidSolver {
   // Velocity includes the Guo half-force shift: rho u = sum f c + F/2 of the streamed populations.
   virtual Fields fields() const = 0;
   virtual Health health() const = 0;
-  virtual double total_mass() const = 0;         // sum of density over fluid cells
+  virtual double total_mass() const = 0;  // sum of density over fluid cells
   virtual Precision precision() const = 0;
   virtual const FluidSetup& setup() const = 0;
   virtual std::size_t bytes_allocated() const = 0;  // populations, flags, boundary tables, IMB coverage
@@ -224,10 +224,10 @@ std::unique_ptr<FluidSolver> make_fluid_solver(const FluidSetup& setup, Precisio
 
 // Geometry helpers filling a solid mask (nx*ny*nz, C order). Coordinates in cell units, cell
 // (x, y, z) has its centre at (x + 1/2, y + 1/2, z + 1/2); a cell is solid when its centre is inside.
-void mark_solid_box(std::vector<std::uint8_t>& solid, int nx, int ny, int nz,
-                    const std::array<double, 3>& lo, const std::array<double, 3>& hi);
+void mark_solid_box(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& lo,
+                    const std::array<double, 3>& hi);
 // Half-space behind a plane: centres c with (c - point) . normal < 0 become solid.
-void mark_solid_halfspace(std::vector<std::uint8_t>& solid, int nx, int ny, int nz,
-                          const std::array<double, 3>& point, const std::array<double, 3>& normal);
+void mark_solid_halfspace(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& point,
+                          const std::array<double, 3>& normal);
 
 }  // namespace fluid
