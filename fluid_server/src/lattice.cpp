@@ -21,8 +21,6 @@ static_assert(D3Q19::kQ == kPopulationsPerCell);
 
 namespace {
 
-constexpr std::int64_t kAlignBytes = 64;
-
 void validate_physics(const FluidSetup& s) {
   if (!(s.tau > 0.5) || !std::isfinite(s.tau))
     throw std::invalid_argument("FluidSetup.tau must be finite and > 1/2, got " + std::to_string(s.tau));
@@ -53,9 +51,13 @@ const double (&as_array(const std::array<double, 3>& a))[3] { return *reinterpre
 
 }  // namespace
 
-template <class Real>
-void LatticeSolver<Real>::FreeDeleter::operator()(Real* p) const {
-  std::free(p);
+// A step on a small lattice is shorter than the cost of waking and joining threads (and a shared,
+// busy machine makes the barrier far worse): small lattices run on one thread. The results do
+// not depend on the thread count either way.
+static int solver_threads(const FluidSetup& setup, const Geometry& geometry) {
+  constexpr std::int64_t kMinCellsForThreads = 16384;
+  if (geometry.fluid_cells < kMinCellsForThreads) return 1;
+  return setup.threads > 0 ? setup.threads : omp_get_max_threads();
 }
 
 template <class Real>
@@ -64,21 +66,10 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
       geometry_(build_geometry(setup)),
       collision_(setup.tau, as_array(setup.body_force)),
       force_{setup.body_force[0], setup.body_force[1], setup.body_force[2]},
-      threads_(setup.threads > 0 ? setup.threads : omp_get_max_threads()),
+      threads_(solver_threads(setup, geometry_)),
       segments_(build_fluid_segments(geometry_)),
+      store_(geometry_, force_, threads_),
       imb_(setup.tau, as_array(setup.body_force)) {
-  // A step on a small lattice is shorter than the cost of waking and joining threads (and a
-  // shared, busy machine makes the barrier far worse): run small lattices on one thread. The
-  // results do not depend on the thread count either way.
-  constexpr std::int64_t kMinCellsForThreads = 16384;
-  if (geometry_.fluid_cells < kMinCellsForThreads) threads_ = 1;
-  constexpr std::int64_t per_line = kAlignBytes / static_cast<std::int64_t>(sizeof(Real));
-  // Round to a cache line, then add 3 lines so block q starts 192 q bytes (mod 4 KiB) from block 0.
-  stride_ = (geometry_.cells + per_line - 1) / per_line * per_line + 3 * per_line;
-  const std::size_t bytes = static_cast<std::size_t>(D3Q19::kQ * stride_) * sizeof(Real);
-  void* p = std::aligned_alloc(kAlignBytes, bytes);
-  if (!p) throw std::bad_alloc();
-  storage_.reset(static_cast<Real*>(p));
   // Uniform initial state, as set_equilibrium() of uniform fields would set it (without building
   // the fields: they would be 32 B per cell at the peak); the parallel write places the pages
   // next to the threads that stream them.
@@ -92,7 +83,7 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
       feq_solid[q] = equilibrium_textbook<double>(q, rho, zero);
     }
   }
-  write_canonical([&](int q, std::int64_t c) { return geometry_.solid[c] ? feq_solid[q] : feq_fluid[q]; });
+  store_.write_canonical([&](int q, std::int64_t c) { return geometry_.solid[c] ? feq_solid[q] : feq_fluid[q]; });
 }
 
 // A step is the in-place fast kernel over every fluid cell; with particles the covered cells are
@@ -142,8 +133,8 @@ void LatticeSolver<Real>::collide_covered(int threads) {
   refresh_coverage(threads);
   if (coverage_.cells.empty()) return;
   const double start = omp_get_wtime();
-  imb_collide_covered<Real>(geometry_, coverage_, covered_by_block_, layout_, storage_.get(), stride_, imb_, exchange_,
-                            imb_out_, threads, &collision_split_);
+  imb_collide_covered<Real>(geometry_, coverage_, covered_by_block_, store_.layout(), store_.data(), store_.stride(),
+                            imb_, exchange_, imb_out_, threads, &collision_split_);
   const double collided = omp_get_wtime();
   add_exchange_loads(coverage_, particles_, exchange_, load_sum_, threads);  // the loads are known before the sweep
   phases_.collision_seconds += collided - start;
@@ -160,7 +151,7 @@ void LatticeSolver<Real>::first_half() {
     std::atomic<std::int64_t> swept{0};
     std::exception_ptr failure;
     std::string failure_what;
-    Real* a = storage_.get();
+    Real* a = store_.data();
 #pragma omp parallel num_threads(2)
     {
       if (omp_get_thread_num() == 0) {
@@ -182,7 +173,7 @@ void LatticeSolver<Real>::first_half() {
       } else {
         for (const std::int32_t r : free_rows_.rows) {
           if (coverage_built.load(std::memory_order_acquire)) break;
-          aa_row<Real>(geometry_, segments_, layout_, r, a, stride_, collision_);
+          aa_row<Real>(geometry_, segments_, store_.layout(), r, a, store_.stride(), collision_);
           row_done_[static_cast<std::size_t>(r)] = 1;
           swept.fetch_add(1, std::memory_order_release);
         }
@@ -210,17 +201,19 @@ void LatticeSolver<Real>::forget_early_rows() {
 
 template <class Real>
 void LatticeSolver<Real>::sweep_and_scatter() {
-  Real* a = storage_.get();
+  Real* a = store_.data();
   const std::uint8_t* done = rows_swept_early_ > 0 ? row_done_.data() : nullptr;
   if (coverage_.cells.empty()) {
-    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_, NoBlockWork{}, done);
+    stream_collide_aa<Real>(geometry_, segments_, store_.layout(), a, store_.stride(), collision_, threads_,
+                            NoBlockWork{}, done);
   } else {
-    const ImbScatterBlock<Real> scatter{CoveredSlots(geometry_, layout_, stride_), &covered_by_block_, imb_out_.data(),
-                                        a};
-    stream_collide_aa<Real>(geometry_, segments_, layout_, a, stride_, collision_, threads_, scatter, done);
+    const ImbScatterBlock<Real> scatter{CoveredSlots(geometry_, store_.layout(), store_.stride()), &covered_by_block_,
+                                        imb_out_.data(), a};
+    stream_collide_aa<Real>(geometry_, segments_, store_.layout(), a, store_.stride(), collision_, threads_, scatter,
+                            done);
   }
   if (done) forget_early_rows();
-  layout_ = layout_ == AaLayout::kCollided ? AaLayout::kStreamed : AaLayout::kCollided;
+  store_.flip_layout();
   ++steps_;
 }
 
@@ -266,22 +259,22 @@ void LatticeSolver<Real>::advance_reference(std::int64_t steps) {
   require_no_pending("advance_reference");
   refresh_coverage(threads_);
   const bool imb = !coverage_.cells.empty();
-  const std::size_t n = static_cast<std::size_t>(D3Q19::kQ * stride_);
+  const std::size_t n = static_cast<std::size_t>(D3Q19::kQ * store_.stride());
   std::vector<Real> scratch(2 * n);
   Real* current = scratch.data();
   Real* next = current + n;
-  read_canonical([&](int q, std::int64_t c, Real f) {
-    current[q * stride_ + c] = f;
-    next[q * stride_ + c] = f;  // solid cells keep a defined value in both arrays
+  store_.read_canonical([&](int q, std::int64_t c, Real f) {
+    current[q * store_.stride() + c] = f;
+    next[q * store_.stride() + c] = f;  // solid cells keep a defined value in both arrays
   });
   for (std::int64_t k = 0; k < steps; ++k) {
-    stream_collide_reference<Real>(geometry_, current, next, stride_, setup_.tau, force_, imb ? &coverage_ : nullptr,
-                                   &exchange_);
+    stream_collide_reference<Real>(geometry_, current, next, store_.stride(), setup_.tau, force_,
+                                   imb ? &coverage_ : nullptr, &exchange_);
     if (imb) add_exchange_loads(coverage_, particles_, exchange_, load_sum_, threads_);
     std::swap(current, next);
     ++steps_;
   }
-  write_canonical([&](int q, std::int64_t c) { return current[q * stride_ + c]; });
+  store_.write_canonical([&](int q, std::int64_t c) { return current[q * store_.stride() + c]; });
   finish_loads(steps);
 }
 
@@ -319,93 +312,15 @@ void LatticeSolver<Real>::finish_loads(std::int64_t steps) {
   }
 }
 
-namespace {
-
-// Calls f(x, y, z, cell, link_mask) for every fluid cell of row r (runs, then the dirty cells).
-template <class F>
-inline void for_each_fluid_cell(const Geometry& g, std::int64_t r, F&& f) {
-  const int y = static_cast<int>(r % g.ny), z = static_cast<int>(r / g.ny);
-  const std::int64_t row = r * g.nx;
-  for (std::int64_t k = g.run_begin[r]; k < g.run_begin[r + 1]; ++k)
-    for (int x = g.runs[k].x0; x < g.runs[k].x1; ++x) f(x, y, z, row + x, g.runs[k].link_mask);
-  for (std::int64_t k = g.dirty_begin[r]; k < g.dirty_begin[r + 1]; ++k)
-    f(g.dirty[k].x, y, z, row + g.dirty[k].x, g.dirty[k].link_mask);
-}
-
-}  // namespace
-
-template <class Real>
-template <class Put>
-void LatticeSolver<Real>::read_canonical(Put&& put) const {
-  const Real* a = storage_.get();
-  const std::int64_t rows = geometry_.rows(), nx = geometry_.nx;
-  const AaLayout layout = layout_;
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (std::int64_t r = 0; r < rows; ++r) {
-    for (std::int64_t c = r * nx; c < (r + 1) * nx; ++c)
-      if (layout == AaLayout::kCollided || geometry_.solid[c])
-        for (int q = 0; q < D3Q19::kQ; ++q) put(q, c, a[D3Q19::opposite(q) * stride_ + c]);
-    if (layout == AaLayout::kStreamed)
-      for_each_fluid_cell(geometry_, r, [&](int x, int y, int z, std::int64_t c, std::uint32_t mask) {
-        for (int q = 0; q < D3Q19::kQ; ++q) put(q, c, a[state_slot(geometry_, layout, stride_, x, y, z, c, q, mask)]);
-      });
-  }
-}
-
-template <class Real>
-template <class Get>
-void LatticeSolver<Real>::write_canonical(Get&& get) {
-  Real* a = storage_.get();
-  const std::int64_t cells = geometry_.cells;
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (std::int64_t c = 0; c < cells; ++c)
-    for (int q = 0; q < D3Q19::kQ; ++q) a[D3Q19::opposite(q) * stride_ + c] = static_cast<Real>(get(q, c));
-  layout_ = AaLayout::kCollided;
-}
-
-// Moments of the stored post-collision populations f*. BGK + Guo conserves mass and adds exactly
-// F to the momentum (sum_i (f_i - f_eq_i) c_i = -F/2 relaxed by 1/tau, plus (1 - 1/(2 tau)) F
-// from the source), so rho = sum f*, rho u = sum f* c - F/2 equal the pre-collision Guo moments
-// rho u = sum f c + F/2 of the streamed populations of the same step, without streaming.
-template <class Real>
-void LatticeSolver<Real>::cell_moments(int x, int y, int z, std::int64_t cell, std::uint32_t mask, double& rho,
-                                       double (&u)[3]) const {
-  const Real* f = storage_.get();
-  Real fin[D3Q19::kQ];
-  for (int q = 0; q < D3Q19::kQ; ++q) fin[q] = f[state_slot(geometry_, layout_, stride_, x, y, z, cell, q, mask)];
-  Real r = fin[0];
-  for (int q = 1; q < D3Q19::kQ; ++q) r += fin[q];
-  Real jx, jy, jz;
-  BgkGuoCollision<Real>::moments(fin, jx, jy, jz);
-  rho = static_cast<double>(r);
-  u[0] = (static_cast<double>(jx) - 0.5 * force_[0]) / rho;
-  u[1] = (static_cast<double>(jy) - 0.5 * force_[1]) / rho;
-  u[2] = (static_cast<double>(jz) - 0.5 * force_[2]) / rho;
-}
-
 template <class Real>
 Fields LatticeSolver<Real>::fields() const {
   require_no_pending("fields");  // rows swept early hold the coming step already
   Fields out;
-  const std::int64_t cells = geometry_.cells, rows = geometry_.rows();
+  const std::int64_t cells = geometry_.cells;
   out.density.resize(static_cast<std::size_t>(cells));
   out.velocity.resize(static_cast<std::size_t>(3 * cells));
   out.solid_fraction.resize(static_cast<std::size_t>(cells));
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (std::int64_t r = 0; r < rows; ++r) {
-    for (std::int64_t c = r * geometry_.nx; c < (r + 1) * geometry_.nx; ++c) {
-      // Solid cells (and, overwritten below, fluid ones).
-      out.density[c] = setup_.initial_density;
-      for (int a = 0; a < 3; ++a) out.velocity[3 * c + a] = 0;
-      out.solid_fraction[c] = geometry_.solid[c] ? 1.0 : 0.0;
-    }
-    for_each_fluid_cell(geometry_, r, [&](int x, int y, int z, std::int64_t c, std::uint32_t mask) {
-      double rho, u[3];
-      cell_moments(x, y, z, c, mask, rho, u);
-      out.density[c] = rho;
-      for (int a = 0; a < 3; ++a) out.velocity[3 * c + a] = u[a];
-    });
-  }
+  store_.cell_fields(out, setup_.initial_density);
   Coverage scratch;  // set_particles leaves the coverage to the next step: build it here if not built yet
   if (coverage_stale_) coverage_of_particles(scratch, threads_);
   for (const CoveredCell& c : (coverage_stale_ ? scratch : coverage_).cells)
@@ -413,117 +328,16 @@ Fields LatticeSolver<Real>::fields() const {
   return out;
 }
 
-// One pass over the lattice for the instability checks. The runs (most cells) sum their 19
-// stored populations row-wise, one direction at a time over contiguous x (vectorised), into
-// per-row moment buffers; the dirty cells use cell_moments. Sums in double.
 template <class Real>
 Health LatticeSolver<Real>::health() const {
   require_no_pending("health");
-  constexpr int kQ = D3Q19::kQ;
-  const std::int64_t rows = geometry_.rows();
-  const int nx = geometry_.nx, ny = geometry_.ny;
-  const double cs = std::sqrt(D3Q19::kCs2);
-  const Real* a = storage_.get();
-  const AaLayout layout = layout_;
-  double min_rho = std::numeric_limits<double>::infinity(), max_rho = -min_rho, max_u2 = 0;
-  double sum_ux = 0, sum_uy = 0, sum_uz = 0;
-  std::int64_t first_bad = std::numeric_limits<std::int64_t>::max();
-  int all_finite = 1;
-#pragma omp parallel num_threads(threads_) \
-    reduction(min : min_rho, first_bad) reduction(max : max_rho, max_u2) reduction(&& : all_finite) \
-    reduction(+ : sum_ux, sum_uy, sum_uz)
-  {
-    std::vector<double> m0(static_cast<std::size_t>(nx)), m1(m0), m2(m0), m3(m0);
-    auto account = [&](std::int64_t c, double rho, double ux, double uy, double uz) {
-      const double u2 = ux * ux + uy * uy + uz * uz;
-      const bool finite = std::isfinite(rho) && std::isfinite(u2);
-      if (!finite) all_finite = 0;
-      if (!finite || !(rho > 0) || !(u2 < cs * cs)) first_bad = std::min(first_bad, c);
-      if (finite) {
-        min_rho = std::min(min_rho, rho);
-        max_rho = std::max(max_rho, rho);
-        max_u2 = std::max(max_u2, u2);
-        sum_ux += ux;
-        sum_uy += uy;
-        sum_uz += uz;
-      }
-    };
-#pragma omp for schedule(static)
-    for (std::int64_t r = 0; r < rows; ++r) {
-      const int y = static_cast<int>(r % ny), z = static_cast<int>(r / ny);
-      const std::int64_t row = r * nx;
-      double* __restrict rho = m0.data();
-      double* __restrict jx = m1.data();
-      double* __restrict jy = m2.data();
-      double* __restrict jz = m3.data();
-      for (std::int64_t k = geometry_.run_begin[r]; k < geometry_.run_begin[r + 1]; ++k) {
-        const int x0 = geometry_.runs[k].x0, x1 = geometry_.runs[k].x1;
-        const std::uint32_t mask = geometry_.runs[k].link_mask;
-        // f*_q of cell x: state_slot of the run's first cell, shifted by x - x0 (runs exclude
-        // the x faces, so no slot of a run wraps in x).
-        const Real* src[kQ];
-        for (int q = 0; q < kQ; ++q)
-          src[q] = a + state_slot(geometry_, layout, stride_, x0, y, z, row + x0, q, mask) - x0;
-          // All 19 directions of a cell at once (constant c_q: the products fold into adds), the
-          // x loop vectorised; the checks in a second, scalar loop (a vectorised one was no faster).
-#pragma GCC ivdep
-        for (int x = x0; x < x1; ++x) {
-          double m_rho = 0, m_x = 0, m_y = 0, m_z = 0;
-#pragma GCC unroll 19
-          for (int q = 0; q < kQ; ++q) {
-            const double v = static_cast<double>(src[q][x]);
-            m_rho += v;
-            m_x += D3Q19::kC[q][0] * v;
-            m_y += D3Q19::kC[q][1] * v;
-            m_z += D3Q19::kC[q][2] * v;
-          }
-          rho[x] = m_rho;
-          jx[x] = m_x;
-          jy[x] = m_y;
-          jz[x] = m_z;
-        }
-        for (int x = x0; x < x1; ++x)
-          account(row + x, rho[x], (jx[x] - 0.5 * force_[0]) / rho[x], (jy[x] - 0.5 * force_[1]) / rho[x],
-                  (jz[x] - 0.5 * force_[2]) / rho[x]);
-      }
-      for (std::int64_t k = geometry_.dirty_begin[r]; k < geometry_.dirty_begin[r + 1]; ++k) {
-        const int x = geometry_.dirty[k].x;
-        double rho_c, u[3];
-        cell_moments(x, y, z, row + x, geometry_.dirty[k].link_mask, rho_c, u);
-        account(row + x, rho_c, u[0], u[1], u[2]);
-      }
-    }
-  }
-  Health h;
-  if (geometry_.fluid_cells > 0 && min_rho <= max_rho) {
-    h.min_density = min_rho;
-    h.max_density = max_rho;
-  }
-  h.max_speed = std::sqrt(max_u2);
-  if (geometry_.fluid_cells > 0)
-    h.mean_velocity = {sum_ux / double(geometry_.fluid_cells), sum_uy / double(geometry_.fluid_cells),
-                       sum_uz / double(geometry_.fluid_cells)};
-  h.finite = all_finite != 0;
-  h.first_bad_cell = first_bad == std::numeric_limits<std::int64_t>::max() ? -1 : first_bad;
-  return h;
+  return store_.health();
 }
 
 template <class Real>
 double LatticeSolver<Real>::total_mass() const {
   require_no_pending("total_mass");
-  const std::int64_t rows = geometry_.rows();
-  const Real* f = storage_.get();
-  double mass = 0;
-#pragma omp parallel for schedule(static) num_threads(threads_) reduction(+ : mass)
-  for (std::int64_t r = 0; r < rows; ++r) {
-    for_each_fluid_cell(geometry_, r, [&](int x, int y, int z, std::int64_t c, std::uint32_t mask) {
-      double rho = 0;
-      for (int q = 0; q < D3Q19::kQ; ++q)
-        rho += static_cast<double>(f[state_slot(geometry_, layout_, stride_, x, y, z, c, q, mask)]);
-      mass += rho;
-    });
-  }
-  return mass;
+  return store_.total_mass();
 }
 
 template <class Real>
@@ -533,9 +347,9 @@ Precision LatticeSolver<Real>::precision() const {
 
 template <class Real>
 std::size_t LatticeSolver<Real>::bytes_allocated() const {
-  return static_cast<std::size_t>(D3Q19::kQ * stride_) * sizeof(Real) + geometry_.table_bytes() + segments_.bytes() +
-         setup_.solid.capacity() * sizeof(std::uint8_t) + coverage_.bytes() + exchange_.capacity() * sizeof(Exchange) +
-         imb_out_.capacity() * sizeof(Real) + covered_by_block_.bytes() + free_rows_.bytes() + row_done_.capacity();
+  return store_.bytes() + geometry_.table_bytes() + segments_.bytes() + setup_.solid.capacity() * sizeof(std::uint8_t) +
+         coverage_.bytes() + exchange_.capacity() * sizeof(Exchange) + imb_out_.capacity() * sizeof(Real) +
+         covered_by_block_.bytes() + free_rows_.bytes() + row_done_.capacity();
 }
 
 template <class Real>
@@ -552,7 +366,7 @@ void LatticeSolver<Real>::set_equilibrium(const Fields& fields) {
     if (!geometry_.solid[c] && !(fields.density[c] > 0))
       throw std::invalid_argument("Fields.density must be > 0 in fluid cells (cell " + std::to_string(c) + ")");
   const double rho0 = setup_.initial_density;
-  write_canonical([&](int q, std::int64_t c) {
+  store_.write_canonical([&](int q, std::int64_t c) {
     double rho = rho0, u[3] = {0, 0, 0};
     if (!geometry_.solid[c]) {
       rho = fields.density[c];
@@ -568,7 +382,7 @@ std::vector<double> LatticeSolver<Real>::populations() const {
   require_no_pending("populations");
   const std::int64_t cells = geometry_.cells;
   std::vector<double> f(static_cast<std::size_t>(D3Q19::kQ * cells));
-  read_canonical([&](int q, std::int64_t c, Real v) { f[q * cells + c] = static_cast<double>(v); });
+  store_.read_canonical([&](int q, std::int64_t c, Real v) { f[q * cells + c] = static_cast<double>(v); });
   return f;
 }
 
@@ -579,7 +393,7 @@ void LatticeSolver<Real>::set_populations(const std::vector<double>& f) {
   if (static_cast<std::int64_t>(f.size()) != D3Q19::kQ * cells)
     throw std::invalid_argument("populations must hold 19*nx*ny*nz = " + std::to_string(D3Q19::kQ * cells) +
                                 " values, got " + std::to_string(f.size()));
-  write_canonical([&](int q, std::int64_t c) { return f[q * cells + c]; });
+  store_.write_canonical([&](int q, std::int64_t c) { return f[q * cells + c]; });
   broken_.clear();
 }
 

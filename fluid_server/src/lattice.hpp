@@ -1,14 +1,11 @@
 // The FluidSolver implementation: a class template over the floating-point type of the
 // populations (Real = float or double), chosen at run time by make_fluid_solver.
 //
-// Memory layout (structure of arrays): ONE population array A, kQ blocks of `stride` values,
-// block p holding slot p of all cells in C order; stride = cells rounded up to 64 bytes plus a
-// small pad that staggers the 19 streams across 4 KiB pages (no aliasing between the blocks).
-// Streaming is in place (AA pattern, stream_collide.hpp), so the array alternates between two
-// layouts (layout_); populations(), fields() and the other readers turn it into the canonical
-// f*_q of the latest step. 19 x sizeof(Real) per cell (152 B double, 76 B float) plus the
-// geometry tables (about 1.5 B per cell) and, with particles, the coverage (4 B per cell plus
-// the covered cells).
+// The populations and their readers are a PopulationStore (population_store.hpp): 19 x
+// sizeof(Real) per cell (152 B double, 76 B float), in place (AA pattern), plus the geometry
+// tables (about 1.5 B per cell) and, with particles, the coverage (4 B per cell plus the
+// covered cells). This class steps them: the plain sweep, the immersed moving boundary's
+// covered cells and loads, the early rows, and the oracle.
 #pragma once
 
 #include <cstdint>
@@ -22,6 +19,7 @@
 #include "fluid/fluid.hpp"
 #include "geometry.hpp"
 #include "imb.hpp"
+#include "population_store.hpp"
 #include "stream_collide.hpp"
 
 namespace fluid {
@@ -52,19 +50,6 @@ class LatticeSolver final : public FluidSolver {
   ParticlePhases particle_phases() const override { return phases_; }
 
  private:
-  struct FreeDeleter {
-    void operator()(Real* p) const;
-  };
-  // rho and u (Guo-shifted) of fluid cell (x, y, z) with link mask `mask` from the stored
-  // post-collision populations.
-  void cell_moments(int x, int y, int z, std::int64_t cell, std::uint32_t mask, double& rho, double (&u)[3]) const;
-  // Calls put(q, cell, f*_q) for every cell and direction (fluid cells in the current layout,
-  // solid cells from the kCollided slots they keep); parallel over rows.
-  template <class Put>
-  void read_canonical(Put&& put) const;
-  // Stores the canonical populations get(q, cell) of every cell in layout kCollided.
-  template <class Get>
-  void write_canonical(Get&& get);
   // Turns the load sums of `steps` steps into hydro_loads() (mean, plus V_p F).
   void finish_loads(std::int64_t steps);
   // Throws std::logic_error naming `what` while a begun step is not ended, and after a step that
@@ -89,10 +74,8 @@ class LatticeSolver final : public FluidSolver {
   BgkGuoCollision<Real> collision_;
   double force_[3];
   int threads_;
-  std::int64_t stride_;
-  FluidSegments segments_;                        // fluid stretches per row (the local step)
-  std::unique_ptr<Real[], FreeDeleter> storage_;  // the one population array A
-  AaLayout layout_ = AaLayout::kCollided;
+  FluidSegments segments_;       // fluid stretches per row (the local step)
+  PopulationStore<Real> store_;  // the populations (after geometry_, force_ and threads_)
   std::int64_t steps_ = 0;
   bool pending_ = false;  // begin_step() done, end_step() not yet
 
