@@ -132,7 +132,7 @@ void CouplingLoop::hub_step() {
 
 // The direct path: one request takes the fluid server to the next event, the fluid server
 // exchanging loads and states with the DEM server at every step in between (fluid_service.cpp,
-// on_coupled_advance). It judges each DEM reply as check_dem_reply does (judge_dem_reply), only
+// on_coupled_advance). It judges each DEM reply as StepChecks::dem_reply does (judge_dem_reply), only
 // to stop early; the last reply comes back here and is checked here, with this loop's messages.
 void CouplingLoop::direct_to_next_event() {
   const std::int64_t target = timeline_.next_event(st_.step);

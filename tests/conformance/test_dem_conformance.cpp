@@ -1,5 +1,5 @@
 // DEM conformance kit: the protocol behaviour every DEM process must show (proto/coupling.proto,
-// common/transport.hpp, coordinator/run.cpp CouplingRun::check_dem_reply), checked against a
+// common/transport.hpp, common/dem_step.hpp judge_dem_reply, coordinator/step_checks.cpp), checked against a
 // process started from a command line with "{endpoint}". Instances: the C++ dem_server with each
 // contact model (skipped when this build does not have the model), the Python DEM server, and
 // LBMDEM_CONFORMANCE_COMMAND from the environment (skipped when unset), e.g.
