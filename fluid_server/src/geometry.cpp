@@ -2,6 +2,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 #include "d3q19.hpp"
 
@@ -34,24 +35,32 @@ std::uint32_t link_mask(const Geometry& g, int x, int y, int z) {
   return mask;
 }
 
-Geometry build_geometry(const FluidSetup& setup) {
-  if (setup.nx <= 0) throw std::invalid_argument("FluidSetup.nx must be positive, got " + std::to_string(setup.nx));
-  if (setup.ny <= 0) throw std::invalid_argument("FluidSetup.ny must be positive, got " + std::to_string(setup.ny));
-  if (setup.nz <= 0) throw std::invalid_argument("FluidSetup.nz must be positive, got " + std::to_string(setup.nz));
+std::optional<SetupProblem> check_lattice_shape(const FluidSetup& setup) {
+  const std::pair<SetupField, const char*> axes[3] = {
+      {SetupField::kNx, "nx"}, {SetupField::kNy, "ny"}, {SetupField::kNz, "nz"}};
+  const int n[3] = {setup.nx, setup.ny, setup.nz};
+  for (int a = 0; a < 3; ++a)
+    if (n[a] <= 0) return SetupProblem{axes[a].first, axes[a].second, "must be positive, got " + std::to_string(n[a])};
   // In double first: the product of three ints can overflow int64.
-  if (double(setup.nx) * setup.ny * setup.nz > 1e12)
-    throw std::invalid_argument("FluidSetup: nx*ny*nz = " + std::to_string(double(setup.nx) * setup.ny * setup.nz) +
-                                " cells is beyond any machine (at most 1e12)");
+  const double cells = double(setup.nx) * setup.ny * setup.nz;
+  if (cells > 1e12)
+    return SetupProblem{SetupField::kCells, "",
+                        "nx*ny*nz = " + std::to_string(cells) + " cells is beyond any machine (at most 1e12)"};
+  if (!setup.solid.empty() && double(setup.solid.size()) != cells)
+    return SetupProblem{SetupField::kSolid, "solid",
+                        "must be empty or hold nx*ny*nz = " + std::to_string(std::int64_t(cells)) + " flags, got " +
+                            std::to_string(setup.solid.size())};
+  return std::nullopt;
+}
+
+Geometry build_geometry(const FluidSetup& setup) {
+  if (const auto problem = check_lattice_shape(setup)) throw std::invalid_argument(problem->message());
   Geometry g;
   g.nx = setup.nx;
   g.ny = setup.ny;
   g.nz = setup.nz;
   g.periodic = setup.periodic;
   g.cells = static_cast<std::int64_t>(g.nx) * g.ny * g.nz;
-  if (!setup.solid.empty() && static_cast<std::int64_t>(setup.solid.size()) != g.cells) {
-    throw std::invalid_argument("FluidSetup.solid must be empty or hold nx*ny*nz = " + std::to_string(g.cells) +
-                                " flags, got " + std::to_string(setup.solid.size()));
-  }
   g.solid.assign(static_cast<std::size_t>(g.cells), 0);
   for (std::size_t i = 0; i < setup.solid.size(); ++i) g.solid[i] = setup.solid[i] ? 1 : 0;
 

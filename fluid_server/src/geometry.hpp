@@ -17,6 +17,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "fluid/fluid.hpp"
@@ -47,7 +48,10 @@ struct Geometry {
   std::size_t table_bytes() const;
 };
 
-// Validates the geometric part of setup (sizes, mask) and builds the tables. Throws
+// The geometric part of check_setup: the sizes (each > 0, at most 1e12 cells) and the mask.
+std::optional<SetupProblem> check_lattice_shape(const FluidSetup& setup);
+
+// Validates the geometric part of setup (check_lattice_shape) and builds the tables. Throws
 // std::invalid_argument naming the field.
 Geometry build_geometry(const FluidSetup& setup);
 

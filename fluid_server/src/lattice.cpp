@@ -23,32 +23,6 @@ namespace {
 
 constexpr std::int64_t kAlignBytes = 64;
 
-void validate_physics(const FluidSetup& s) {
-  if (!(s.tau > 0.5) || !std::isfinite(s.tau))
-    throw std::invalid_argument("FluidSetup.tau must be finite and > 1/2, got " + std::to_string(s.tau));
-  for (double f : s.body_force)
-    if (!std::isfinite(f)) throw std::invalid_argument("FluidSetup.body_force must be finite");
-  if (!(s.initial_density > 0) || !std::isfinite(s.initial_density))
-    throw std::invalid_argument("FluidSetup.initial_density must be finite and > 0, got " +
-                                std::to_string(s.initial_density));
-  for (double u : s.initial_velocity)
-    if (!std::isfinite(u)) throw std::invalid_argument("FluidSetup.initial_velocity must be finite");
-  if (s.threads < 0) throw std::invalid_argument("FluidSetup.threads must be >= 0, got " + std::to_string(s.threads));
-  if (double(s.nx) * s.ny * s.nz > 1e12)
-    throw std::invalid_argument("FluidSetup: nx*ny*nz = " + std::to_string(double(s.nx) * s.ny * s.nz) +
-                                " cells is beyond any machine (at most 1e12)");
-  const int max_threads = 4 * std::max(1, omp_get_num_procs());
-  if (s.threads > max_threads)
-    throw std::invalid_argument("FluidSetup.threads must be at most 4 per processor (" + std::to_string(max_threads) +
-                                " here), got " + std::to_string(s.threads));
-  const SolidFractionMethod m = s.solid_fraction_method;
-  if (m != SolidFractionMethod::kLinear && m != SolidFractionMethod::kSampling && m != SolidFractionMethod::kPlain)
-    throw std::invalid_argument("FluidSetup.solid_fraction_method is not a SolidFractionMethod");
-  if (s.sampling_points < 1 || s.sampling_points > 64)
-    throw std::invalid_argument("FluidSetup.sampling_points must be between 1 and 64, got " +
-                                std::to_string(s.sampling_points));
-}
-
 const double (&as_array(const std::array<double, 3>& a))[3] { return *reinterpret_cast<const double(*)[3]>(a.data()); }
 
 }  // namespace
@@ -598,16 +572,46 @@ void LatticeSolver<Real>::restore(std::int64_t step, const std::vector<double>& 
 template class LatticeSolver<float>;
 template class LatticeSolver<double>;
 
-std::unique_ptr<FluidSolver> make_fluid_solver(const FluidSetup& setup, Precision precision) {
-  validate_physics(setup);
-  // Refuse a lattice this machine cannot hold before allocating any of it.
-  const double cells = double(setup.nx) * setup.ny * setup.nz;
+std::optional<SetupProblem> check_setup(const FluidSetup& s, Precision precision) {
+  if (auto problem = check_lattice_shape(s)) return problem;
+  auto problem = [](SetupField field, const char* member, std::string what) {
+    return std::optional<SetupProblem>(SetupProblem{field, member, std::move(what)});
+  };
+  if (!(s.tau > 0.5) || !std::isfinite(s.tau))
+    return problem(SetupField::kTau, "tau", "must be finite and > 1/2, got " + std::to_string(s.tau));
+  for (double f : s.body_force)
+    if (!std::isfinite(f)) return problem(SetupField::kBodyForce, "body_force", "must be finite");
+  if (!(s.initial_density > 0) || !std::isfinite(s.initial_density))
+    return problem(SetupField::kInitialDensity, "initial_density",
+                   "must be finite and > 0, got " + std::to_string(s.initial_density));
+  for (double u : s.initial_velocity)
+    if (!std::isfinite(u)) return problem(SetupField::kInitialVelocity, "initial_velocity", "must be finite");
+  if (s.threads < 0) return problem(SetupField::kThreads, "threads", "must be >= 0, got " + std::to_string(s.threads));
+  const int max_threads = 4 * std::max(1, omp_get_num_procs());
+  if (s.threads > max_threads)
+    return problem(
+        SetupField::kThreads, "threads",
+        "must be at most 4 per processor (" + std::to_string(max_threads) + " here), got " + std::to_string(s.threads));
+  const SolidFractionMethod m = s.solid_fraction_method;
+  if (m != SolidFractionMethod::kLinear && m != SolidFractionMethod::kSampling && m != SolidFractionMethod::kPlain)
+    return problem(SetupField::kSolidFractionMethod, "solid_fraction_method", "is not a SolidFractionMethod");
+  if (s.sampling_points < 1 || s.sampling_points > 64)
+    return problem(SetupField::kSamplingPoints, "sampling_points",
+                   "must be between 1 and 64, got " + std::to_string(s.sampling_points));
+  // A lattice this machine cannot hold, refused before any of it is allocated.
+  const double cells = double(s.nx) * s.ny * s.nz;
   const double need = cells * lattice_bytes_per_cell(precision);
   const double have = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
   if (have > 0 && need > have)
-    throw std::invalid_argument("FluidSetup: a " + std::to_string(setup.nx) + "x" + std::to_string(setup.ny) + "x" +
-                                std::to_string(setup.nz) + " lattice needs " + std::to_string(need / 1073741824.0) +
-                                " GiB, more than this machine's " + std::to_string(have / 1073741824.0) + " GiB");
+    return problem(SetupField::kMemory, "",
+                   "a " + std::to_string(s.nx) + "x" + std::to_string(s.ny) + "x" + std::to_string(s.nz) +
+                       " lattice needs " + std::to_string(need / 1073741824.0) + " GiB, more than this machine's " +
+                       std::to_string(have / 1073741824.0) + " GiB");
+  return std::nullopt;
+}
+
+std::unique_ptr<FluidSolver> make_fluid_solver(const FluidSetup& setup, Precision precision) {
+  if (const auto problem = check_setup(setup, precision)) throw std::invalid_argument(problem->message());
   if (precision == Precision::kFloat) return std::make_unique<LatticeSolver<float>>(setup);
   return std::make_unique<LatticeSolver<double>>(setup);
 }

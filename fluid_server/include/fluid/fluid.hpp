@@ -17,6 +17,8 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
 namespace fluid {
@@ -219,7 +221,42 @@ inline constexpr double lattice_bytes_per_cell(Precision precision) {
   return kPopulationsPerCell * (precision == Precision::kFloat ? 4.0 : 8.0) + 2.0;
 }
 
-// Throws std::invalid_argument for a bad setup (tau <= 1/2, empty lattice, mask of wrong size).
+// The member of a FluidSetup a set-up problem concerns (kCells: the lattice as a whole is too
+// large to index; kMemory: it does not fit this machine's memory in `precision`).
+enum class SetupField {
+  kNx,
+  kNy,
+  kNz,
+  kCells,
+  kSolid,
+  kTau,
+  kBodyForce,
+  kInitialDensity,
+  kInitialVelocity,
+  kThreads,
+  kSolidFractionMethod,
+  kSamplingPoints,
+  kMemory,
+};
+
+// What is wrong with a set-up: `member` names the FluidSetup member ("threads"; empty for
+// kCells and kMemory), `what` says what is wrong ("must be at most 4 per processor (8 here), got
+// 100000"). message() is the text make_fluid_solver throws: "FluidSetup.threads must be ...".
+struct SetupProblem {
+  SetupField field;
+  std::string member;
+  std::string what;
+  std::string message() const { return member.empty() ? "FluidSetup: " + what : "FluidSetup." + member + " " + what; }
+};
+
+// Every limit make_fluid_solver applies before it allocates, in one place, for callers that want
+// to refuse a set-up before a server exists (the coordinator's scene check): the first problem
+// found, or none. The thread limit and the memory limit are this machine's (omp_get_num_procs,
+// the physical memory).
+std::optional<SetupProblem> check_setup(const FluidSetup& setup, Precision precision);
+
+// Throws std::invalid_argument with check_setup's message for a bad setup (tau <= 1/2, empty
+// lattice, mask of wrong size, more memory than the machine has, ...).
 std::unique_ptr<FluidSolver> make_fluid_solver(const FluidSetup& setup, Precision precision);
 
 // Geometry helpers filling a solid mask (nx*ny*nz, C order). Coordinates in cell units, cell
