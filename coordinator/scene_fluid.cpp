@@ -14,7 +14,9 @@ namespace sc = lbmdem::scene;
 namespace {
 
 // Density, viscosity, dx and the LBM step (given as dt or as tau), with tau's warnings.
-void resolve_relaxation(const Where& wf, const sc::Fluid& fl, ResolvedScene& r) {
+void resolve_relaxation(const Where& root, ResolvedScene& r) {
+  const Where wf = root.child("fluid");
+  const sc::Fluid& fl = r.scene.fluid();
   FluidLattice& f = r.fluid;
   require_positive(wf, "density", fl.has_density(), fl.density(), "kg/m^3");
   require_positive(wf, "kinematic_viscosity", fl.has_kinematic_viscosity(), fl.kinematic_viscosity(), "m^2/s");
@@ -23,18 +25,24 @@ void resolve_relaxation(const Where& wf, const sc::Fluid& fl, ResolvedScene& r) 
   f.nu = fl.kinematic_viscosity();
   f.dx = fl.dx();
   switch (fl.time_step_case()) {
-    case sc::Fluid::kDt:
+    case sc::Fluid::kDt: {
       require_positive(wf, "dt", true, fl.dt(), "s");
       f.dt = fl.dt();
       f.nu_lattice = f.nu * f.dt / (f.dx * f.dx);
       f.tau = 0.5 + 3 * f.nu_lattice;
+      const std::vector<Factor> nu_lattice = {
+          {wf, "kinematic_viscosity", f.nu, 1}, {wf, "dt", f.dt, 1}, {wf, "dx", f.dx, -2}};
+      require_in_range(f.nu_lattice, nu_lattice, "the lattice viscosity nu dt / dx^2", "");
+      require_in_range(f.tau, nu_lattice, "tau = 1/2 + 3 nu dt / dx^2", "");
       break;
+    }
     case sc::Fluid::kTau:
       if (!(fl.tau() > 0.5) || !std::isfinite(fl.tau()))
         wf.fail("tau", "must be > 1/2 (BGK is unstable at tau <= 1/2), got " + num(fl.tau()));
       f.tau = fl.tau();
       f.nu_lattice = (f.tau - 0.5) / 3;
       f.dt = f.nu_lattice * f.dx * f.dx / f.nu;
+      require_in_range(f.dt, dt_factors(root, r), "dt = (tau - 1/2) dx^2 / (3 nu)", " s");
       break;
     default:
       wf.fail("dt", "missing (required): give the LBM step `dt` [s] or the relaxation time `tau`");
@@ -48,6 +56,28 @@ void resolve_relaxation(const Where& wf, const sc::Fluid& fl, ResolvedScene& r) 
     r.warnings.push_back("tau = " + num(f.tau) +
                          " > 2: half-way bounce-back walls move with tau (physics.md "
                          "section 2); expect a wall-slip error of order (tau - 1/2)^2 / H^2");
+}
+
+// The scales between SI and lattice units that the run multiplies by (common/units.cpp, the
+// output's velocities, the duct comparison's G / mu), each computed as it is there: all finite
+// and normal, or the run would turn finite numbers into 0, inf or NaN.
+void require_unit_scales_in_range(const Where& root, const ResolvedScene& r) {
+  const Where wf = root.child("fluid");
+  const FluidLattice& f = r.fluid;
+  const std::vector<Factor> dt = dt_factors(root, r);
+  const Factor rho0{wf, "density", f.rho0, 1}, dx{wf, "dx", f.dx, 1};
+  require_in_range(f.rho0 * f.nu, {rho0, {wf, "kinematic_viscosity", f.nu, 1}}, "the dynamic viscosity rho0 nu",
+                   " Pa s");
+  require_in_range(f.dx / f.dt, joined({dx}, raised(dt, -1)), "the velocity scale dx/dt", " m/s");
+  require_in_range(f.dt / f.dx, joined(raised({dx}, -1), dt), "the velocity scale dt/dx", " s/m");
+  const sc::Scene& s = r.scene;
+  if (!s.has_particles() || s.particles().particle_size() == 0) return;
+  // The hydrodynamic loads lattice -> SI (lbmdem::loads_to_si).
+  const double force = f.rho0 * std::pow(f.dx, 4) / (f.dt * f.dt);
+  require_in_range(force, joined({rho0, {wf, "dx", f.dx, 4}}, raised(dt, -2)), "the force scale rho0 dx^4 / dt^2",
+                   " N");
+  require_in_range(force * f.dx, joined({rho0, {wf, "dx", f.dx, 5}}, raised(dt, -2)),
+                   "the torque scale rho0 dx^5 / dt^2", " N m");
 }
 
 // Cells per axis (a whole number of dx) and the memory they need.
@@ -70,12 +100,30 @@ void resolve_lattice_size(const Where& wd, ResolvedScene& r) {
 }
 
 // Body force, starting velocity (lattice units), precision, IMB method and threads.
-void resolve_forcing_and_options(const Where& wf, const sc::Fluid& fl, FluidLattice& f) {
+void resolve_forcing_and_options(const Where& root, ResolvedScene& r) {
+  const Where wf = root.child("fluid");
+  const sc::Fluid& fl = r.scene.fluid();
+  FluidLattice& f = r.fluid;
+  const std::vector<Factor> dt = dt_factors(root, r);
   require_finite(wf, "pressure_gradient", fl.pressure_gradient());
   f.pressure_gradient = arr(fl.pressure_gradient());
-  for (int a = 0; a < 3; ++a) f.body_force[a] = f.pressure_gradient[a] * f.dt * f.dt / (f.rho0 * f.dx);
+  for (int a = 0; a < 3; ++a) {
+    f.body_force[a] = f.pressure_gradient[a] * f.dt * f.dt / (f.rho0 * f.dx);
+    require_in_range(f.body_force[a],
+                     joined({{wf.child("pressure_gradient"), kAxis[a], f.pressure_gradient[a], 1},
+                             {wf, "density", f.rho0, -1},
+                             {wf, "dx", f.dx, -1}},
+                            raised(dt, 2)),
+                     "the lattice body force G dt^2 / (rho0 dx)", "", f.pressure_gradient[a] != 0);
+  }
   require_finite(wf, "initial_velocity", fl.initial_velocity());
-  for (int a = 0; a < 3; ++a) f.initial_velocity[a] = arr(fl.initial_velocity())[a] * f.dt / f.dx;
+  const auto u = arr(fl.initial_velocity());
+  for (int a = 0; a < 3; ++a) {
+    f.initial_velocity[a] = u[a] * f.dt / f.dx;
+    require_in_range(f.initial_velocity[a],
+                     joined({{wf.child("initial_velocity"), kAxis[a], u[a], 1}, {wf, "dx", f.dx, -1}}, dt),
+                     "the lattice velocity u dt / dx", "", u[a] != 0);
+  }
   // Text format takes an enum's number as well as its name, and proto3 keeps numbers that
   // have no name: refuse those rather than fall back to a default.
   if (!sc::Fluid::Precision_IsValid(fl.precision()))
@@ -156,15 +204,17 @@ double fluid_memory_estimate(const FluidLattice& f) {
 
 void resolve_fluid(const Where& root, ResolvedScene& r) {
   const Where wf = root.child("fluid");
-  const sc::Fluid& fl = r.scene.fluid();
   FluidLattice& f = r.fluid;
-  resolve_relaxation(wf, fl, r);
+  resolve_relaxation(root, r);
+  require_unit_scales_in_range(root, r);
   resolve_lattice_size(root.child("domain"), r);
-  resolve_forcing_and_options(wf, fl, f);
+  resolve_forcing_and_options(root, r);
   resolve_obstacles(root, r);
   estimate_flow(r);
   const double u_lat = f.expected_max_velocity * f.dt / f.dx;
-  if (u_lat >= 0.5 * kCs)  // Mach 0.5 (u* = 0.289): far outside the weakly compressible range
+  // Mach 0.5 (u* = 0.289): far outside the weakly compressible range. Written to refuse a NaN
+  // (an estimate out of the range of double) as well.
+  if (!(u_lat < 0.5 * kCs))
     wf.fail("pressure_gradient", "drives an expected peak velocity of " + num(f.expected_max_velocity) +
                                      " m/s = " + num(u_lat) + " in lattice units (Mach " + num(u_lat / kCs) +
                                      "); the lattice velocity must stay well below the speed of sound "

@@ -17,6 +17,9 @@ void resolve_obstacles(const Where& root, ResolvedScene& r);
 void resolve_time_settings(const Where& root, ResolvedScene& r);
 void resolve_step_without_fluid(const Where& root, ResolvedScene& r);
 void resolve_run_length(const Where& root, ResolvedScene& r);
+// The inputs the coupling step is made of, for require_in_range: time.dt without a fluid,
+// fluid.dt, or fluid.tau, fluid.dx and fluid.kinematic_viscosity (dt = (tau - 1/2) dx^2 / (3 nu)).
+std::vector<Factor> dt_factors(const Where& root, const ResolvedScene& r);
 
 // scene_fluid.cpp: the lattice (tau, dt, size, forcing, IMB options), its obstacles and the
 // expected flow; sets r.dt.

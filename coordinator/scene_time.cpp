@@ -38,7 +38,19 @@ void resolve_step_without_fluid(const Where& root, ResolvedScene& r) {
     root.child("domain").fail("obstacles", "obstacles are fluid-only; this scene has no fluid");
 }
 
-// time.dt against the fluid's step, and the run length in steps.
+std::vector<Factor> dt_factors(const Where& root, const ResolvedScene& r) {
+  const sc::Scene& s = r.scene;
+  if (!s.has_fluid()) return {{root.child("time"), "dt", s.time().dt(), 1}};
+  const Where wf = root.child("fluid");
+  const sc::Fluid& fl = s.fluid();
+  if (fl.time_step_case() == sc::Fluid::kDt) return {{wf, "dt", fl.dt(), 1}};
+  return {{wf, "tau", fl.tau(), 1, (fl.tau() - 0.5) / 3},
+          {wf, "dx", fl.dx(), 2},
+          {wf, "kinematic_viscosity", fl.kinematic_viscosity(), -1}};
+}
+
+// time.dt against the fluid's step, the run length in steps, and what the time section derives
+// from them: the simulated time and the DEM sub-step.
 void resolve_run_length(const Where& root, ResolvedScene& r) {
   const Where wt = root.child("time");
   const sc::Time& t = r.scene.time();
@@ -63,6 +75,15 @@ void resolve_run_length(const Where& root, ResolvedScene& r) {
     default:
       wt.fail("steps", "missing (required): give time.steps or time.duration");
   }
+  // The DEM's sub-step (DemSetup.substep), refused at 0 or subnormal: the particles would not move.
+  const std::vector<Factor> dt = dt_factors(root, r);
+  if (r.scene.has_particles() && r.scene.particles().particle_size() > 0)
+    require_in_range(r.dt / r.dem_substeps, joined(dt, {{wt, "dem_substeps", double(r.dem_substeps), -1}}),
+                     "the DEM sub-step dt / dem_substeps", " s");
+  // The simulated time of the last step (every frame's and series row's time is at most that).
+  const Factor length = t.length_case() == sc::Time::kSteps ? Factor{wt, "steps", double(t.steps()), 1}
+                                                            : Factor{wt, "duration", t.duration(), 1};
+  require_in_range(double(r.steps) * r.dt, joined({length}, dt), "the simulated time steps x dt", " s");
 }
 
 }  // namespace coord
