@@ -20,6 +20,20 @@ void resolve_domain(const Where& root, ResolvedScene& r) {
   r.size = arr(s.domain().size());
   for (int a = 0; a < 3; ++a)
     if (r.size[a] <= 0) wd.child("size").fail(kAxis[a], "must be > 0 m, got " + num(r.size[a]));
+  // The upper corner origin + size (the DEM's box, the walls, the particles' range): finite, and
+  // far enough from 0 for double precision to keep the box's size there (to 1e-6 of it).
+  for (int a = 0; a < 3; ++a) {
+    const double hi = r.origin[a] + r.size[a];
+    const bool origin_larger = std::abs(r.origin[a]) > r.size[a];
+    const Where w = wd.child(origin_larger ? "origin" : "size");
+    if (!std::isfinite(hi))
+      w.fail(kAxis[a], "gives the box's upper corner origin + size = " + num(hi) +
+                           " m, beyond the largest double (1.8e308): move the origin nearer 0");
+    if (std::abs((hi - r.origin[a]) - r.size[a]) > 1e-6 * r.size[a])
+      wd.child("origin").fail(kAxis[a], "is " + num(r.origin[a]) + " m, so far from 0 that the box's size " +
+                                            num(r.size[a]) + " m is lost in rounding there (origin + size - origin = " +
+                                            num(hi - r.origin[a]) + " m): move the origin nearer 0");
+  }
   r.periodic = {s.domain().periodic_x(), s.domain().periodic_y(), s.domain().periodic_z()};
   require_finite(root, "gravity", s.gravity());
   r.gravity = arr(s.gravity());

@@ -144,6 +144,61 @@ void resolve_forcing_and_options(const Where& root, ResolvedScene& r) {
   f.threads = fl.threads();
 }
 
+// The lattice as the fluid server will be set up with it (servers.cpp sends it, the server's
+// on_setup builds this FluidSetup) against every limit the solver applies (fluid::check_setup):
+// what the server would refuse is refused here, naming the scene field it comes from. Before
+// the obstacles: the solid mask, built here with nx*ny*nz flags, is left out (the memory limit
+// is checked before it is allocated).
+void refuse_what_the_solver_refuses(const Where& root, const ResolvedScene& r) {
+  const FluidLattice& f = r.fluid;
+  fluid::FluidSetup setup;
+  setup.nx = f.nx;
+  setup.ny = f.ny;
+  setup.nz = f.nz;
+  setup.periodic = r.periodic;
+  setup.tau = f.tau;
+  setup.body_force = f.body_force;
+  setup.initial_density = 1.0;
+  setup.initial_velocity = f.initial_velocity;
+  setup.threads = f.threads;
+  setup.solid_fraction_method = f.solid_fraction == "sampling" ? fluid::SolidFractionMethod::kSampling
+                                : f.solid_fraction == "plain"  ? fluid::SolidFractionMethod::kPlain
+                                                               : fluid::SolidFractionMethod::kLinear;
+  setup.sampling_points = f.sampling_points;
+  const auto problem =
+      fluid::check_setup(setup, f.precision == "float" ? fluid::Precision::kFloat : fluid::Precision::kDouble);
+  if (!problem) return;
+  const Where wf = root.child("fluid"), wd = root.child("domain");
+  const std::string what = problem->what + " (a limit of the fluid solver)";
+  switch (problem->field) {
+    case fluid::SetupField::kNx:
+    case fluid::SetupField::kNy:
+    case fluid::SetupField::kNz:
+      wd.child("size").fail(kAxis[int(problem->field) - int(fluid::SetupField::kNx)],
+                            "gives a lattice " + problem->member + " that " + what);
+    case fluid::SetupField::kCells:
+    case fluid::SetupField::kMemory:
+      wd.fail("size", "with dx = " + num(f.dx) + " m: " + what + "; use a coarser dx or a smaller box");
+    case fluid::SetupField::kSolid:
+      wd.fail("obstacles", what);
+    case fluid::SetupField::kTau:
+      wf.fail(r.scene.fluid().time_step_case() == sc::Fluid::kDt ? "dt" : "tau", "gives tau that " + what);
+    case fluid::SetupField::kBodyForce:
+      wf.fail("pressure_gradient", "gives a lattice body force that " + what);
+    case fluid::SetupField::kInitialDensity:
+      wf.fail("density", "gives a lattice density that " + what);
+    case fluid::SetupField::kInitialVelocity:
+      wf.fail("initial_velocity", "gives a lattice velocity that " + what);
+    case fluid::SetupField::kThreads:
+      wf.fail("threads", what);
+    case fluid::SetupField::kSolidFractionMethod:
+      wf.fail("solid_fraction", what);
+    case fluid::SetupField::kSamplingPoints:
+      wf.fail("sampling_points", what);
+  }
+  wf.fail_here(problem->message());  // a field added to fluid::SetupField and not mapped here
+}
+
 // Largest expected velocity of a body-force driven flow from the exact steady solution
 // (plane channel or rectangular duct, physics.md section 2). 0 when no estimate applies.
 void estimate_flow(ResolvedScene& s) {
@@ -209,6 +264,7 @@ void resolve_fluid(const Where& root, ResolvedScene& r) {
   require_unit_scales_in_range(root, r);
   resolve_lattice_size(root.child("domain"), r);
   resolve_forcing_and_options(root, r);
+  refuse_what_the_solver_refuses(root, r);
   resolve_obstacles(root, r);
   estimate_flow(r);
   const double u_lat = f.expected_max_velocity * f.dt / f.dx;

@@ -136,4 +136,43 @@ TEST(SceneLimits, DerivedValuesOutOfRangeAreRefusedNamingTheirCause) {
   EXPECT_NEAR(s.fluid.dt, 0.1 * 1e-12 / 1e-6, 1e-20);
 }
 
+// Class 2: what the fluid server refuses (fluid::check_setup, which make_fluid_solver applies) is
+// refused by the scene, naming the scene field; and the box's upper corner is finite.
+TEST(SceneLimits, TheScenesCheckAppliesTheFluidSolversLimits) {
+  const int most = 4 * std::max(1, omp_get_num_procs());
+  expect_refusals({
+      {"threads", replace(kDuct, "tau: 0.8", "tau: 0.8 threads: 100000"),
+       "s.pbtxt:10: fluid.threads: must be at most 4 per processor (" + std::to_string(most) +
+           " here), got 100000 (a limit of the fluid solver)"},
+      {"corner overflows (origin)",
+       replace(kDem, "domain { size { x: 1e-3", "domain { origin { x: 1.7e308 } size { x: 1.5e308"),
+       "s.pbtxt:1: domain.origin.x: gives the box's upper corner origin + size = inf m"},
+  });
+  EXPECT_NE(refusal(replace(kDem, "y: 1e-3 z: 1e-3 } }", "y: 1.7e308 z: 1e-3 } origin { y: 1e308 } }"))
+                .find("s.pbtxt:1: domain.size.y: gives the box's upper corner origin + size = inf m"),
+            std::string::npos);
+  // A box so far from 0 that its size is lost in rounding.
+  EXPECT_NE(refusal(replace(kDem, "domain { size", "domain { origin { z: 1e20 } size"))
+                .find("s.pbtxt:1: domain.origin.z: is 1e+20 m, so far from 0 that the box's size 0.001 m is lost"),
+            std::string::npos)
+      << refusal(replace(kDem, "domain { size", "domain { origin { z: 1e20 } size"));
+  // The most threads the solver takes are taken.
+  EXPECT_NO_THROW(coord::parse_scene(replace(kDuct, "tau: 0.8", "tau: 0.8 threads: " + std::to_string(most)), "t"));
+  // The library's check is the one make_fluid_solver applies.
+  fluid::FluidSetup setup;
+  setup.nx = setup.ny = setup.nz = 8;
+  setup.threads = most + 1;
+  const auto problem = fluid::check_setup(setup, fluid::Precision::kDouble);
+  ASSERT_TRUE(problem.has_value());
+  EXPECT_EQ(problem->field, fluid::SetupField::kThreads);
+  try {
+    fluid::make_fluid_solver(setup, fluid::Precision::kDouble);
+    ADD_FAILURE() << "make_fluid_solver took " << setup.threads << " threads";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()), problem->message());
+  }
+  setup.threads = 0;
+  EXPECT_FALSE(fluid::check_setup(setup, fluid::Precision::kDouble).has_value());
+}
+
 }  // namespace
