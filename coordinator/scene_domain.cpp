@@ -39,6 +39,37 @@ void resolve_domain(const Where& root, ResolvedScene& r) {
   r.gravity = arr(s.gravity());
 }
 
+namespace {
+
+// A point of a half-space's plane in cells of the lattice, for fluid::mark_solid_halfspace:
+// (p - origin) / dx, unless that overflows (a point some 1e308 cells from the origin, which a
+// box corner may be: it bounds nothing on that side). Then the point of the plane nearest the
+// origin: its offset p . n - origin . n along the unit normal n, from dot products scaled by 1/4
+// (no partial sum can overflow then, |p . n| <= |p|), and held within 1e299 cells (a plane that
+// far leaves every cell on the same side: the same cells).
+std::array<double, 3> plane_point_in_cells(const std::array<double, 3>& p, const std::array<double, 3>& normal,
+                                           const ResolvedScene& r) {
+  const double dx = r.fluid.dx;
+  std::array<double, 3> c;
+  for (int a = 0; a < 3; ++a) c[a] = (p[a] - r.origin[a]) / dx;
+  if (std::isfinite(c[0]) && std::isfinite(c[1]) && std::isfinite(c[2])) return c;
+  // The unit normal as mark_solid_halfspace forms it: by the largest component, then the length.
+  const double largest = std::max({std::abs(normal[0]), std::abs(normal[1]), std::abs(normal[2])});
+  std::array<double, 3> n;
+  for (int a = 0; a < 3; ++a) n[a] = normal[a] / largest;
+  const double length = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+  for (double& v : n) v /= length;
+  double quarter = 0;  // (p - origin) . n / 4
+  for (int a = 0; a < 3; ++a) quarter += 0.25 * p[a] * n[a];
+  for (int a = 0; a < 3; ++a) quarter -= 0.25 * r.origin[a] * n[a];
+  constexpr double kFar = 1e299;  // cells
+  const double offset = 4 * std::clamp(quarter / dx, -kFar, kFar);
+  for (int a = 0; a < 3; ++a) c[a] = offset * n[a];
+  return c;
+}
+
+}  // namespace
+
 // Marks the obstacles' cells in r.fluid.solid (the lattice is resolved already).
 void resolve_obstacles(const Where& root, ResolvedScene& r) {
   const sc::Scene& s = r.scene;
@@ -65,7 +96,8 @@ void resolve_obstacles(const Where& root, ResolvedScene& r) {
       require_finite(wo.child("half_space"), "normal", ob.half_space().normal());
       const auto nrm = arr(ob.half_space().normal());
       if (std::hypot(nrm[0], nrm[1], nrm[2]) == 0) wo.child("half_space").fail("normal", "must not be zero");
-      fluid::mark_solid_halfspace(f.solid, f.nx, f.ny, f.nz, to_cells(ob.half_space().point()), nrm);
+      fluid::mark_solid_halfspace(f.solid, f.nx, f.ny, f.nz, plane_point_in_cells(arr(ob.half_space().point()), nrm, r),
+                                  nrm);
     } else {
       wo.fail_here("an obstacle needs a shape: box { } or half_space { }");
     }

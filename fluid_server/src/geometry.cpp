@@ -1,5 +1,7 @@
 #include "geometry.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -111,6 +113,8 @@ void check_mask(std::vector<std::uint8_t>& solid, int nx, int ny, int nz) {
 // An empty mask is first resized to nx*ny*nz fluid cells; a box is closed (lo <= c <= hi).
 void mark_solid_box(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& lo,
                     const std::array<double, 3>& hi) {
+  for (int a = 0; a < 3; ++a)
+    if (std::isnan(lo[a]) || std::isnan(hi[a])) throw std::invalid_argument("solid box: a corner is NaN");
   check_mask(solid, nx, ny, nz);
   for (int z = 0; z < nz; ++z)
     for (int y = 0; y < ny; ++y)
@@ -124,15 +128,28 @@ void mark_solid_box(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, co
       }
 }
 
+// The unit normal: divided by its largest |component| first (components in [-1, 1], the largest
+// +-1: nothing overflows or underflows to zero), then by that vector's length (in [1, sqrt 3]).
+// With a finite point and |n| = 1 each term of (c - point) . n is finite, and when the sum
+// overflows the term left is smaller than the partial sum: the sign, all that is used, is right.
 void mark_solid_halfspace(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& point,
                           const std::array<double, 3>& normal) {
+  const double largest = std::max({std::abs(normal[0]), std::abs(normal[1]), std::abs(normal[2])});
+  if (!std::isfinite(largest) || !(largest > 0))
+    throw std::invalid_argument("solid half-space: the normal must be finite and non-zero");
+  for (double p : point)
+    if (!std::isfinite(p)) throw std::invalid_argument("solid half-space: the point must be finite");
+  double n[3];
+  for (int a = 0; a < 3; ++a) n[a] = normal[a] / largest;
+  const double length = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+  for (double& v : n) v /= length;
   check_mask(solid, nx, ny, nz);
   for (int z = 0; z < nz; ++z)
     for (int y = 0; y < ny; ++y)
       for (int x = 0; x < nx; ++x) {
         const double c[3] = {x + 0.5, y + 0.5, z + 0.5};
         double d = 0;
-        for (int a = 0; a < 3; ++a) d += (c[a] - point[a]) * normal[a];
+        for (int a = 0; a < 3; ++a) d += (c[a] - point[a]) * n[a];
         if (d < 0)
           solid[static_cast<std::size_t>(x + static_cast<std::int64_t>(nx) * (y + static_cast<std::int64_t>(ny) * z))] =
               1;

@@ -175,4 +175,70 @@ TEST(SceneLimits, TheScenesCheckAppliesTheFluidSolversLimits) {
   EXPECT_FALSE(fluid::check_setup(setup, fluid::Precision::kDouble).has_value());
 }
 
+std::vector<std::uint8_t> half_space(const std::array<double, 3>& point, const std::array<double, 3>& normal) {
+  std::vector<std::uint8_t> solid;
+  fluid::mark_solid_halfspace(solid, 12, 10, 9, point, normal);
+  return solid;
+}
+
+// Class 4: a half-space normal of any finite non-zero size marks the cells of its unit vector
+// ((c - point) . normal overflowed to +-inf and NaN with components near 1e308).
+TEST(SceneLimits, HalfSpaceNormalsOfAnyScaleMarkTheCellsOfTheirUnitVector) {
+  // No cell centre lies within 0.1 cells of the plane: round-off cannot move a cell across it.
+  const std::array<double, 3> point{5.37, 4.11, 4.73}, n{1.5, -1.5, 1};
+  const double length = std::sqrt(1.5 * 1.5 * 2 + 1);
+  const auto unit = half_space(point, {n[0] / length, n[1] / length, n[2] / length});
+  const auto count = std::count(unit.begin(), unit.end(), 1);
+  EXPECT_GT(count, 100);
+  EXPECT_LT(count, 12 * 10 * 9 - 100);
+  std::vector<double> scales = {1e-320, 1e308 / 1.5};  // subnormal components; the largest finite
+  for (int e = -300; e <= 300; e += 25) scales.push_back(std::pow(10.0, e));
+  for (double scale : scales) {
+    const auto scaled = half_space(point, {n[0] * scale, n[1] * scale, n[2] * scale});
+    EXPECT_EQ(std::count(scaled.begin(), scaled.end(), 1), count) << "normal scaled by " << scale;
+    EXPECT_TRUE(scaled == unit) << "normal scaled by " << scale;
+  }
+  // Through the scene: the normal (1.5e308, -1.5e308, 1e308) and its small copy.
+  const std::string obstacle =
+      "periodic_x: true obstacles { half_space { point { x: 8.37e-6 y: 5.11e-6 z: 7.73e-6 } normal ";
+  const auto big = coord::parse_scene(
+      replace(kDuct, "periodic_x: true", obstacle + "{ x: 1.5e308 y: -1.5e308 z: 1e308 } } }"), "b.pbtxt");
+  const auto small =
+      coord::parse_scene(replace(kDuct, "periodic_x: true", obstacle + "{ x: 1.5 y: -1.5 z: 1 } } }"), "s.pbtxt");
+  ASSERT_FALSE(small.fluid.solid.empty());
+  EXPECT_TRUE(big.fluid.solid == small.fluid.solid);
+  // A point beyond the range of double in cells: (1e308, -1e308, 0) m lies on the plane
+  // x + y + 0.3 z = 0 through the centre of a box at (-10, -6, -6) um, and marks the cells that
+  // the point (0, 0, 0) marks (it overflowed to (inf, -inf) in cells: NaN, no cell solid).
+  const std::string centred =
+      replace(kDuct, "periodic_x: true", "periodic_x: true origin { x: -10e-6 y: -6e-6 z: -6e-6 }");
+  auto plane_through = [&](const std::string& point) {
+    return coord::parse_scene(replace(centred, "periodic_x: true",
+                                      "periodic_x: true obstacles { half_space { point { " + point +
+                                          " } normal { x: 1 y: 1 z: 0.3 } } }"),
+                              "p.pbtxt")
+        .fluid.solid;
+  };
+  const auto near = plane_through("x: 0 y: 0 z: 0"), far = plane_through("x: 1e308 y: -1e308 z: 0");
+  EXPECT_GT(std::count(near.begin(), near.end(), 1), 500);
+  EXPECT_TRUE(far == near);
+  // Far on the fluid's side every cell is solid: refused as filling the box, as it does.
+  EXPECT_NE(refusal(replace(kDuct, "periodic_x: true",
+                            "periodic_x: true obstacles { half_space { point { y: 1e308 } normal { y: 1 } } }"))
+                .find("s.pbtxt:4: domain.obstacles: fill the whole box"),
+            std::string::npos);
+  EXPECT_THROW(half_space({0, std::numeric_limits<double>::infinity(), 0}, {0, 1, 0}), std::invalid_argument);
+  EXPECT_THROW(half_space(point, {0, 0, 0}), std::invalid_argument);
+  EXPECT_THROW(half_space(point, {std::numeric_limits<double>::infinity(), 0, 0}), std::invalid_argument);
+  const auto below = half_space({0, -1.7e308, 0}, {0.3, 1, -0.2});
+  EXPECT_EQ(std::count(below.begin(), below.end(), 1), 0);
+  const auto above = half_space({1.7e308, 1.7e308, 1.7e308}, {1, 1, 1});
+  EXPECT_EQ(std::count(above.begin(), above.end(), 1), 12 * 10 * 9);
+  // A box corner far outside the lattice bounds nothing on that side; a NaN one is refused.
+  std::vector<std::uint8_t> box;
+  fluid::mark_solid_box(box, 12, 10, 9, {-std::numeric_limits<double>::infinity(), 0, 0}, {3, 1e300, 1e300});
+  EXPECT_EQ(std::count(box.begin(), box.end(), 1), 3 * 10 * 9);
+  EXPECT_THROW(fluid::mark_solid_box(box, 12, 10, 9, {std::nan(""), 0, 0}, {3, 3, 3}), std::invalid_argument);
+}
+
 }  // namespace

@@ -261,9 +261,13 @@ std::unique_ptr<FluidSolver> make_fluid_solver(const FluidSetup& setup, Precisio
 
 // Geometry helpers filling a solid mask (nx*ny*nz, C order). Coordinates in cell units, cell
 // (x, y, z) has its centre at (x + 1/2, y + 1/2, z + 1/2); a cell is solid when its centre is inside.
+// Box corners may be infinite (a box unbounded on that side), not NaN (std::invalid_argument).
 void mark_solid_box(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& lo,
                     const std::array<double, 3>& hi);
-// Half-space behind a plane: centres c with (c - point) . normal < 0 become solid.
+// Half-space behind a plane: centres c with (c - point) . n < 0 become solid, n the unit vector
+// of `normal`. Any finite non-zero normal marks the cells of its unit vector, however large or
+// small its components (it is divided by its largest component first, then by its length: no
+// overflow, no underflow to zero). The point must be finite; std::invalid_argument otherwise.
 void mark_solid_halfspace(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& point,
                           const std::array<double, 3>& normal);
 
