@@ -6,8 +6,12 @@
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 
+#include <sys/stat.h>
+
+#include <cerrno>
+#include <cstring>
 #include <fstream>
-#include <sstream>
+#include <string_view>
 
 #include "scene_sections.hpp"
 
@@ -52,8 +56,10 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
   gp::TextFormat::ParseInfoTree tree;
   ResolvedScene r;
   r.file = file_label;
-  r.text = text;
-  r.scene = parse_text(text, file_label, &tree);
+  // A UTF-8 byte-order mark (editors on Windows write one) is no part of the text format.
+  constexpr std::string_view kBom = "\xEF\xBB\xBF";
+  r.text = std::string_view(text).substr(0, kBom.size()) == kBom ? text.substr(kBom.size()) : text;
+  r.scene = parse_text(r.text, file_label, &tree);
   const sc::Scene& s = r.scene;
   const Where root(&r.file, &tree, sc::Scene::descriptor(), "", 1);
   r.name = s.name().empty() ? file_label : s.name();
@@ -78,11 +84,28 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
 }
 
 ResolvedScene load_scene_file(const std::string& path) {
+  // A scene is a short text file: a directory, a device (/dev/zero never ends) or a file of
+  // gigabytes is refused before it is read. Pipes (bash's <(...)) are read up to the limit.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) throw InputError(path + ": cannot open the scene file: " + std::strerror(errno));
+  if (S_ISDIR(st.st_mode)) throw InputError(path + ": is a directory, not a scene file");
+  if (!S_ISREG(st.st_mode) && !S_ISFIFO(st.st_mode))
+    throw InputError(path + ": is not a regular file (a device or a socket); give a scene file");
+  const auto too_large = [&] {
+    return InputError(path + ": is larger than " + std::to_string(kLargestSceneFile >> 20) +
+                      " MiB; a scene is a short text file (list many particles in a generated scene of less)");
+  };
+  if (S_ISREG(st.st_mode) && st.st_size > kLargestSceneFile) throw too_large();
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot open the scene file");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return parse_scene(ss.str(), path);
+  std::string text;
+  char chunk[65536];
+  while (in.read(chunk, sizeof chunk) || in.gcount() > 0) {
+    text.append(chunk, std::size_t(in.gcount()));
+    if (text.size() > std::size_t(kLargestSceneFile)) throw too_large();  // it grew, or a pipe
+  }
+  if (in.bad()) throw InputError(path + ": cannot read the scene file");
+  return parse_scene(text, path);
 }
 
 }  // namespace coord

@@ -81,7 +81,10 @@ struct ResolvedScene {
   std::vector<std::string> warnings;
 };
 
-// Parse and validate. Throws InputError ("FILE:LINE: FIELD: what is wrong").
+// Parse and validate. Throws InputError ("FILE:LINE: FIELD: what is wrong"). A scene file is a
+// regular file (or a pipe) of at most kLargestSceneFile bytes; a UTF-8 byte-order mark in front
+// of the text is dropped (ResolvedScene::text is the text without it).
+inline constexpr std::int64_t kLargestSceneFile = std::int64_t(16) << 20;
 ResolvedScene load_scene_file(const std::string& path);
 ResolvedScene parse_scene(const std::string& text, const std::string& file_label);
 // The scene compiled into the coordinator (scenes/default.pbtxt).
@@ -92,5 +95,21 @@ void print_check(const ResolvedScene& scene, std::ostream& out);
 
 // Bytes the fluid server will allocate for the lattice (populations and flags).
 double fluid_memory_estimate(const FluidLattice& f);
+
+// What a whole run of the scene writes to --out (run.h5, run.xdmf, series.csv, summary.json), as
+// the output's timeline makes it (coordinator/timeline.hpp: frames at multiples of the intervals,
+// the initial ones when write_initial, a series row per report and at the last step). The bytes
+// are an estimate: the datasets exactly, the HDF5 and XDMF overhead per frame and the series
+// rows approximately (scene_output.cpp). Checkpoints are not counted (--checkpoint-every).
+struct OutputEstimate {
+  std::int64_t field_frames = 0, particle_frames = 0, series_rows = 0;
+  double field_frame_bytes = 0, particle_frame_bytes = 0, series_bytes = 0;
+  double bytes = 0;  // all of it
+};
+OutputEstimate estimate_output(const ResolvedScene& scene);
+// estimate_output(scene).bytes: what the run needs free on the --out file system.
+double output_bytes_estimate(const ResolvedScene& scene);
+// Above this estimate `check` and `run` warn (scene.warnings).
+inline constexpr double kLargeOutputBytes = 10e9;
 
 }  // namespace coord

@@ -56,6 +56,10 @@ void print_check(const ResolvedScene& r, std::ostream& out) {
   }
   out << "output: fields every " << r.field_interval << " steps, particles every " << r.particle_interval
       << ", report every " << r.report_interval << "\n";
+  const OutputEstimate e = estimate_output(r);
+  out << "  output size estimate = " << e.bytes / 1e6 << " MB (" << e.field_frames << " field frames of "
+      << e.field_frame_bytes / 1e6 << " MB, " << e.particle_frames << " particle frames of "
+      << e.particle_frame_bytes / 1e6 << " MB, " << e.series_rows << " series rows)\n";
   out << "stability checks: every " << r.check_interval << " steps; limits: lattice speed " << r.max_lattice_speed
       << ", density deviation " << r.max_density_deviation << ", overlap " << r.max_overlap << " radii";
   if (r.max_particle_speed > 0) out << ", particle speed " << r.max_particle_speed << " m/s";

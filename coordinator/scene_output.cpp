@@ -20,7 +20,50 @@ void resolve_output(const Where& root, ResolvedScene& r) {
   r.report_interval = interval("report_interval", o.has_report_interval(), o.report_interval(),
                                std::max<std::int64_t>(1, r.steps / 100));
   r.write_initial = o.has_write_initial() ? o.write_initial() : true;
+  const OutputEstimate e = estimate_output(r);
+  if (e.bytes > kLargeOutputBytes)
+    r.warnings.push_back("the run will write about " + num(e.bytes / 1e9) + " GB to --out (" +
+                         std::to_string(e.field_frames) + " field frames of " + num(e.field_frame_bytes / 1e6) +
+                         " MB, " + std::to_string(e.particle_frames) + " particle frames of " +
+                         num(e.particle_frame_bytes / 1e6) + " MB, " + std::to_string(e.series_rows) +
+                         " series rows); raise output.field_interval or output.particle_interval if that is "
+                         "more than you need");
 }
+
+namespace {
+// Per frame beyond its datasets: its HDF5 group, dataset headers and attributes, and its block
+// in run.xdmf. Measured on runs of 201 frames: 1.3 KB + 1.2 KB for a field frame (three
+// datasets), 2.9 KB + 2.0 KB for a particle frame (eight).
+constexpr double kFieldFrameOverhead = 2.5e3;
+constexpr double kParticleFrameOverhead = 5e3;
+// A series.csv row: 19 numbers, 120 B in those runs, up to about 320 B with every column busy.
+constexpr double kSeriesRowBytes = 200;
+// run.h5's root attributes (the scene text comes on top), the series header, summary.json.
+constexpr double kFixedOutputBytes = 16e3;
+}  // namespace
+
+OutputEstimate estimate_output(const ResolvedScene& r) {
+  OutputEstimate e;
+  const std::int64_t initial = r.write_initial ? 1 : 0;
+  if (r.has_fluid) {
+    e.field_frames = r.steps / r.field_interval + initial;
+    // density, velocity (3) and solid fraction, 8 bytes each per cell.
+    e.field_frame_bytes = double(r.fluid.cells()) * 5 * 8 + kFieldFrameOverhead;
+  }
+  if (r.has_particles) {
+    e.particle_frames = r.steps / r.particle_interval + initial;
+    // id and radius, then position, velocity, angular velocity, hydro force and torque, contact
+    // force (3 each), 8 bytes each per particle.
+    e.particle_frame_bytes = double(r.dem.particles().id_size()) * (2 + 6 * 3) * 8 + kParticleFrameOverhead;
+  }
+  e.series_rows = r.steps / r.report_interval + (r.steps % r.report_interval != 0 ? 1 : 0);
+  e.series_bytes = double(e.series_rows) * kSeriesRowBytes;
+  e.bytes = double(e.field_frames) * e.field_frame_bytes + double(e.particle_frames) * e.particle_frame_bytes +
+            e.series_bytes + kFixedOutputBytes + double(r.text.size());
+  return e;
+}
+
+double output_bytes_estimate(const ResolvedScene& r) { return estimate_output(r).bytes; }
 
 // The plane of the duct comparison (summary.json duct_l2_error): a periodic x duct driven along x.
 void resolve_duct_error_plane(const Where& root, ResolvedScene& r) {

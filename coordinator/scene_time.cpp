@@ -8,6 +8,11 @@ namespace coord {
 
 namespace sc = lbmdem::scene;
 
+namespace {
+// The longest run, in coupling steps (time.steps, or time.duration / dt).
+constexpr std::int64_t kMostSteps = 1000000000000;
+}  // namespace
+
 void resolve_time_settings(const Where& root, ResolvedScene& r) {
   const sc::Scene& s = r.scene;
   if (!s.has_time()) root.fail("time", "missing (required): run length");
@@ -60,6 +65,9 @@ void resolve_run_length(const Where& root, ResolvedScene& r) {
   switch (t.length_case()) {
     case sc::Time::kSteps:
       if (t.steps() < 1) wt.fail("steps", "must be >= 1, got " + std::to_string(t.steps()));
+      // The cap of a duration's steps below, for the same reason: a run beyond it cannot end.
+      if (t.steps() > kMostSteps)
+        wt.fail("steps", "is " + std::to_string(t.steps()) + " steps; too many (at most 1e12)");
       r.steps = t.steps();
       break;
     case sc::Time::kDuration:
@@ -68,7 +76,7 @@ void resolve_run_length(const Where& root, ResolvedScene& r) {
       {
         // In double: no overflow. At least one step, however short the duration.
         const double steps = std::max(1.0, std::ceil(t.duration() / r.dt - 1e-9));
-        if (!(steps <= 1e12)) wt.fail("duration", "is " + num(steps) + " steps; too many (at most 1e12)");
+        if (!(steps <= double(kMostSteps))) wt.fail("duration", "is " + num(steps) + " steps; too many (at most 1e12)");
         r.steps = std::int64_t(steps);
       }
       break;

@@ -241,4 +241,100 @@ TEST(SceneLimits, HalfSpaceNormalsOfAnyScaleMarkTheCellsOfTheirUnitVector) {
   EXPECT_THROW(fluid::mark_solid_box(box, 12, 10, 9, {std::nan(""), 0, 0}, {3, 3, 3}), std::invalid_argument);
 }
 
+// Class 5: the run length is capped as a duration's is; the output's size is estimated (and
+// warned of when large); the scene file is a regular file of at most 16 MiB, a BOM allowed.
+TEST(SceneLimits, RunLengthIsCappedAsADurationIs) {
+  expect_refusals({
+      {"INT64_MAX steps", replace(kDuct, "steps: 10", "steps: 9223372036854775807"),
+       "s.pbtxt:13: time.steps: is 9223372036854775807 steps; too many (at most 1e12)"},
+      {"just beyond", replace(kDuct, "steps: 10", "steps: 1000000000001"), "s.pbtxt:13: time.steps: is 1000000000001"},
+  });
+  EXPECT_EQ(coord::parse_scene(replace(kDuct, "steps: 10", "steps: 1000000000000"), "d").steps, 1000000000000);
+}
+
+TEST(SceneLimits, OutputSizeIsEstimatedAndWarnedOfWhenLarge) {
+  // 20 x 12 x 12 cells, fields every 100 of 1000 steps and the initial frame: 11 frames of 40 B a
+  // cell; reports every 10 steps: 100 rows.
+  const auto s = coord::parse_scene(
+      replace(kDuct, "steps: 10 }", "steps: 1000 }\noutput { field_interval: 100 report_interval: 10 }"), "d");
+  const coord::OutputEstimate e = coord::estimate_output(s);
+  EXPECT_EQ(e.field_frames, 11);
+  EXPECT_EQ(e.particle_frames, 0);
+  EXPECT_EQ(e.series_rows, 100);
+  EXPECT_GE(e.field_frame_bytes, 20 * 12 * 12 * 40.0);
+  EXPECT_LT(e.field_frame_bytes, 20 * 12 * 12 * 40.0 + 16e3);
+  EXPECT_GE(e.bytes, 11 * e.field_frame_bytes + e.series_bytes);
+  EXPECT_EQ(coord::output_bytes_estimate(s), e.bytes);
+  for (const auto& w : s.warnings) EXPECT_EQ(w.find("GB to --out"), std::string::npos) << w;
+  // Every step for 1e6 steps: 1e6 frames of 0.1177 MB, 117.7 GB.
+  const auto big =
+      coord::parse_scene(replace(kDuct, "steps: 10 }", "steps: 1000000 }\noutput { field_interval: 1 }"), "big.pbtxt");
+  EXPECT_GT(coord::output_bytes_estimate(big), 115e9);
+  EXPECT_LT(coord::output_bytes_estimate(big), 125e9);
+  EXPECT_TRUE(std::any_of(big.warnings.begin(), big.warnings.end(), [](const std::string& w) {
+    return w.find("the run will write about 117.7 GB to --out") != std::string::npos &&
+           w.find("1000001 field frames") != std::string::npos;
+  }));
+  // Particle frames at steps 0, 5 and 10 of 160 B a particle; rows at 4, 8 and the last step.
+  const auto p = coord::parse_scene(std::string(kDem) + "output { particle_interval: 5 report_interval: 4 }\n", "p");
+  const coord::OutputEstimate pe = coord::estimate_output(p);
+  EXPECT_EQ(pe.field_frames, 0);
+  EXPECT_EQ(pe.particle_frames, 3);
+  EXPECT_EQ(pe.series_rows, 3);
+  EXPECT_GE(pe.particle_frame_bytes, 160.0);
+  EXPECT_LT(pe.particle_frame_bytes, 160.0 + 16e3);
+  // Without the initial frame.
+  const auto q = coord::parse_scene(std::string(kDem) + "output { particle_interval: 5 write_initial: false }\n", "q");
+  EXPECT_EQ(coord::estimate_output(q).particle_frames, 2);
+}
+
+std::string load_refusal(const std::string& path) {
+  try {
+    coord::load_scene_file(path);
+  } catch (const coord::InputError& e) {
+    return e.what();
+  }
+  return "accepted";
+}
+
+TEST(SceneLimits, SceneFileIsARegularFileOfAtMost16MiB) {
+  const fs::path dir = fs::temp_directory_path() / ("lbmdem_scene_limits_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  EXPECT_NE(load_refusal(dir.string()).find(dir.string() + ": is a directory, not a scene file"), std::string::npos)
+      << load_refusal(dir.string());
+  EXPECT_NE(load_refusal("/dev/zero").find("/dev/zero: is not a regular file"), std::string::npos)
+      << load_refusal("/dev/zero");
+  // A file of 17 MiB (sparse: nothing is written) is refused before it is read.
+  const fs::path large = dir / "large.pbtxt";
+  { std::ofstream(large) << kDuct; }
+  fs::resize_file(large, std::uintmax_t(17) << 20);
+  EXPECT_NE(load_refusal(large.string()).find(large.string() + ": is larger than 16 MiB"), std::string::npos)
+      << load_refusal(large.string());
+  // A pipe is read up to the limit.
+  const fs::path fifo = dir / "fifo.pbtxt";
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  const pid_t writer = fork();
+  if (writer == 0) {
+    const int fd = open(fifo.c_str(), O_WRONLY);
+    const std::string chunk(1 << 20, ' ');
+    for (int i = 0; i < 17 && fd >= 0; ++i)
+      if (write(fd, chunk.data(), chunk.size()) < 0) break;
+    _exit(0);
+  }
+  EXPECT_NE(load_refusal(fifo.string()).find("is larger than 16 MiB"), std::string::npos);
+  int status = 0;
+  waitpid(writer, &status, 0);
+  // A UTF-8 byte-order mark in front of a valid scene is no part of it.
+  const fs::path bom = dir / "bom.pbtxt";
+  { std::ofstream(bom, std::ios::binary) << "\xEF\xBB\xBF" << kDuct; }
+  const auto s = coord::load_scene_file(bom.string());
+  EXPECT_EQ(s.name, "duct");
+  EXPECT_EQ(s.text, kDuct);
+  // Line numbers are those of the file.
+  { std::ofstream(bom, std::ios::binary) << "\xEF\xBB\xBF" << replace(kDuct, "tau: 0.8", "tau: 0.4"); }
+  EXPECT_NE(load_refusal(bom.string()).find(bom.string() + ":10: fluid.tau"), std::string::npos)
+      << load_refusal(bom.string());
+  fs::remove_all(dir);
+}
+
 }  // namespace
