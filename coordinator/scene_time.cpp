@@ -59,8 +59,10 @@ std::vector<Factor> dt_factors(const Where& root, const ResolvedScene& r) {
 void resolve_run_length(const Where& root, ResolvedScene& r) {
   const Where wt = root.child("time");
   const sc::Time& t = r.scene.time();
-  if (r.has_fluid && t.has_dt() && std::abs(t.dt() - r.dt) > 1e-9 * r.dt)
-    wt.fail("dt", "conflicts with the LBM step " + num(r.dt) + " s of the fluid; leave it out");
+  // Written to refuse a NaN time.dt as well (it compared false, and was ignored).
+  if (r.has_fluid && t.has_dt() && !(std::abs(t.dt() - r.dt) <= 1e-9 * r.dt))
+    wt.fail("dt",
+            "conflicts with the LBM step " + num(r.dt) + " s of the fluid (it is " + num(t.dt()) + " s); leave it out");
 
   switch (t.length_case()) {
     case sc::Time::kSteps:

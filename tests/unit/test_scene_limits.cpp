@@ -128,6 +128,9 @@ TEST(SceneLimits, DerivedValuesOutOfRangeAreRefusedNamingTheirCause) {
        "s.pbtxt:2: time.dt: 4.94066e-324 makes the DEM sub-step dt / dem_substeps = 0 s"},
       {"DEM sub-step subnormal", replace(kDem, "dt: 1e-4", "dt: 1e-306 dem_substeps: 1000"),
        "s.pbtxt:2: time.dt: 1e-306 makes the DEM sub-step"},
+      // time.dt beside a fluid must be its step; a NaN compared false and was ignored.
+      {"NaN time.dt beside a fluid", replace(kDuct, "steps: 10", "steps: 10 dt: nan"),
+       "s.pbtxt:13: time.dt: conflicts with the LBM step 1e-07 s of the fluid (it is nan s)"},
       {"simulated time", replace(kDem, "steps: 10 dt: 1e-4", "steps: 1000000 dt: 1e305"),
        "s.pbtxt:2: time.dt: 1e+305 makes the simulated time steps x dt = inf s"},
   });
