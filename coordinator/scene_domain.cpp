@@ -20,10 +20,55 @@ void resolve_domain(const Where& root, ResolvedScene& r) {
   r.size = arr(s.domain().size());
   for (int a = 0; a < 3; ++a)
     if (r.size[a] <= 0) wd.child("size").fail(kAxis[a], "must be > 0 m, got " + num(r.size[a]));
+  // The upper corner origin + size (the DEM's box, the walls, the particles' range): finite, and
+  // far enough from 0 for double precision to keep the box's size there (to 1e-6 of it).
+  for (int a = 0; a < 3; ++a) {
+    const double hi = r.origin[a] + r.size[a];
+    const bool origin_larger = std::abs(r.origin[a]) > r.size[a];
+    const Where w = wd.child(origin_larger ? "origin" : "size");
+    if (!std::isfinite(hi))
+      w.fail(kAxis[a], "gives the box's upper corner origin + size = " + num(hi) +
+                           " m, beyond the largest double (1.8e308): move the origin nearer 0");
+    if (std::abs((hi - r.origin[a]) - r.size[a]) > 1e-6 * r.size[a])
+      wd.child("origin").fail(kAxis[a], "is " + num(r.origin[a]) + " m, so far from 0 that the box's size " +
+                                            num(r.size[a]) + " m is lost in rounding there (origin + size - origin = " +
+                                            num(hi - r.origin[a]) + " m): move the origin nearer 0");
+  }
   r.periodic = {s.domain().periodic_x(), s.domain().periodic_y(), s.domain().periodic_z()};
   require_finite(root, "gravity", s.gravity());
   r.gravity = arr(s.gravity());
 }
+
+namespace {
+
+// A point of a half-space's plane in cells of the lattice, for fluid::mark_solid_halfspace:
+// (p - origin) / dx, unless that overflows (a point some 1e308 cells from the origin, which a
+// box corner may be: it bounds nothing on that side). Then the point of the plane nearest the
+// origin: its offset p . n - origin . n along the unit normal n, from dot products scaled by 1/4
+// (no partial sum can overflow then, |p . n| <= |p|), and held within 1e299 cells (a plane that
+// far leaves every cell on the same side: the same cells).
+std::array<double, 3> plane_point_in_cells(const std::array<double, 3>& p, const std::array<double, 3>& normal,
+                                           const ResolvedScene& r) {
+  const double dx = r.fluid.dx;
+  std::array<double, 3> c;
+  for (int a = 0; a < 3; ++a) c[a] = (p[a] - r.origin[a]) / dx;
+  if (std::isfinite(c[0]) && std::isfinite(c[1]) && std::isfinite(c[2])) return c;
+  // The unit normal as mark_solid_halfspace forms it: by the largest component, then the length.
+  const double largest = std::max({std::abs(normal[0]), std::abs(normal[1]), std::abs(normal[2])});
+  std::array<double, 3> n;
+  for (int a = 0; a < 3; ++a) n[a] = normal[a] / largest;
+  const double length = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+  for (double& v : n) v /= length;
+  double quarter = 0;  // (p - origin) . n / 4
+  for (int a = 0; a < 3; ++a) quarter += 0.25 * p[a] * n[a];
+  for (int a = 0; a < 3; ++a) quarter -= 0.25 * r.origin[a] * n[a];
+  constexpr double kFar = 1e299;  // cells
+  const double offset = 4 * std::clamp(quarter / dx, -kFar, kFar);
+  for (int a = 0; a < 3; ++a) c[a] = offset * n[a];
+  return c;
+}
+
+}  // namespace
 
 // Marks the obstacles' cells in r.fluid.solid (the lattice is resolved already).
 void resolve_obstacles(const Where& root, ResolvedScene& r) {
@@ -51,7 +96,8 @@ void resolve_obstacles(const Where& root, ResolvedScene& r) {
       require_finite(wo.child("half_space"), "normal", ob.half_space().normal());
       const auto nrm = arr(ob.half_space().normal());
       if (std::hypot(nrm[0], nrm[1], nrm[2]) == 0) wo.child("half_space").fail("normal", "must not be zero");
-      fluid::mark_solid_halfspace(f.solid, f.nx, f.ny, f.nz, to_cells(ob.half_space().point()), nrm);
+      fluid::mark_solid_halfspace(f.solid, f.nx, f.ny, f.nz, plane_point_in_cells(arr(ob.half_space().point()), nrm, r),
+                                  nrm);
     } else {
       wo.fail_here("an obstacle needs a shape: box { } or half_space { }");
     }

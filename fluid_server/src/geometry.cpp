@@ -1,7 +1,10 @@
 #include "geometry.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 #include "d3q19.hpp"
 
@@ -34,24 +37,32 @@ std::uint32_t link_mask(const Geometry& g, int x, int y, int z) {
   return mask;
 }
 
-Geometry build_geometry(const FluidSetup& setup) {
-  if (setup.nx <= 0) throw std::invalid_argument("FluidSetup.nx must be positive, got " + std::to_string(setup.nx));
-  if (setup.ny <= 0) throw std::invalid_argument("FluidSetup.ny must be positive, got " + std::to_string(setup.ny));
-  if (setup.nz <= 0) throw std::invalid_argument("FluidSetup.nz must be positive, got " + std::to_string(setup.nz));
+std::optional<SetupProblem> check_lattice_shape(const FluidSetup& setup) {
+  const std::pair<SetupField, const char*> axes[3] = {
+      {SetupField::kNx, "nx"}, {SetupField::kNy, "ny"}, {SetupField::kNz, "nz"}};
+  const int n[3] = {setup.nx, setup.ny, setup.nz};
+  for (int a = 0; a < 3; ++a)
+    if (n[a] <= 0) return SetupProblem{axes[a].first, axes[a].second, "must be positive, got " + std::to_string(n[a])};
   // In double first: the product of three ints can overflow int64.
-  if (double(setup.nx) * setup.ny * setup.nz > 1e12)
-    throw std::invalid_argument("FluidSetup: nx*ny*nz = " + std::to_string(double(setup.nx) * setup.ny * setup.nz) +
-                                " cells is beyond any machine (at most 1e12)");
+  const double cells = double(setup.nx) * setup.ny * setup.nz;
+  if (cells > 1e12)
+    return SetupProblem{SetupField::kCells, "",
+                        "nx*ny*nz = " + std::to_string(cells) + " cells is beyond any machine (at most 1e12)"};
+  if (!setup.solid.empty() && double(setup.solid.size()) != cells)
+    return SetupProblem{SetupField::kSolid, "solid",
+                        "must be empty or hold nx*ny*nz = " + std::to_string(std::int64_t(cells)) + " flags, got " +
+                            std::to_string(setup.solid.size())};
+  return std::nullopt;
+}
+
+Geometry build_geometry(const FluidSetup& setup) {
+  if (const auto problem = check_lattice_shape(setup)) throw std::invalid_argument(problem->message());
   Geometry g;
   g.nx = setup.nx;
   g.ny = setup.ny;
   g.nz = setup.nz;
   g.periodic = setup.periodic;
   g.cells = static_cast<std::int64_t>(g.nx) * g.ny * g.nz;
-  if (!setup.solid.empty() && static_cast<std::int64_t>(setup.solid.size()) != g.cells) {
-    throw std::invalid_argument("FluidSetup.solid must be empty or hold nx*ny*nz = " + std::to_string(g.cells) +
-                                " flags, got " + std::to_string(setup.solid.size()));
-  }
   g.solid.assign(static_cast<std::size_t>(g.cells), 0);
   for (std::size_t i = 0; i < setup.solid.size(); ++i) g.solid[i] = setup.solid[i] ? 1 : 0;
 
@@ -102,6 +113,8 @@ void check_mask(std::vector<std::uint8_t>& solid, int nx, int ny, int nz) {
 // An empty mask is first resized to nx*ny*nz fluid cells; a box is closed (lo <= c <= hi).
 void mark_solid_box(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& lo,
                     const std::array<double, 3>& hi) {
+  for (int a = 0; a < 3; ++a)
+    if (std::isnan(lo[a]) || std::isnan(hi[a])) throw std::invalid_argument("solid box: a corner is NaN");
   check_mask(solid, nx, ny, nz);
   for (int z = 0; z < nz; ++z)
     for (int y = 0; y < ny; ++y)
@@ -115,15 +128,28 @@ void mark_solid_box(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, co
       }
 }
 
+// The unit normal: divided by its largest |component| first (components in [-1, 1], the largest
+// +-1: nothing overflows or underflows to zero), then by that vector's length (in [1, sqrt 3]).
+// With a finite point and |n| = 1 each term of (c - point) . n is finite, and when the sum
+// overflows the term left is smaller than the partial sum: the sign, all that is used, is right.
 void mark_solid_halfspace(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& point,
                           const std::array<double, 3>& normal) {
+  const double largest = std::max({std::abs(normal[0]), std::abs(normal[1]), std::abs(normal[2])});
+  if (!std::isfinite(largest) || !(largest > 0))
+    throw std::invalid_argument("solid half-space: the normal must be finite and non-zero");
+  for (double p : point)
+    if (!std::isfinite(p)) throw std::invalid_argument("solid half-space: the point must be finite");
+  double n[3];
+  for (int a = 0; a < 3; ++a) n[a] = normal[a] / largest;
+  const double length = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+  for (double& v : n) v /= length;
   check_mask(solid, nx, ny, nz);
   for (int z = 0; z < nz; ++z)
     for (int y = 0; y < ny; ++y)
       for (int x = 0; x < nx; ++x) {
         const double c[3] = {x + 0.5, y + 0.5, z + 0.5};
         double d = 0;
-        for (int a = 0; a < 3; ++a) d += (c[a] - point[a]) * normal[a];
+        for (int a = 0; a < 3; ++a) d += (c[a] - point[a]) * n[a];
         if (d < 0)
           solid[static_cast<std::size_t>(x + static_cast<std::int64_t>(nx) * (y + static_cast<std::int64_t>(ny) * z))] =
               1;

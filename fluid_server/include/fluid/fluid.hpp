@@ -17,6 +17,8 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
 namespace fluid {
@@ -219,14 +221,53 @@ inline constexpr double lattice_bytes_per_cell(Precision precision) {
   return kPopulationsPerCell * (precision == Precision::kFloat ? 4.0 : 8.0) + 2.0;
 }
 
-// Throws std::invalid_argument for a bad setup (tau <= 1/2, empty lattice, mask of wrong size).
+// The member of a FluidSetup a set-up problem concerns (kCells: the lattice as a whole is too
+// large to index; kMemory: it does not fit this machine's memory in `precision`).
+enum class SetupField {
+  kNx,
+  kNy,
+  kNz,
+  kCells,
+  kSolid,
+  kTau,
+  kBodyForce,
+  kInitialDensity,
+  kInitialVelocity,
+  kThreads,
+  kSolidFractionMethod,
+  kSamplingPoints,
+  kMemory,
+};
+
+// What is wrong with a set-up: `member` names the FluidSetup member ("threads"; empty for
+// kCells and kMemory), `what` says what is wrong ("must be at most 4 per processor (8 here), got
+// 100000"). message() is the text make_fluid_solver throws: "FluidSetup.threads must be ...".
+struct SetupProblem {
+  SetupField field;
+  std::string member;
+  std::string what;
+  std::string message() const { return member.empty() ? "FluidSetup: " + what : "FluidSetup." + member + " " + what; }
+};
+
+// Every limit make_fluid_solver applies before it allocates, in one place, for callers that want
+// to refuse a set-up before a server exists (the coordinator's scene check): the first problem
+// found, or none. The thread limit and the memory limit are this machine's (omp_get_num_procs,
+// the physical memory).
+std::optional<SetupProblem> check_setup(const FluidSetup& setup, Precision precision);
+
+// Throws std::invalid_argument with check_setup's message for a bad setup (tau <= 1/2, empty
+// lattice, mask of wrong size, more memory than the machine has, ...).
 std::unique_ptr<FluidSolver> make_fluid_solver(const FluidSetup& setup, Precision precision);
 
 // Geometry helpers filling a solid mask (nx*ny*nz, C order). Coordinates in cell units, cell
 // (x, y, z) has its centre at (x + 1/2, y + 1/2, z + 1/2); a cell is solid when its centre is inside.
+// Box corners may be infinite (a box unbounded on that side), not NaN (std::invalid_argument).
 void mark_solid_box(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& lo,
                     const std::array<double, 3>& hi);
-// Half-space behind a plane: centres c with (c - point) . normal < 0 become solid.
+// Half-space behind a plane: centres c with (c - point) . n < 0 become solid, n the unit vector
+// of `normal`. Any finite non-zero normal marks the cells of its unit vector, however large or
+// small its components (it is divided by its largest component first, then by its length: no
+// overflow, no underflow to zero). The point must be finite; std::invalid_argument otherwise.
 void mark_solid_halfspace(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const std::array<double, 3>& point,
                           const std::array<double, 3>& normal);
 
