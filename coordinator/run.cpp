@@ -91,7 +91,8 @@ class Run {
 // resume, before they have taken their states back (a state they refuse leaves the directory as
 // it was).
 void Run::begin() {
-  check_output_dir(opt_.out_dir);  // before any server starts: an unusable --out is bad input
+  check_output_dir(opt_.out_dir);        // before any server starts: an unusable --out is bad input
+  check_output_space(opt_.out_dir, s_);  // a resumed run copies the kept frames into a new run.h5
   check_checkpoint_size(s_, opt_);
   servers_.start();
   servers_.handshake();

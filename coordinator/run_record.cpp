@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <limits.h>
 #include <sys/stat.h>
+#include <sys/statvfs.h>
 #include <sys/file.h>
 #include <unistd.h>
 
@@ -54,6 +55,24 @@ void check_output_dir(const std::filesystem::path& dir) {
     throw InputError("--out " + dir.string() + ": cannot create anything in " + probe.string() + ": " +
                      std::strerror(errno));
   ::rmdir(trial.c_str());
+}
+
+void check_output_space(const std::filesystem::path& dir, const ResolvedScene& scene) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::path probe = fs::absolute(dir, ec);
+  while (!fs::exists(probe, ec) && probe.has_parent_path() && probe != probe.parent_path()) probe = probe.parent_path();
+  struct statvfs st {};
+  if (::statvfs(probe.c_str(), &st) != 0) return;  // unknown: the writes will tell
+  const double free_bytes = double(st.f_bavail) * double(st.f_frsize);
+  const double need = output_bytes_estimate(scene);
+  if (need > free_bytes) {
+    std::ostringstream m;
+    m << std::setprecision(3) << scene.file << ": output: the run would write about " << need / 1e9
+      << " GB, more than the " << free_bytes / 1e9 << " GB free on the file system of --out " << dir.string()
+      << "; write frames less often (output.field_interval, particle_interval) or choose another --out";
+    throw InputError(m.str());
+  }
 }
 
 std::vector<Agglomerate> run_agglomerates(const ResolvedScene& s_, const RunState& st) {

@@ -24,6 +24,10 @@ namespace coord {
 // directory this process may write in. Throws InputError.
 void check_output_dir(const std::filesystem::path& dir);
 
+// Refuses a run whose output (output_bytes_estimate, scene.hpp) would not fit in the free space
+// of the --out file system, before any server starts. Throws InputError naming the scene.
+void check_output_space(const std::filesystem::path& dir, const ResolvedScene& scene);
+
 // The agglomerates of the run's latest states and contact pairs, centres back in the box.
 std::vector<Agglomerate> run_agglomerates(const ResolvedScene& scene, const RunState& state);
 
