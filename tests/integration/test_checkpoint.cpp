@@ -254,6 +254,8 @@ TEST(Checkpoint, ASecondRunOnTheSameDirectoryIsRefused) {
   const fs::path scene = dir / "scene.pbtxt";
   std::string text = kFluidOnly;
   text.replace(text.find("steps: 400"), 10, "steps: 100000000");
+  // Frames rare: the output estimate of 1e8 steps must fit the disk (the run is stopped early).
+  text.replace(text.find("field_interval: 50"), 18, "field_interval: 10000000");
   std::ofstream(scene) << text;
   it::Proc first = it::start_coordinator({"run", scene.string(), "--out", (dir / "out").string()});
   const auto deadline = std::chrono::steady_clock::now() + 30s;

@@ -368,7 +368,7 @@ TEST(Integration, KillMinus9OfFluidServerGivesExit3) {
   kill_child_and_expect_exit3(R"(domain { size { x: 16e-6 y: 16e-6 z: 16e-6 } periodic_x: true }
 fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e6 } }
 time { steps: 100000000 }
-output { field_interval: 100 report_interval: 100 }
+output { field_interval: 10000000 report_interval: 100 }
 )",
                               "fluid_server", "kill_fluid");
 }
@@ -376,8 +376,9 @@ output { field_interval: 100 report_interval: 100 }
 TEST(Integration, KillMinus9OfDemServerGivesExit3) {
   std::string scene = kDemBox;
   scene.replace(scene.find("steps: 200"), 10, "steps: 100000000");
+  // Frames rare: the output estimate of 1e8 steps must fit the disk (the run is killed early).
   scene.replace(scene.find("particle_interval: 50 report_interval: 50"), 41,
-                "particle_interval: 10 report_interval: 10");
+                "particle_interval: 10000000 report_interval: 100");
   kill_child_and_expect_exit3(scene.c_str(), "dem_server", "kill_dem");
 }
 
@@ -387,7 +388,9 @@ TEST(Integration, KillMinus9OfDemServerGivesExit3) {
 const std::string kLongFluidAndSphere = [] {
   std::string text = kFluidAndSphere;
   text.replace(text.find("time { steps: 40 }"), 18, "time { steps: 100000000 }");
-  text.replace(text.find("particle_interval: 20 report_interval: 20"), 42, "particle_interval: 10 report_interval: 10");
+  // Frames rare: the output estimate of 1e8 steps must fit the disk (the run is stopped early).
+  text.replace(text.find("particle_interval: 20 report_interval: 20"), 42,
+               "particle_interval: 10000000 report_interval: 100");
   return text;
 }();
 
@@ -411,7 +414,7 @@ TEST(Integration, SigtermEndsChildrenAndKeepsOutput) {
   std::ofstream(scene) << R"(domain { size { x: 16e-6 y: 16e-6 z: 16e-6 } periodic_x: true }
 fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e6 } }
 time { steps: 100000000 }
-output { field_interval: 100 report_interval: 100 }
+output { field_interval: 10000000 report_interval: 100 }
 )";
   Proc c = start_coordinator({"run", scene.string(), "--out", (dir / "out").string()});
   const std::regex started("started fluid_server \\(pid ([0-9]+)\\)");
@@ -451,7 +454,7 @@ namespace {
 const char* kLongFluid = R"(domain { size { x: 16e-6 y: 16e-6 z: 16e-6 } periodic_x: true }
 fluid { density: 1000 kinematic_viscosity: 1e-6 dx: 1e-6 tau: 0.8 pressure_gradient { x: 1e6 } }
 time { steps: 100000000 }
-output { field_interval: 100 report_interval: 100 }
+output { field_interval: 10000000 report_interval: 100 }
 )";
 
 // Starts the coordinator on `scene_text` and waits until the run is under way; returns the
@@ -612,6 +615,8 @@ TEST(Integration, AWrapperCommandsChildEndsWithTheRun) {
   const fs::path scene = dir / "scene.pbtxt", pid_file = dir / "dem.pid";
   std::string text = kDemBox;
   text.replace(text.find("steps: 200"), 10, "steps: 100000000");
+  text.replace(text.find("particle_interval: 50 report_interval: 50"), 41,
+               "particle_interval: 10000000 report_interval: 100");
   std::ofstream(scene) << text;
   const std::string dem = std::string(LBMDEM_BINARY_DIR) + "/dem_server";
   const std::string wrapper =
