@@ -39,13 +39,14 @@ int main(int argc, char** argv) {
                                            : coord::load_scene_file(cmd.scene_path);
     if (cmd.verb == Verb::kCheck) {
       coord::print_check(scene, std::cout);
-      // The set-up against the measured stability map (data/stability_map.csv, compiled in).
-      for (const auto& w : coord::stability_warnings(scene)) std::cout << "warning: " << w << "\n";
+      // The set-up against the measured stability map (data/stability_map.csv, compiled in): a
+      // warning near a point that went wrong, a note otherwise.
+      for (const auto& line : coord::stability_map_lines(scene)) std::cout << line.prefix() << line.text << "\n";
       return coord::kExitDone;
     }
     if (cmd.checkpoint_every > 0) options.checkpoint_every = cmd.checkpoint_every;
     for (const auto& w : scene.warnings) std::cerr << "warning: " << w << "\n";
-    for (const auto& w : coord::stability_warnings(scene)) std::cerr << "warning: " << w << "\n";
+    for (const auto& line : coord::stability_map_lines(scene)) std::cerr << line.prefix() << line.text << "\n";
     return coord::run_scene(scene, options, std::cerr);
   } catch (const coord::InputError& e) {
     std::cerr << "error: " << e.what() << "\n";

@@ -262,10 +262,12 @@ std::string outcome(const MapRow& r) {
 
 }  // namespace
 
-std::vector<std::string> warnings_against(const ResolvedScene& scene, const std::vector<MapRow>& map) {
-  std::vector<std::string> out;
+std::vector<MapLine> map_lines_against(const ResolvedScene& scene, const std::vector<MapRow>& map) {
+  std::vector<MapLine> out;
+  auto note = [&](std::string text) { out.push_back({MapLine::Kind::kNote, std::move(text)}); };
+  auto warn = [&](std::string text) { out.push_back({MapLine::Kind::kWarning, std::move(text)}); };
   if (map.empty()) {
-    out.push_back(
+    note(
         "stability map: no measured map was compiled in (data/stability_map.csv was missing at build "
         "time); the set-up is not compared");
     return out;
@@ -294,8 +296,8 @@ std::vector<std::string> warnings_against(const ResolvedScene& scene, const std:
                       {"solid fraction", &MapRow::solid_fraction, u.solid_fraction}}});
   if (cases.empty()) {
     std::string why = !u.fluid ? "a DEM-only scene" : "a fluid with no driving force and no single sphere";
-    out.push_back("stability map: the map does not cover this set-up (" + why +
-                  "; the map holds duct flow, a settling sphere and an adhesive suspension)");
+    note("stability map: the map does not cover this set-up (" + why +
+         "; the map holds duct flow, a settling sphere and an adhesive suspension)");
     return out;
   }
   std::vector<std::string> stable, uncovered;
@@ -310,18 +312,18 @@ std::vector<std::string> warnings_against(const ResolvedScene& scene, const std:
     for (const auto* r : reg.near) {
       if (r->unstable()) {
         ++n_unstable;
-        out.push_back("stability map: the " + point_name(*r) + " " + outcome(*r) + " [this scene, " + c.label + ": " +
-                      reg.where + "]");
+        warn("stability map: the " + point_name(*r) + " " + outcome(*r) + " [this scene, " + c.label + ": " +
+             reg.where + "]");
       } else if ((r->status == "stable" || r->status == "not_steady") &&
                  std::abs(r->error) > (r->kind == "sphere" ? 0.5 : 0.1)) {
         // Finite and not flagged, but far from the reference: worth a warning of its own. The
         // duct's reference is exact (a correct run is within 1-6 % from the wall slip); the
         // sphere's is the unbounded Abraham speed, which the 6-diameter box undercuts by 10-35 %.
         ++n_unstable;
-        out.push_back("stability map: the " + point_name(*r) +
-                      " stayed finite but its error against the reference is " + g4(r->error * 100) + " %" +
-                      (r->status == "not_steady" ? " (run capped before the steady state: " + r->message + ")" : "") +
-                      " [this scene, " + c.label + ": " + reg.where + "]");
+        warn("stability map: the " + point_name(*r) + " stayed finite but its error against the reference is " +
+             g4(r->error * 100) + " %" +
+             (r->status == "not_steady" ? " (run capped before the steady state: " + r->message + ")" : "") +
+             " [this scene, " + c.label + ": " + reg.where + "]");
       } else if (r->status == "stable" || r->status == "not_steady") {
         ++n_stable;
         if (!std::isnan(r->error) && !(std::abs(r->error) <= std::abs(worst_error))) worst_error = r->error;
@@ -337,16 +339,16 @@ std::vector<std::string> warnings_against(const ResolvedScene& scene, const std:
     for (const auto& x : v) s += (s.empty() ? "" : "; ") + x;
     return s;
   };
-  if (!stable.empty()) out.push_back("stability map: inside the measured stable region: " + join(stable));
-  if (!uncovered.empty()) out.push_back("stability map: the map does not cover this set-up: " + join(uncovered));
+  if (!stable.empty()) note("stability map: inside the measured stable region: " + join(stable));
+  if (!uncovered.empty()) note("stability map: the map does not cover this set-up: " + join(uncovered));
   return out;
 }
 
 }  // namespace stability
 
-std::vector<std::string> stability_warnings(const ResolvedScene& scene) {
+std::vector<MapLine> stability_map_lines(const ResolvedScene& scene) {
   static const std::vector<stability::MapRow> map = stability::parse_map_csv(stability::embedded_map_csv());
-  return stability::warnings_against(scene, map);
+  return stability::map_lines_against(scene, map);
 }
 
 }  // namespace coord

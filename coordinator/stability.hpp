@@ -1,7 +1,7 @@
 // The stability stress map (issue 6, part 2): the measured map (data/stability_map.csv, written
 // by bench/bench_stability_map --csv and compiled into the coordinator at build time) and the
-// warnings `coordinator check` and `coordinator run` print for a scene whose set-up lies near a
-// point of the map that went unstable.
+// lines `coordinator check` and `coordinator run` print about it: a warning for a scene whose
+// set-up lies near a point of the map that went unstable, a note otherwise.
 //
 // describe() puts a scene on the map's axes (tau, peak lattice velocity, density ratio, particle
 // Reynolds number, surface energy, solid fraction); the sweep's scenes (bench/stability_cases.hpp)
@@ -16,12 +16,25 @@
 
 namespace coord {
 
+// One line of the comparison with the map. A warning is something the user should change: the
+// set-up lies near a map point that went wrong. A note only informs: the set-up lies inside the
+// measured stable region, the map does not cover it, or no map was compiled in.
+struct MapLine {
+  enum class Kind { kNote, kWarning };
+  Kind kind = Kind::kNote;
+  std::string text;  // "stability map: ..."
+  bool warning() const { return kind == Kind::kWarning; }
+  // "warning: " or "note: ", the prefix the coordinator prints the line with.
+  const char* prefix() const { return warning() ? "warning: " : "note: "; }
+};
+
 // One warning per map point near the scene's set-up that went unstable (caught or missed by the
 // detector) or stayed finite far from its reference (duct error above 10 %, sphere above 50 %);
 // "near": on each axis the nearest map values at or below and at or above the scene's value
-// (the corners of the sweep's grid cell that holds the set-up). When there is none, one line saying that the scene lies
-// inside the measured stable region, or that the map does not cover it. Never empty.
-std::vector<std::string> stability_warnings(const ResolvedScene& scene);
+// (the corners of the sweep's grid cell that holds the set-up). Then notes: one saying that the
+// scene lies inside the measured stable region (of the cases with no such point), one that the map
+// does not cover it (of the cases outside the map), or that no map was compiled in. Never empty.
+std::vector<MapLine> stability_map_lines(const ResolvedScene& scene);
 
 namespace stability {
 
@@ -55,8 +68,8 @@ std::vector<MapRow> parse_map_csv(const std::string& text);
 // data/stability_map.csv as it was when the coordinator was built ("" when it did not exist).
 const std::string& embedded_map_csv();
 
-// stability_warnings() against a given map (the tests use their own).
-std::vector<std::string> warnings_against(const ResolvedScene& scene, const std::vector<MapRow>& map);
+// stability_map_lines() against a given map (the tests use their own).
+std::vector<MapLine> map_lines_against(const ResolvedScene& scene, const std::vector<MapRow>& map);
 
 // What the map compares: the scene's set-up on the map's axes.
 struct SetUp {

@@ -1,12 +1,14 @@
-// stability_warnings(): a scene's set-up against the measured stability map (coordinator/stability.hpp).
+// stability_map_lines(): a scene's set-up against the measured stability map (coordinator/stability.hpp).
 // Part against a small map written here (independent of the measurement), part against the map
-// compiled in from data/stability_map.csv.
+// compiled in from data/stability_map.csv; how `coordinator check` prints the lines.
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <utility>
 
 #include "scene.hpp"
 #include "stability.hpp"
@@ -16,14 +18,21 @@ namespace {
 
 namespace st = coord::stability;
 
-bool any_contains(const std::vector<std::string>& v, const std::string& what) {
-  return std::any_of(v.begin(), v.end(), [&](const std::string& s) { return s.find(what) != std::string::npos; });
+using Lines = std::vector<coord::MapLine>;
+
+bool any_contains(const Lines& v, const std::string& what) {
+  return std::any_of(v.begin(), v.end(),
+                     [&](const coord::MapLine& l) { return l.text.find(what) != std::string::npos; });
 }
 
-std::string join(const std::vector<std::string>& v) {
+std::string join(const Lines& v) {
   std::string s;
-  for (const auto& x : v) s += x + "\n";
+  for (const auto& x : v) s += x.prefix() + x.text + "\n";
   return s;
+}
+
+long warnings(const Lines& v) {
+  return std::count_if(v.begin(), v.end(), [](const coord::MapLine& l) { return l.warning(); });
 }
 
 coord::ResolvedScene duct(double tau, double u) {
@@ -58,34 +67,44 @@ TEST(StabilityMap, CsvRoundTrip) {
 TEST(StabilityMap, WarnsNearUnstableAndMissedPoints) {
   const auto map = st::parse_map_csv(kMap);
   // On the unstable grid point itself: one warning, naming the point and the outcome.
-  auto w = st::warnings_against(duct(0.5005, 0.25), map);
+  auto w = st::map_lines_against(duct(0.5005, 0.25), map);
   EXPECT_TRUE(any_contains(w, "duct flow at tau 0.5005, peak lattice velocity 0.25 went unstable (exit 4, caught)"))
       << join(w);
   EXPECT_FALSE(any_contains(w, "inside the measured stable region")) << join(w);
+  ASSERT_EQ(w.size(), 1u) << join(w);
+  EXPECT_TRUE(w[0].warning()) << join(w);
+  EXPECT_STREQ(w[0].prefix(), "warning: ");
   // Between the grid lines: every corner that went wrong is named, the missed one too.
-  w = st::warnings_against(duct(0.55, 0.2), map);
+  w = st::map_lines_against(duct(0.55, 0.2), map);
   EXPECT_TRUE(any_contains(w, "tau 0.5005, peak lattice velocity 0.25 went unstable")) << join(w);
   EXPECT_TRUE(any_contains(w,
                            "tau 0.5005, peak lattice velocity 0.1 finished (exit 0) with output the instability "
                            "detector did not flag"))
       << join(w);
-  EXPECT_EQ(std::count_if(w.begin(), w.end(), [](auto& s) { return s.find("stability map: the ") == 0; }), 2)
+  EXPECT_EQ(std::count_if(w.begin(), w.end(), [](auto& l) { return l.text.find("stability map: the ") == 0; }), 2)
       << join(w);
+  EXPECT_EQ(warnings(w), 2) << join(w);
 }
 
-TEST(StabilityMap, SaysInsideOrNotCovered) {
+// Inside the stable region, outside the map, or without a map: nothing to change, so a note,
+// never a warning.
+TEST(StabilityMap, SaysInsideOrNotCoveredAsANote) {
   const auto map = st::parse_map_csv(kMap);
-  auto w = st::warnings_against(duct(0.7, 0.15), map);
+  auto w = st::map_lines_against(duct(0.7, 0.15), map);
   ASSERT_EQ(w.size(), 1u) << join(w);
-  EXPECT_NE(w[0].find("inside the measured stable region"), std::string::npos) << w[0];
-  EXPECT_NE(w[0].find("4 neighbouring map points stable"), std::string::npos) << w[0];
-  w = st::warnings_against(duct(1.5, 0.15), map);  // tau beyond the map's 0.8
+  EXPECT_NE(w[0].text.find("inside the measured stable region"), std::string::npos) << w[0].text;
+  EXPECT_NE(w[0].text.find("4 neighbouring map points stable"), std::string::npos) << w[0].text;
+  EXPECT_FALSE(w[0].warning()) << join(w);
+  EXPECT_STREQ(w[0].prefix(), "note: ");
+  w = st::map_lines_against(duct(1.5, 0.15), map);  // tau beyond the map's 0.8
   ASSERT_EQ(w.size(), 1u) << join(w);
-  EXPECT_NE(w[0].find("does not cover"), std::string::npos) << w[0];
-  EXPECT_NE(w[0].find("tau 1.5 outside the map's 0.5005 .. 0.8"), std::string::npos) << w[0];
-  w = st::warnings_against(duct(0.7, 0.15), {});
+  EXPECT_NE(w[0].text.find("does not cover"), std::string::npos) << w[0].text;
+  EXPECT_NE(w[0].text.find("tau 1.5 outside the map's 0.5005 .. 0.8"), std::string::npos) << w[0].text;
+  EXPECT_FALSE(w[0].warning()) << join(w);
+  w = st::map_lines_against(duct(0.7, 0.15), {});
   ASSERT_EQ(w.size(), 1u);
-  EXPECT_NE(w[0].find("no measured map"), std::string::npos);
+  EXPECT_NE(w[0].text.find("no measured map"), std::string::npos);
+  EXPECT_FALSE(w[0].warning()) << join(w);
 }
 
 TEST(StabilityMap, SceneOnTheMapsAxes) {
@@ -113,12 +132,36 @@ TEST(StabilityMap, EmbeddedMap) {
   const auto map = st::parse_map_csv(st::embedded_map_csv());
   if (map.empty()) GTEST_SKIP() << "data/stability_map.csv was not there at build time";
   // tau 0.5005 at a peak lattice velocity of 0.25 blew up in the measured map.
-  auto w = coord::stability_warnings(duct(0.5005, 0.25));
+  auto w = coord::stability_map_lines(duct(0.5005, 0.25));
   EXPECT_TRUE(any_contains(w, "went unstable")) << join(w);
-  // The default scene lies inside the measured stable region, and says so.
-  w = coord::stability_warnings(coord::parse_scene(coord::embedded_default_scene(), "<embedded default>"));
+  EXPECT_GE(warnings(w), 1) << join(w);
+  // The default scene lies inside the measured stable region, and says so in a note.
+  w = coord::stability_map_lines(coord::parse_scene(coord::embedded_default_scene(), "<embedded default>"));
   ASSERT_EQ(w.size(), 1u) << join(w);
-  EXPECT_NE(w[0].find("inside the measured stable region"), std::string::npos) << w[0];
+  EXPECT_NE(w[0].text.find("inside the measured stable region"), std::string::npos) << w[0].text;
+  EXPECT_FALSE(w[0].warning()) << join(w);
+}
+
+// Runs `cmd` through the shell with stderr joined to stdout: its output and pclose's status.
+std::pair<std::string, int> run_command(const std::string& cmd) {
+  FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
+  if (!pipe) return {"popen failed", -1};
+  std::string output;
+  std::array<char, 4096> buf;
+  while (std::size_t k = fread(buf.data(), 1, buf.size(), pipe)) output.append(buf.data(), k);
+  return {output, pclose(pipe)};
+}
+
+// What the user sees: `coordinator check` of the default scene (inside the measured stable
+// region) prints the map's line as a note, and no warning at all.
+TEST(StabilityMap, CheckPrintsTheStableRegionAsANoteNotAWarning) {
+  if (st::parse_map_csv(st::embedded_map_csv()).empty())
+    GTEST_SKIP() << "data/stability_map.csv was not there at build time";
+  const auto [output, status] = run_command(std::string(LBMDEM_BINARY_DIR) + "/coordinator check");
+  ASSERT_EQ(status, 0) << output;
+  EXPECT_NE(output.find("\nnote: stability map: inside the measured stable region"), std::string::npos) << output;
+  EXPECT_EQ(output.find("warning: stability map"), std::string::npos) << output;
+  EXPECT_NE(output.find("warnings: none"), std::string::npos) << output;
 }
 
 }  // namespace
