@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
 #include <unordered_map>
 #include <utility>
@@ -218,52 +219,125 @@ ParticleExtent resolve_particle_list(const Where& wp, const sc::Particles& P, co
   return extent;
 }
 
-// Overlap check with a grid of cells of the largest diameter (minimum image on periodic axes).
-void refuse_overlaps(const Where& wp, const ResolvedScene& r, double max_radius) {
-  const auto* st = &r.dem.particles();
-  const int np = st->id_size();
-  const double cell = 2 * max_radius;
-  std::array<int, 3> nc{};
-  for (int a = 0; a < 3; ++a) nc[a] = int(std::clamp(r.size[a] / cell, 1.0, 1024.0));  // clamped in double
-  std::unordered_multimap<long long, int> grid;
-  auto key = [&](int i, int j, int k) { return (long long)i + 1024LL * ((long long)j + 1024LL * k); };
-  auto pos = [&](int i, int a) { return st->position(3 * i + a); };
-  auto cell_of = [&](int i, int a) {
-    return int(std::clamp((pos(i, a) - r.origin[a]) / r.size[a] * nc[a], 0.0, nc[a] - 1.0));
+// Overlap check, near O(N) whatever the spread of sizes. The particles are sorted into levels by
+// radius (one level per binary exponent: radii within a factor 2), each level into a hashed grid
+// of cells at least its largest diameter across. A particle is compared with those of its own
+// level and of every level of larger radii in the 3 x 3 x 3 cells around its own there (its sphere
+// grown by that level's largest radius spans no more), so each pair is compared once, from the
+// side of the smaller particle, and one large sphere never makes the cells of the small ones
+// large. Reported: of the overlapping pairs (i, j), i < j, the one with the smallest i, then the
+// smallest j (minimum image on periodic axes). A scene with many overlaps is not searched to the
+// end: once one is found, the search stops after a budget of comparisons and reports the
+// smallest pair found so far.
+void refuse_overlaps(const Where& wp, const ResolvedScene& r) {
+  const auto& st = r.dem.particles();
+  const int np = st.id_size();
+  if (np < 2) return;
+  auto pos = [&](int i, int a) { return st.position(3 * i + a); };
+
+  struct Level {
+    double max_radius = 0;
+    std::array<std::int64_t, 3> cells{};                          // per axis
+    std::vector<std::pair<std::uint64_t, int>> members;           // (cell key, particle), sorted
+    std::unordered_map<std::uint64_t, std::pair<int, int>> span;  // cell key -> [begin, end) of members
   };
-  for (int i = 0; i < np; ++i) grid.emplace(key(cell_of(i, 0), cell_of(i, 1), cell_of(i, 2)), i);
+  std::vector<int> exponent(static_cast<std::size_t>(np));
+  for (int i = 0; i < np; ++i) exponent[std::size_t(i)] = std::ilogb(st.radius(i));
+  std::vector<int> exponents = exponent;
+  std::sort(exponents.begin(), exponents.end());
+  exponents.erase(std::unique(exponents.begin(), exponents.end()), exponents.end());
+  std::vector<int> level_of(static_cast<std::size_t>(np));
+  std::vector<Level> levels(exponents.size());
   for (int i = 0; i < np; ++i) {
-    std::array<int, 3> c{cell_of(i, 0), cell_of(i, 1), cell_of(i, 2)};
-    for (int dz = -1; dz <= 1; ++dz)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dxc = -1; dxc <= 1; ++dxc) {
-          std::array<int, 3> q{c[0] + dxc, c[1] + dy, c[2] + dz};
-          bool skip = false;
-          for (int a = 0; a < 3; ++a) {
-            if (q[a] < 0 || q[a] >= nc[a]) {
-              if (!r.periodic[a]) skip = true;
-              q[a] = (q[a] + nc[a]) % nc[a];
-            }
-          }
-          if (skip) continue;
-          auto range = grid.equal_range(key(q[0], q[1], q[2]));
-          for (auto it = range.first; it != range.second; ++it) {
-            const int j = it->second;
-            if (j <= i) continue;
-            double d2 = 0;
-            for (int a = 0; a < 3; ++a) {
-              double dd = pos(i, a) - pos(j, a);
-              if (r.periodic[a]) dd -= r.size[a] * std::round(dd / r.size[a]);
-              d2 += dd * dd;
-            }
-            const double rr = st->radius(i) + st->radius(j);
-            if (d2 < rr * rr * (1 - 1e-12))
-              wp.child("particle", j)
-                  .fail("position",
-                        "overlaps particle[" + std::to_string(i) + "] (gap " + num(std::sqrt(d2) - rr) + " m)");
-          }
-        }
+    const int l =
+        int(std::lower_bound(exponents.begin(), exponents.end(), exponent[std::size_t(i)]) - exponents.begin());
+    level_of[std::size_t(i)] = l;
+    levels[std::size_t(l)].max_radius = std::max(levels[std::size_t(l)].max_radius, st.radius(i));
   }
+  // At most 2^20 cells per axis, so that a cell key fits in 60 bits (a larger cell is still correct).
+  constexpr double kMaxCellsPerAxis = double(1 << 20);
+  for (Level& lv : levels)
+    for (int a = 0; a < 3; ++a)
+      lv.cells[std::size_t(a)] =
+          std::int64_t(std::clamp(std::floor(r.size[std::size_t(a)] / (2 * lv.max_radius)), 1.0, kMaxCellsPerAxis));
+  auto cell_of = [&](const Level& lv, int i, int a) {
+    const double n = double(lv.cells[std::size_t(a)]);
+    return std::int64_t(
+        std::clamp(std::floor((pos(i, a) - r.origin[std::size_t(a)]) / r.size[std::size_t(a)] * n), 0.0, n - 1));
+  };
+  auto key = [](const Level& lv, std::int64_t x, std::int64_t y, std::int64_t z) {
+    return std::uint64_t(x + lv.cells[0] * (y + lv.cells[1] * z));
+  };
+  for (int i = 0; i < np; ++i) {
+    Level& lv = levels[std::size_t(level_of[std::size_t(i)])];
+    lv.members.emplace_back(key(lv, cell_of(lv, i, 0), cell_of(lv, i, 1), cell_of(lv, i, 2)), i);
+  }
+  for (Level& lv : levels) {
+    std::sort(lv.members.begin(), lv.members.end());
+    lv.span.reserve(lv.members.size());
+    for (int b = 0, n = int(lv.members.size()); b < n;) {
+      int e = b + 1;
+      while (e < n && lv.members[std::size_t(e)].first == lv.members[std::size_t(b)].first) ++e;
+      lv.span.emplace(lv.members[std::size_t(b)].first, std::pair<int, int>{b, e});
+      b = e;
+    }
+  }
+
+  const std::int64_t budget = 64 * std::int64_t(np) + 1000000;
+  std::int64_t compared = 0;
+  int best_i = -1, best_j = -1;
+  double best_gap = 0;
+  for (int p = 0; p < np && !(best_i >= 0 && compared > budget); ++p) {
+    const int lp = level_of[std::size_t(p)];
+    for (std::size_t l = std::size_t(lp); l < levels.size(); ++l) {
+      const Level& lv = levels[l];
+      // The distinct cells around p's own along each axis (wrapped on periodic axes).
+      std::array<std::array<std::int64_t, 3>, 3> around{};
+      std::array<int, 3> count{};
+      for (int a = 0; a < 3; ++a) {
+        const std::int64_t c = cell_of(lv, p, a), n = lv.cells[std::size_t(a)];
+        for (std::int64_t d = -1; d <= 1; ++d) {
+          std::int64_t q = c + d;
+          if (q < 0 || q >= n) {
+            if (!r.periodic[std::size_t(a)]) continue;
+            q = (q + n) % n;
+          }
+          auto& list = around[std::size_t(a)];
+          if (std::find(list.begin(), list.begin() + count[std::size_t(a)], q) == list.begin() + count[std::size_t(a)])
+            list[std::size_t(count[std::size_t(a)]++)] = q;
+        }
+      }
+      for (int z = 0; z < count[2]; ++z)
+        for (int y = 0; y < count[1]; ++y)
+          for (int x = 0; x < count[0]; ++x) {
+            const auto found =
+                lv.span.find(key(lv, around[0][std::size_t(x)], around[1][std::size_t(y)], around[2][std::size_t(z)]));
+            if (found == lv.span.end()) continue;
+            for (int k = found->second.first; k < found->second.second; ++k) {
+              const int q = lv.members[std::size_t(k)].second;
+              if (l == std::size_t(lp) && q <= p) continue;  // a pair of one level: once, from its lower index
+              ++compared;
+              double d2 = 0;
+              for (int a = 0; a < 3; ++a) {
+                double dd = pos(p, a) - pos(q, a);
+                if (r.periodic[std::size_t(a)]) dd -= r.size[std::size_t(a)] * std::round(dd / r.size[std::size_t(a)]);
+                d2 += dd * dd;
+              }
+              const double rr = st.radius(p) + st.radius(q);
+              if (!(d2 < rr * rr * (1 - 1e-12))) continue;
+              const int i = std::min(p, q), j = std::max(p, q);
+              if (best_i < 0 || i < best_i || (i == best_i && j < best_j)) {
+                best_i = i;
+                best_j = j;
+                best_gap = std::sqrt(d2) - rr;
+              }
+            }
+          }
+    }
+  }
+  if (best_i >= 0)
+    wp.child("particle", best_j)
+        .fail("position", "overlaps particle[" + std::to_string(best_i) + "] (gap " + num(best_gap) + " m)");
 }
 
 // Stability of the DEM step against the contact time sqrt(m / k_N) of the smallest particles
@@ -298,7 +372,7 @@ void resolve_particles(const Where& root, ResolvedScene& r) {
   resolve_contact(wp, P, r.dem);
   const std::vector<Plane> planes = resolve_walls(wp, P, r);
   const ParticleExtent extent = resolve_particle_list(wp, P, planes, r);
-  refuse_overlaps(wp, r, extent.max_radius);
+  refuse_overlaps(wp, r);
   check_dem_step(wp, extent, r);
 }
 

@@ -28,6 +28,7 @@ lbmdem_test(test_contact_models unit SOURCES unit/test_contact_models.cpp LIBS d
 target_include_directories(test_contact_models PRIVATE ${CMAKE_SOURCE_DIR}/dem_server/src)
 lbmdem_test(test_output unit SOURCES unit/test_output.cpp LIBS coordinator_lib)
 lbmdem_test(test_scene unit SOURCES unit/test_scene.cpp LIBS coordinator_lib)
+lbmdem_test(test_scene_particles unit SOURCES unit/test_scene_particles.cpp LIBS coordinator_lib)
 lbmdem_test(test_protocol unit SOURCES unit/test_protocol.cpp LIBS coordinator_lib)
 lbmdem_test(test_stability unit SOURCES unit/test_stability.cpp LIBS coordinator_lib stability_cases)
 add_dependencies(test_stability coordinator)
