@@ -76,7 +76,10 @@ struct ResolvedScene {
   std::optional<int> duct_error_plane;
 
   lbmdem::coupling::DemSetup dem;  // SI, ready to send
-  double dem_contact_time = 0;     // sqrt(m_min / k_N) [s]
+  // The duration of the shortest collision the particles can have at the scene's impact speed [s]
+  // (scene_particles.cpp, dem::ContactLaw), and how it was found.
+  double dem_contact_time = 0;
+  std::string dem_contact_estimate;
 
   std::vector<std::string> warnings;
 };

@@ -4,7 +4,9 @@
 #include <cctype>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numbers>
+#include <string>
 #include <unordered_map>
 #include <utility>
 #include <vector>
@@ -13,6 +15,7 @@
 #include "dem/dem.hpp"
 #include "dem_service.hpp"
 #include "scene_sections.hpp"
+#include "stability.hpp"
 
 namespace coord {
 
@@ -22,9 +25,9 @@ namespace {
 
 using Plane = std::pair<std::array<double, 3>, std::array<double, 3>>;  // point, unit normal
 
-// Extremes of the particle list that the later checks use.
-struct ParticleExtent {
-  double min_mass = 1e300, max_radius = 0, min_radius = 1e300;
+// What the later checks use of each particle: its mass as the DEM computes it [kg].
+struct ParticleList {
+  std::vector<double> mass;
 };
 
 bool is_adhesive(std::string_view model) {
@@ -93,6 +96,9 @@ void resolve_contact(const Where& wp, const sc::Particles& P, lbmdem::coupling::
   if (!is_adhesive(d.contact_model()) && P.non_adhesive_walls_size() > 0)
     wp.fail("non_adhesive_walls", std::string(dem::refusal_text::kNotAdhesive));
   resolve_contact_group(wp, P, dem::ParamGroup::kDissipation, d);
+  // The constants the model derives from them (effective moduli, the linear damping ratio).
+  if (const auto problem = dem::contact_params_problem(d.contact_model(), dem_service::contact_params(d)))
+    wp.fail(problem->field.c_str(), problem->what);
 }
 
 // The box, clock and buoyancy of the DEM setup; its walls: every closed face of the box (adhesive
@@ -151,13 +157,18 @@ std::vector<Plane> resolve_walls(const Where& wp, const sc::Particles& P, Resolv
   return planes;
 }
 
-// Each particle checked (inside the box, clear of the walls, resolved by the lattice) and added
-// to the setup's states; a repeated id refused.
-ParticleExtent resolve_particle_list(const Where& wp, const sc::Particles& P, const std::vector<Plane>& planes,
-                                     ResolvedScene& r) {
+// Each particle checked (inside the box, clear of the walls, resolved by the lattice, and every
+// quantity the DEM derives from it finite and in range: dem::particle_problem) and added to the
+// setup's states; a repeated id refused; the kinetic energy of all of them finite.
+ParticleList resolve_particle_list(const Where& root, const Where& wp, const sc::Particles& P,
+                                   const std::vector<Plane>& planes, ResolvedScene& r) {
   auto& d = r.dem;
   auto* st = d.mutable_particles();
-  ParticleExtent extent;
+  ParticleList list;
+  dem::DemSetup derived;  // what dem::particle_problem reads of the setup
+  derived.gravity = dem::Vec3(r.gravity[0], r.gravity[1], r.gravity[2]);
+  derived.fluid_density = d.fluid_density();
+  double kinetic_energy = 0;
   std::vector<std::int64_t> ids;
   for (int i = 0; i < P.particle_size(); ++i) {
     const auto& p = P.particle(i);
@@ -191,6 +202,31 @@ ParticleExtent resolve_particle_list(const Where& wp, const sc::Particles& P, co
     if (r.has_fluid && 2 * p.radius() / r.fluid.dx < 4)
       w.fail("radius", "the particle is " + num(2 * p.radius() / r.fluid.dx) +
                            " cells across; resolved coupling needs at least 4 cells per diameter");
+    dem::ParticleInit init;
+    init.id = id;
+    init.radius = p.radius();
+    init.density = p.density();
+    init.position = dem::Vec3(x[0], x[1], x[2]);
+    init.velocity = dem::Vec3(p.velocity().x(), p.velocity().y(), p.velocity().z());
+    init.angular_velocity = dem::Vec3(p.angular_velocity().x(), p.angular_velocity().y(), p.angular_velocity().z());
+    init.motion = static_cast<dem::Motion>(int(p.kind()));  // the same numbering (dem_service)
+    if (const auto problem = dem::particle_problem(derived, init)) {
+      if (problem->field == "gravity") root.fail("gravity", problem->what + " (particle[" + std::to_string(i) + "])");
+      w.fail(problem->field.c_str(), problem->what);
+    }
+    const double m = init.density * ((4.0 / 3.0) * std::numbers::pi * init.radius * init.radius * init.radius);
+    if (p.kind() != sc::Particle::FIXED) {
+      kinetic_energy += 0.5 * (m * init.velocity.squaredNorm() +
+                               0.4 * m * init.radius * init.radius * init.angular_velocity.squaredNorm());
+      if (!std::isfinite(kinetic_energy))
+        w.fail(
+            m * init.velocity.squaredNorm() >= 0.4 * m * init.radius * init.radius * init.angular_velocity.squaredNorm()
+                ? "velocity"
+                : "angular_velocity",
+            "brings the kinetic energy of the particles up to this one to " + num(kinetic_energy) +
+                " J: not a finite number");
+    }
+    list.mass.push_back(m);
     ids.push_back(id);
     st->add_id(id);
     st->add_radius(p.radius());
@@ -199,13 +235,9 @@ ParticleExtent resolve_particle_list(const Where& wp, const sc::Particles& P, co
     for (double c : arr(p.angular_velocity())) st->add_angular_velocity(c);
     d.add_density(p.density());
     d.add_kind(int(p.kind()));
-    const double m = p.density() * 4.0 / 3.0 * std::numbers::pi * std::pow(p.radius(), 3);
-    extent.min_mass = std::min(extent.min_mass, m);
     if (r.has_fluid)
       r.min_density_ratio = r.min_density_ratio > 0 ? std::min(r.min_density_ratio, p.density() / r.fluid.rho0)
                                                     : p.density() / r.fluid.rho0;
-    extent.max_radius = std::max(extent.max_radius, p.radius());
-    extent.min_radius = std::min(extent.min_radius, p.radius());
   }
   std::vector<std::int64_t> sorted = ids;
   std::sort(sorted.begin(), sorted.end());
@@ -216,7 +248,7 @@ ParticleExtent resolve_particle_list(const Where& wp, const sc::Particles& P, co
     wp.child("particle", again)
         .fail("id", "duplicates the id " + std::to_string(*dup) + " of particle[" + std::to_string(at) + "]");
   }
-  return extent;
+  return list;
 }
 
 // Overlap check, near O(N) whatever the spread of sizes. The particles are sorted into levels by
@@ -340,20 +372,254 @@ void refuse_overlaps(const Where& wp, const ResolvedScene& r) {
         .fail("position", "overlaps particle[" + std::to_string(best_i) + "] (gap " + num(best_gap) + " m)");
 }
 
-// Stability of the DEM step against the contact time sqrt(m / k_N) of the smallest particles
-// (physics.md section 4; the model's k_N: dem::contact_time).
-void check_dem_step(const Where& wp, const ParticleExtent& extent, ResolvedScene& r) {
+// The speed at which particles are expected to meet, for the contact time of the Hertz and JKR
+// laws (whose collisions are shorter the harder they hit): the largest of
+//  - the start: the two largest starting speeds together (two particles meeting head on, or the
+//    fastest one a wall);
+//  - the flow, with a fluid: the expected peak flow speed (a particle carried at it meets one at
+//    rest), or the starting flow speed where that is larger;
+//  - gravity: the speed a particle gains falling with |1 - rho_f/rho_p| g across the box along g
+//    (or for the whole run where g points along periodic axes only), with a fluid no more than its
+//    terminal speed in an unbounded fluid (Abraham's drag, stability.hpp).
+struct ImpactSpeed {
+  enum class Source { kNone, kStart, kFlow, kGravity };
+  double speed = 0;
+  Source source = Source::kNone;
+  int particle = -1;                             // kStart: the fastest particle; kGravity: the one that settles fastest
+  const char* flow_field = "pressure_gradient";  // kFlow: the fluid field that sets the flow
+  std::string why;                               // how the speed was found, for the messages
+};
+
+ImpactSpeed impact_speed(const sc::Particles& P, const ResolvedScene& r) {
+  ImpactSpeed out;
+  // The start: two particles meet at no more than the sum of the two largest speeds, nor more than
+  // twice the largest distance of a velocity from the centre of the velocities' bounding box (a
+  // fixed particle is one at rest); a particle meets a wall at its own speed.
+  double first = 0, second = 0;
+  int fastest = -1;
+  std::array<double, 3> lo{}, hi{};
+  bool any = false;
+  auto extend = [&](const std::array<double, 3>& v) {
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = any ? std::min(lo[a], v[a]) : v[a];
+      hi[a] = any ? std::max(hi[a], v[a]) : v[a];
+    }
+    any = true;
+  };
+  for (int i = 0; i < P.particle_size(); ++i) {
+    const auto& p = P.particle(i);
+    if (p.kind() == sc::Particle::FIXED) {
+      extend({0, 0, 0});
+      continue;
+    }
+    extend(arr(p.velocity()));
+    const double v = std::hypot(p.velocity().x(), p.velocity().y(), p.velocity().z());
+    if (v > first) {
+      second = first;
+      first = v;
+      fastest = i;
+    } else if (v > second) {
+      second = v;
+    }
+  }
+  double spread = 0;
+  for (int i = 0; i < P.particle_size(); ++i) {
+    const auto v =
+        P.particle(i).kind() == sc::Particle::FIXED ? std::array<double, 3>{} : arr(P.particle(i).velocity());
+    spread = std::max(
+        spread, std::hypot(v[0] - 0.5 * (lo[0] + hi[0]), v[1] - 0.5 * (lo[1] + hi[1]), v[2] - 0.5 * (lo[2] + hi[2])));
+  }
+  const double pair = P.particle_size() > 1 ? std::min(first + second, 2 * spread) : 0.0;
+  const double start = std::max(pair, r.dem.walls_size() > 0 ? first : 0.0);
+  if (start > 0) {
+    out = {start, ImpactSpeed::Source::kStart, fastest, "", ""};
+    out.why =
+        "the start's velocities (particle[" + std::to_string(fastest) + "] the fastest, at " + num(first) + " m/s)";
+  }
+  if (r.has_fluid) {
+    const auto& u = r.fluid.initial_velocity;  // lattice units
+    const double start = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) * r.fluid.dx / r.fluid.dt;
+    const double flow = std::max(r.fluid.expected_max_velocity, start);
+    if (flow > out.speed) {
+      out = {flow, ImpactSpeed::Source::kFlow, -1,
+             start > r.fluid.expected_max_velocity ? "initial_velocity" : "pressure_gradient", ""};
+      out.why = start > r.fluid.expected_max_velocity ? "the fluid's starting velocity"
+                                                      : "the expected peak flow speed (" + r.fluid.flow_estimate + ")";
+    }
+  }
+  const double g = std::hypot(r.gravity[0], r.gravity[1], r.gravity[2]);
+  if (g > 0) {
+    double across = std::numeric_limits<double>::infinity();  // the box along g
+    for (int a = 0; a < 3; ++a)
+      if (!r.periodic[a] && r.gravity[a] != 0) across = std::min(across, r.size[a] * g / std::abs(r.gravity[a]));
+    const double rho_f = r.has_fluid ? r.fluid.rho0 : 0.0;
+    const double run = double(r.steps) * r.dt;
+    for (int i = 0; i < P.particle_size(); ++i) {
+      const auto& p = P.particle(i);
+      if (p.kind() != sc::Particle::FREE) continue;
+      const double g_eff = std::abs(1 - rho_f / p.density()) * g;
+      double v = std::isfinite(across) ? std::sqrt(2 * g_eff * across) : g_eff * run;
+      if (r.has_fluid)
+        v = std::min(v, stability::abraham_terminal_speed(2 * p.radius(), p.density() / rho_f, r.fluid.nu, g));
+      if (v > out.speed) {
+        out = {v, ImpactSpeed::Source::kGravity, i, "", ""};
+        out.why = std::string(r.has_fluid ? "settling" : "falling") + " under gravity (particle[" + std::to_string(i) +
+                  "]" + (std::isfinite(across) ? " across the box" : " for the whole run") + ")";
+      }
+    }
+  }
+  return out;
+}
+
+// The shortest collision the particles can have (dem::ContactLaw::contact_time): each free
+// particle (all of them when none is free) against one like it, m* = m/2 and R* = R/2, when there
+// are two or more, and against a wall, m* = m and R* = R, when there are walls, at the impact
+// speed. A pair of unlike particles lasts longer than the shorter of the two like pairs in every
+// case of practice (the contact time grows with m* and, for Hertz, falls only as R*^(-1/5)).
+struct LimitingContact {
+  dem::ContactTime time;
+  int particle = -1;
+  bool wall = false;
+};
+
+LimitingContact limiting_contact(const sc::Particles& P, const ParticleList& list, const dem::ContactLaw& law,
+                                 double wall_surface_energy, const ImpactSpeed& impact, const ResolvedScene& r) {
+  const bool pairs = P.particle_size() > 1, walls = r.dem.walls_size() > 0;
+  bool any_free = false;
+  for (const auto& p : P.particle()) any_free = any_free || p.kind() == sc::Particle::FREE;
+  LimitingContact out;
+  out.time.seconds = std::numeric_limits<double>::infinity();
+  auto consider = [&](int i, bool wall) {
+    const double m = list.mass[std::size_t(i)], radius = P.particle(i).radius();
+    const dem::ContactCase c = wall ? dem::ContactCase{m, radius, wall_surface_energy, impact.speed}
+                                    : dem::ContactCase{m / 2, radius / 2, r.dem.surface_energy(), impact.speed};
+    const dem::ContactTime t = law.contact_time(c);
+    if (t.seconds < out.time.seconds) out = {t, i, wall};
+  };
+  for (int i = 0; i < P.particle_size(); ++i) {
+    if (any_free && P.particle(i).kind() != sc::Particle::FREE) continue;
+    if (pairs) consider(i, false);
+    if (walls || !pairs) consider(i, true);  // a lone particle in a periodic box: as against a wall
+  }
+  return out;
+}
+
+// How the contact time was found, for `check` and the messages.
+std::string describe(const LimitingContact& c, const ImpactSpeed& impact, const ParticleList& list) {
+  const std::string who = c.wall ? "particle[" + std::to_string(c.particle) + "] against a wall"
+                                 : "two particles like particle[" + std::to_string(c.particle) + "]";
+  const std::string mass = " (mass " + num(list.mass[std::size_t(c.particle)]) + " kg)";
+  switch (c.time.basis) {
+    case dem::ContactTimeBasis::kSpring:
+      return "pi sqrt(m*/k_N) of " + who + mass;
+    case dem::ContactTimeBasis::kDamping:
+      return "pi m*/eta_N of " + who + mass +
+             ": the dashpot of the restitution stops the contact sooner than its spring";
+    case dem::ContactTimeBasis::kImpact:
+      return "a Hertz collision 2.87 (m*^2 / (R* E*^2 v))^(1/5) of " + who + mass + " at v = " + num(impact.speed) +
+             " m/s from " + impact.why + ", largest overlap " + num(c.time.peak_overlap) + " m";
+    case dem::ContactTimeBasis::kNoSpeed:
+      return "pi sqrt(m*/k) of " + who + mass +
+             " at the stiffness of an overlap of 1 % of R* (no impact speed in the scene)";
+    case dem::ContactTimeBasis::kAdhesion:
+      return "pi sqrt(m*/k0) of " + who + mass + " held by adhesion: k0 = (4/3) E* a0 = " + num(c.time.stiffness) +
+             " N/m at the zero-load radius a0 = " + num(c.time.zero_load_radius) + " m";
+  }
+  return "";
+}
+
+double median(std::vector<double> v) {
+  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+// The DEM step against the contact time of the shortest collision (limiting_contact): refused
+// above a fifth of it, a warning above a twentieth. The refusal names what sets the short time, the
+// first that applies: the limiting particle's density where it is outside the densities of solids
+// (1 to 1e5 kg/m^3) or far below the others' (under 1e-3 of the median), or its radius where that
+// is under 1e-3 of the median; the surface energy where adhesion sets the stiffness; the source of
+// the impact speed where the collision would overlap by more than 1 % of R* (a harder impact than
+// the stiffness alone gives); the restitution where the linear dashpot sets it; else the stiffness.
+void check_dem_step(const Where& root, const Where& wp, const sc::Particles& P, const ParticleList& list,
+                    ResolvedScene& r) {
   const std::string& model = r.dem.contact_model();
-  r.dem_contact_time = dem::contact_time(model, dem_service::contact_params(r.dem), extent.min_mass, extent.min_radius);
+  const dem::ContactLaw law(model, dem_service::contact_params(r.dem));
+  // The surface energy of the stickiest wall (the DEM's rule: a wall's own, else the particles').
+  double wall_gamma = 0;
+  for (const auto& w : r.dem.walls())
+    if (!w.non_adhesive())
+      wall_gamma = std::max(wall_gamma, w.has_surface_energy() ? w.surface_energy() : r.dem.surface_energy());
+  const bool wall_gamma_given = P.has_wall_surface_energy() && wall_gamma != r.dem.surface_energy();
+  // Every contact of a particle is bounded by the particle against a wall (dem::ContactLaw).
+  for (int i = 0; i < P.particle_size(); ++i)
+    for (const bool wall : {false, true}) {
+      if (wall && !wall_gamma_given) continue;
+      const dem::ContactCase c{list.mass[std::size_t(i)], P.particle(i).radius(),
+                               wall ? wall_gamma : r.dem.surface_energy(), 0};
+      if (const auto problem = law.range_problem(c)) {
+        const std::string field = wall && problem->field == "surface_energy" ? "wall_surface_energy" : problem->field;
+        wp.fail(field.c_str(),
+                problem->what + " (particle[" + std::to_string(i) + "] against a wall bounds its contacts)");
+      }
+    }
   const double sub = r.dt / r.dem_substeps;
-  if (sub > dem::largest_stable_substep(r.dem_contact_time))
-    wp.fail(stiffness_parameter(model).c_str(),
-            "the DEM step dt/" + std::to_string(r.dem_substeps) + " = " + num(sub) +
-                " s exceeds a fifth of the contact time sqrt(m_min/k_N) = " + num(r.dem_contact_time) +
-                " s; lower the stiffness, or raise time.dem_substeps");
+  if (!dem::is_normal_positive(sub)) {
+    const std::string what = "the DEM step dt/" + std::to_string(r.dem_substeps) + " = " + num(sub) +
+                             " s is not a positive normal number (at least 2.2e-308 s)";
+    if (r.has_fluid) root.child("fluid").fail_here(what + ": the fluid's dt = " + num(r.dt) + " s is too small");
+    root.child("time").fail("dt", what + "; raise dt");
+  }
+  const ImpactSpeed impact = impact_speed(P, r);
+  const LimitingContact c = limiting_contact(P, list, law, wall_gamma, impact, r);
+  r.dem_contact_time = c.time.seconds;
+  r.dem_contact_estimate = describe(c, impact, list);
+  if (sub > dem::largest_stable_substep(r.dem_contact_time)) {
+    const std::string what = "the DEM step dt/" + std::to_string(r.dem_substeps) + " = " + num(sub) +
+                             " s exceeds a fifth of the contact time " + num(r.dem_contact_time) + " s (" +
+                             r.dem_contact_estimate + ")";
+    const Where wi = wp.child("particle", c.particle);
+    const auto& p = P.particle(c.particle);
+    std::vector<double> densities, radii;
+    for (const auto& q : P.particle()) densities.push_back(q.density()), radii.push_back(q.radius());
+    const double median_density = median(densities), median_radius = median(radii);
+    if (p.density() < 1 || p.density() > 1e5 || p.density() < 1e-3 * median_density)
+      wi.fail("density", what + "; its density of " + num(p.density()) + " kg/m^3 sets it (" +
+                             (p.density() < 1e-3 * median_density ? "the median is " + num(median_density) + " kg/m^3"
+                                                                  : "solids lie between 1 and 1e5 kg/m^3") +
+                             "): check it, or raise time.dem_substeps");
+    if (p.radius() < 1e-3 * median_radius)
+      wi.fail("radius", what + "; its radius of " + num(p.radius()) + " m, against a median of " + num(median_radius) +
+                            " m, sets it: check it, or raise time.dem_substeps");
+    if (c.time.basis == dem::ContactTimeBasis::kAdhesion) {
+      const char* field = c.wall && wall_gamma_given ? "wall_surface_energy" : "surface_energy";
+      wp.fail(field, what +
+                         "; the adhesion sets that stiffness (a0 grows as the cube root of the surface energy): "
+                         "lower " +
+                         std::string(field) + ", or raise time.dem_substeps");
+    }
+    const double r_star = c.wall ? p.radius() : p.radius() / 2;
+    if (c.time.basis == dem::ContactTimeBasis::kImpact && c.time.peak_overlap > 0.01 * r_star) {
+      const std::string fix = "; so fast an impact (an overlap of " + num(c.time.peak_overlap / r_star) +
+                              " R*) sets it: lower the speed, or raise time.dem_substeps";
+      switch (impact.source) {
+        case ImpactSpeed::Source::kStart:
+          wp.child("particle", impact.particle).fail("velocity", what + fix);
+        case ImpactSpeed::Source::kFlow:
+          root.child("fluid").fail(impact.flow_field, what + fix);
+        case ImpactSpeed::Source::kGravity:
+          root.fail("gravity", what + fix);
+        case ImpactSpeed::Source::kNone:
+          break;
+      }
+    }
+    if (c.time.basis == dem::ContactTimeBasis::kDamping)
+      wp.fail("restitution", what + "; raise the restitution, or raise time.dem_substeps");
+    wp.fail(stiffness_parameter(model).c_str(), what + "; lower the stiffness, or raise time.dem_substeps");
+  }
   if (sub > dem::largest_accurate_substep(r.dem_contact_time))
-    r.warnings.push_back("DEM step is " + num(sub / r.dem_contact_time) +
-                         " of the contact time: contacts resolved by fewer than 20 steps are not accurate");
+    r.warnings.push_back("DEM step is " + num(sub / r.dem_contact_time) + " of the contact time " +
+                         num(r.dem_contact_time) + " s (" + r.dem_contact_estimate +
+                         "): contacts resolved by fewer than 20 steps are not accurate; raise time.dem_substeps");
 }
 
 }  // namespace
@@ -371,9 +637,9 @@ void resolve_particles(const Where& root, ResolvedScene& r) {
     root.child("domain").fail("obstacles", "particles do not see obstacles in this version; a scene cannot have both");
   resolve_contact(wp, P, r.dem);
   const std::vector<Plane> planes = resolve_walls(wp, P, r);
-  const ParticleExtent extent = resolve_particle_list(wp, P, planes, r);
+  const ParticleList list = resolve_particle_list(root, wp, P, planes, r);
   refuse_overlaps(wp, r);
-  check_dem_step(wp, extent, r);
+  check_dem_step(root, wp, P, list, r);
 }
 
 }  // namespace coord

@@ -5,13 +5,17 @@
 //   static constexpr std::string_view kName;     // its name (kContactModelNames)
 //   static constexpr bool kAdhesive;             // honours surface energies
 //   static constexpr bool kResistsRollingAndTwisting;  // returns ContactLoad::resistance_torque
+//   static std::optional<DerivedProblem> params_problem(const ContactParams&);
 //   static Model from_params(const ContactParams&);    // validates, throws std::invalid_argument
-//   double step_stiffness(double effective_radius, double surface_energy) const;
+//   ContactTime contact_time(const ContactCase&) const;
+//   std::optional<DerivedProblem> range_problem(const ContactCase&) const;
 //   double break_separation(double effective_radius, double surface_energy) const;
 //   ContactLoad operator()(const ContactKinematics&, double dt, ContactHistory&) const;
-// `from_params` checks the parameters kContactParams gives the model (require_contact_params,
-// dem/contact_params.hpp). `step_stiffness` is the normal stiffness k_N [N/m] whose contact time
-// sqrt(m / k_N) limits the DEM step (contact_time()).
+// `params_problem` checks the parameters kContactParams gives the model (contact_range_problem,
+// dem/contact_params.hpp) and the constants the model derives from them; `from_params` throws
+// what it finds. `contact_time` is the duration of a binary collision of the case, which limits
+// the DEM step; `range_problem` the first quantity of such a contact that is not finite
+// (ContactLaw, dem/contact_params.hpp, calls both).
 // `break_separation` is how far apart (a positive gap, [m]) a formed contact holds before it
 // breaks: 0 for non-adhesive models, delta_C for JKR (Marshall's rule).
 //
@@ -22,8 +26,27 @@
 #include <Eigen/Geometry>  // cross products
 
 #include <cmath>
+#include <optional>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+#include "dem/contact_params.hpp"
 
 namespace dem {
+
+// A number as the models' messages print it (6 significant digits).
+inline std::string format_number(double v) {
+  std::ostringstream out;
+  out.precision(6);
+  out << v;
+  return out.str();
+}
+
+// What from_params throws for a problem of params_problem: "contact.NAME WHAT".
+inline void throw_if(const std::optional<DerivedProblem>& problem) {
+  if (problem) throw std::invalid_argument("contact." + problem->field + " " + problem->what);
+}
 
 // Kinematics of one contact as the force loop hands it to a contact model.
 struct ContactKinematics {

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 #include <variant>
 
 #include "contact_models.hpp"
@@ -58,15 +59,40 @@ const ContactParamInfo& contact_parameter(std::string_view name) {
   throw std::invalid_argument("no contact parameter '" + std::string(name) + "'");
 }
 
-void require_contact_params(std::string_view model, const ContactParams& c) {
+std::optional<DerivedProblem> contact_range_problem(std::string_view model, const ContactParams& c) {
   for (const ContactParamInfo& p : kContactParams) {
     if (!p.member || !p.read_by(model)) continue;
     const double v = c.*p.member;
-    if (!p.holds(v)) {
-      throw std::invalid_argument("contact." + std::string(p.name) + " must be " + p.held_text() + " (got " +
-                                  number(v) + ")");
-    }
+    if (!p.holds(v))
+      return DerivedProblem{std::string(p.name), "must be " + p.held_text() + " (got " + number(v) + ")"};
   }
+  return std::nullopt;
+}
+
+void require_contact_params(std::string_view model, const ContactParams& c) {
+  throw_if(contact_range_problem(model, c));
+}
+
+namespace {
+
+template <std::size_t... I>
+std::optional<DerivedProblem> params_problem_of(std::string_view name, const ContactParams& c,
+                                                std::index_sequence<I...>) {
+  std::optional<DerivedProblem> out;
+  const bool known = ((name == std::variant_alternative_t<I, ContactModel>::kName
+                           ? (out = std::variant_alternative_t<I, ContactModel>::params_problem(c), true)
+                           : false) ||
+                      ...);
+  if (!known)
+    return DerivedProblem{"contact_model",
+                          "must be one of " + contact_model_list() + " (got '" + std::string(name) + "')"};
+  return out;
+}
+
+}  // namespace
+
+std::optional<DerivedProblem> contact_params_problem(std::string_view model, const ContactParams& c) {
+  return params_problem_of(model, c, std::make_index_sequence<std::variant_size_v<ContactModel>>{});
 }
 
 std::string contact_model_list() {
@@ -101,11 +127,25 @@ std::string contact_models_help() {
   return out.str();
 }
 
-double contact_time(std::string_view model, const ContactParams& c, double min_mass, double min_radius) {
-  const ContactModel law = make_contact_model(model, c);
-  const double r_star = 0.5 * min_radius;  // a pair of the smallest particles
-  const double k_n = std::visit([&](const auto& m) { return m.step_stiffness(r_star, c.surface_energy); }, law);
-  return std::sqrt(min_mass / k_n);
+struct ContactLaw::Impl {
+  ContactModel model;
+};
+
+ContactLaw::ContactLaw(std::string_view model, const ContactParams& c)
+    : impl_(std::make_unique<Impl>(Impl{make_contact_model(model, c)})) {}
+ContactLaw::~ContactLaw() = default;
+ContactLaw::ContactLaw(const ContactLaw& other) : impl_(std::make_unique<Impl>(*other.impl_)) {}
+ContactLaw& ContactLaw::operator=(const ContactLaw& other) {
+  if (this != &other) impl_ = std::make_unique<Impl>(*other.impl_);
+  return *this;
+}
+
+ContactTime ContactLaw::contact_time(const ContactCase& contact) const {
+  return std::visit([&](const auto& m) { return m.contact_time(contact); }, impl_->model);
+}
+
+std::optional<DerivedProblem> ContactLaw::range_problem(const ContactCase& contact) const {
+  return std::visit([&](const auto& m) { return m.range_problem(contact); }, impl_->model);
 }
 
 }  // namespace dem

@@ -46,6 +46,57 @@ std::string str(const Vec3& v) {
 
 }  // namespace
 
+std::optional<DerivedProblem> particle_problem(const DemSetup& setup, const ParticleInit& p) {
+  const double r = p.radius, rho = p.density;
+  auto text = [](const auto&... parts) {
+    std::ostringstream out;
+    out.precision(6);
+    (out << ... << parts);
+    return out.str();
+  };
+  const double volume = sphere_volume(r);
+  if (!is_normal_positive(volume))
+    return DerivedProblem{"radius", text("of ", r, " m gives a volume (4/3) pi r^3 of ", volume,
+                                         " m^3, out of the range of double precision (about 1e-308 to 1e308)")};
+  // As add_particle and refresh_derived compute them.
+  const double mass = rho * volume;
+  const double inertia = 0.4 * mass * r * r;
+  if (!is_normal_positive(mass))
+    return DerivedProblem{"density", text("of ", rho, " kg/m^3 gives the particle of radius ", r, " m a mass of ", mass,
+                                          " kg, out of the range of double precision (about 1e-308 to 1e308)")};
+  if (!is_normal_positive(inertia)) {
+    const bool radius_alone = !is_normal_positive(0.4 * volume * r * r);  // inertia / density
+    return DerivedProblem{radius_alone ? "radius" : "density",
+                          text("gives a moment of inertia (2/5) m r^2 of ", inertia, " kg m^2 (radius ", r, " m, mass ",
+                               mass, " kg), out of the range of double precision")};
+  }
+  const double buoyancy = 1.0 - (setup.fluid_density * volume) / mass;
+  if (!std::isfinite(buoyancy))
+    return DerivedProblem{"density", text("of ", rho, " kg/m^3 in a fluid of ", setup.fluid_density,
+                                          " kg/m^3 gives a buoyancy factor 1 - rho_f / rho_p of ", buoyancy)};
+  const Vec3 acceleration = buoyancy * setup.gravity;
+  const double weight = mass * setup.gravity.norm();
+  const double potential = (mass - setup.fluid_density * volume) * setup.gravity.dot(p.position);
+  if (!finite(acceleration) || !std::isfinite(weight) || !std::isfinite(potential))
+    return DerivedProblem{
+        "gravity", text("of ", str(setup.gravity), " m/s^2 gives the particle of mass ", mass, " kg a weight of ",
+                        weight, " N, an acceleration of ", str(acceleration),
+                        " m/s^2 (with buoyancy) and a potential energy of ", potential, " J: not all finite numbers")};
+  if (p.motion == Motion::kFixed) return std::nullopt;  // held at rest: its velocities are dropped
+  // As kinetic_energy() sums them.
+  const double translation = mass * p.velocity.squaredNorm(), rotation = inertia * p.angular_velocity.squaredNorm();
+  if (!std::isfinite(translation))
+    return DerivedProblem{"velocity",
+                          text("of ", str(p.velocity), " m/s gives the particle of mass ", mass,
+                               " kg a kinetic energy m v^2 / 2 of ", 0.5 * translation, " J: not a finite number")};
+  if (!std::isfinite(rotation) || !std::isfinite(translation + rotation))
+    return DerivedProblem{
+        "angular_velocity",
+        text("of ", str(p.angular_velocity), " rad/s gives the particle of moment of inertia ", inertia,
+             " kg m^2 a kinetic energy of rotation I w^2 / 2 of ", 0.5 * rotation, " J: not a finite number")};
+  return std::nullopt;
+}
+
 // Verlet list of candidate pairs, in CSR form by owner: the candidates of particle i (the smaller
 // index of the pair) are [row_start[i], row_start[i+1]), each row sorted by partner index, so the
 // order in which contact loads are summed is the same whenever the list was built (a run restarted
@@ -92,6 +143,7 @@ struct PairContacts {
 
 struct DemSystem::Impl {
   ContactModel model;                       // one alternative per model file (contact_models.hpp)
+  std::optional<ContactLaw> law;            // the same model, for the range checks of add_particle
   double pair_surface_energy = 0;           // gamma of particle-particle contacts [J/m^2]
   std::vector<double> wall_surface_energy;  // gamma per wall (0: non-adhesive) [J/m^2]
   // How far beyond touching a formed pair contact may hold (largest break_separation of the
@@ -173,8 +225,8 @@ struct DemSystem::Impl {
 // Construction and validation
 
 DemSystem::DemSystem(const DemSetup& setup) : setup_(setup), impl_(std::make_unique<Impl>()) {
-  if (!(setup.substep > 0) || !finite(setup.substep)) {
-    fail("substep must be > 0 s (got ", setup.substep, ")");
+  if (!is_normal_positive(setup.substep)) {
+    fail("substep must be > 0 s and a normal number, at least 2.2e-308 s (got ", setup.substep, ")");
   }
   for (int a = 0; a < 3; ++a) {
     if (!finite(setup.domain_lo[a]) || !finite(setup.domain_hi[a]) || !(setup.domain_hi[a] > setup.domain_lo[a])) {
@@ -216,6 +268,7 @@ DemSystem::DemSystem(const DemSetup& setup) : setup_(setup), impl_(std::make_uni
     impl_->wall_surface_energy.push_back(wall.adhesive ? wall.surface_energy.value_or(c.surface_energy) : 0.0);
   }
   impl_->pair_surface_energy = c.surface_energy;
+  impl_->law = ContactLaw(setup.contact_model, c);
 
   impl_->periodic = setup.periodic;
   impl_->period = setup.domain_hi - setup.domain_lo;
@@ -264,6 +317,16 @@ void DemSystem::add_particle(const ParticleInit& p) {
   }
   if (p.motion != Motion::kFree && p.motion != Motion::kFixed && p.motion != Motion::kPrescribed) {
     fail("particle ", id, ": motion must be kFree, kFixed or kPrescribed");
+  }
+  if (const auto problem = particle_problem(setup_, p)) fail("particle ", id, ": ", problem->field, " ", problem->what);
+  // The particle against a wall of each surface energy: m* = m, R* = R bound every contact it has
+  // (the model's forces, energies and damping grow with both).
+  {
+    const double mass = p.density * sphere_volume(p.radius);
+    double gamma = impl_->pair_surface_energy;
+    for (const double w : impl_->wall_surface_energy) gamma = std::max(gamma, w);
+    if (const auto problem = impl_->law->range_problem({mass, p.radius, gamma, 0.0}))
+      fail("particle ", id, ": contact.", problem->field, " ", problem->what);
   }
   if (!impl_->ids.insert(id).second) fail("particle ", id, ": id is already in use");
 

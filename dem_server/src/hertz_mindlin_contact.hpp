@@ -31,6 +31,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <optional>
 #include <string_view>
 
 #include "contact_common.hpp"
@@ -44,6 +45,63 @@ inline double effective_youngs_modulus(double youngs_modulus, double poisson_rat
 }
 inline double effective_shear_modulus(double youngs_modulus, double poisson_ratio) {
   return youngs_modulus / (4.0 * (2.0 - poisson_ratio) * (1.0 + poisson_ratio));
+}
+
+// The effective moduli of the parameters, when they are not both finite (E near the largest
+// double, or nu near -1): the problem, named after youngs_modulus.
+inline std::optional<DerivedProblem> moduli_problem(const ContactParams& c) {
+  const double e_star = effective_youngs_modulus(c.youngs_modulus, c.poisson_ratio);
+  const double g_star = effective_shear_modulus(c.youngs_modulus, c.poisson_ratio);
+  if (is_normal_positive(e_star) && is_normal_positive(g_star)) return std::nullopt;
+  return DerivedProblem{"youngs_modulus", "of " + format_number(c.youngs_modulus) + " Pa with poisson_ratio " +
+                                              format_number(c.poisson_ratio) +
+                                              " gives the effective moduli E* = " + format_number(e_star) +
+                                              " Pa and G* = " + format_number(g_star) + " Pa: not both finite"};
+}
+
+// Hertz collision of two bodies at the relative normal speed v (elastic, physics.md section 4's
+// E*): largest overlap delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5), duration
+// t_c = 2 (delta_max / v) integral_0^1 dx / sqrt(1 - x^(5/2)) = 2.9433 delta_max / v, that is
+// 2.8683 (m*^2 / (R* E*^2 v))^(1/5) (the constants: 2 B(2/5, 1/2) / 5 and (15/16)^(2/5)).
+inline constexpr double kHertzDurationFactor = 2.8682656991953315;
+inline constexpr double kHertzOverlapFactor = 0.9745149602290473;
+
+// The contact time of a Hertz contact (also JKR's without adhesion): the collision at the impact
+// speed, or without one the half period at the stiffness (4/3) E* a of an overlap of 1 % of R*
+// (a = R*/10).
+inline ContactTime hertz_contact_time(double effective_modulus, const ContactCase& c) {
+  ContactTime t;
+  const double m = c.reduced_mass, r = c.effective_radius, v = c.impact_speed;
+  if (v > 0) {
+    const double mass_per_modulus = std::pow(m / effective_modulus, 0.4);  // no m*^2: it may overflow
+    t.seconds = kHertzDurationFactor * mass_per_modulus * std::pow(r, -0.2) * std::pow(v, -0.2);
+    t.peak_overlap = kHertzOverlapFactor * mass_per_modulus * std::pow(r, -0.2) * std::pow(v, 0.8);
+    t.basis = ContactTimeBasis::kImpact;
+  } else {
+    t.stiffness = 4.0 / 3.0 * effective_modulus * (0.1 * r);
+    t.seconds = std::numbers::pi * std::sqrt(m / t.stiffness);
+    t.basis = ContactTimeBasis::kNoSpeed;
+  }
+  return t;
+}
+
+// The normal force and energy at an overlap of R* (a = R*), the Mindlin spring and the dashpots
+// there, as the Hertz and JKR models compute them.
+inline std::optional<DerivedProblem> hertz_range_problem(double effective_modulus, double effective_shear_modulus,
+                                                         const ContactCase& c) {
+  const double r = c.effective_radius;
+  const double force = (4.0 / 3.0) * effective_modulus * r * r;
+  const double energy = 0.4 * force * r;
+  const double eta = std::sqrt(2.0 * effective_modulus * r * c.reduced_mass);
+  const double kt = 8.0 * effective_shear_modulus * r;
+  const double eta_t = std::sqrt(kt * c.reduced_mass);
+  if (std::isfinite(force) && std::isfinite(energy) && std::isfinite(eta) && std::isfinite(eta_t)) return std::nullopt;
+  return DerivedProblem{"youngs_modulus",
+                        "gives E* = " + format_number(effective_modulus) + " Pa; with R* = " + format_number(r) +
+                            " m and m* = " + format_number(c.reduced_mass) +
+                            " kg a contact at an overlap of R* has a force of " + format_number(force) +
+                            " N, an energy of " + format_number(energy) + " J and a damping of " + format_number(eta) +
+                            " kg/s: not all finite numbers"};
 }
 
 // |beta(e)| = -ln e / sqrt(ln^2 e + pi^2) of the standard Hertzian dashpot; 0 for e = 1.
@@ -62,8 +120,13 @@ struct HertzMindlin {
   double damping_factor = 0;           // 2 sqrt(5/6) |beta(e)|
   double friction = 0;                 // mu_f
 
+  static std::optional<DerivedProblem> params_problem(const ContactParams& c) {
+    if (auto problem = contact_range_problem(kName, c)) return problem;
+    return moduli_problem(c);
+  }
+
   static HertzMindlin from_params(const ContactParams& c) {
-    require_contact_params(kName, c);
+    throw_if(params_problem(c));
     HertzMindlin m;
     m.effective_modulus = effective_youngs_modulus(c.youngs_modulus, c.poisson_ratio);
     m.effective_shear_modulus = dem::effective_shear_modulus(c.youngs_modulus, c.poisson_ratio);
@@ -74,10 +137,10 @@ struct HertzMindlin {
 
   double break_separation(double /*effective_radius*/, double /*surface_energy*/) const { return 0.0; }
 
-  // The stiffness of the step limit (contact_time): k_N = (4/3) E* a at a = R*/10, an overlap of
-  // 1 % of R*.
-  double step_stiffness(double effective_radius, double /*surface_energy*/) const {
-    return 4.0 / 3.0 * effective_modulus * (0.1 * effective_radius);
+  ContactTime contact_time(const ContactCase& c) const { return hertz_contact_time(effective_modulus, c); }
+
+  std::optional<DerivedProblem> range_problem(const ContactCase& c) const {
+    return hertz_range_problem(effective_modulus, effective_shear_modulus, c);
   }
 
   // Elastic normal force (4/3) E* sqrt(R*) delta^(3/2) [N]; 0 for delta <= 0.

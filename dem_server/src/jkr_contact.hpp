@@ -175,8 +175,13 @@ struct JkrContact {
   double friction = 0;                 // mu_f
   double critical_rolling_angle = 0;   // [rad]
 
+  static std::optional<DerivedProblem> params_problem(const ContactParams& c) {
+    if (auto problem = contact_range_problem(kName, c)) return problem;
+    return moduli_problem(c);
+  }
+
   static JkrContact from_params(const ContactParams& c) {
-    require_contact_params(kName, c);
+    throw_if(params_problem(c));
     JkrContact m;
     m.effective_modulus = effective_youngs_modulus(c.youngs_modulus, c.poisson_ratio);
     m.effective_shear_modulus = dem::effective_shear_modulus(c.youngs_modulus, c.poisson_ratio);
@@ -192,12 +197,41 @@ struct JkrContact {
     return jkr::scales(effective_radius, effective_modulus, surface_energy).critical_overlap;
   }
 
-  // The stiffness of the step limit (contact_time): k_N = (4/3) E* a at the zero-load radius a0,
-  // or at a = R*/10 (an overlap of 1 % of R*) where that is larger (no or weak adhesion).
-  double step_stiffness(double effective_radius, double surface_energy) const {
-    const double a0 =
-        surface_energy > 0 ? jkr::zero_load_radius(effective_radius, effective_modulus, surface_energy) : 0.0;
-    return 4.0 / 3.0 * effective_modulus * std::max(a0, 0.1 * effective_radius);
+  // Hertz's (the collision at the impact speed), and with adhesion no longer than the half period
+  // pi sqrt(m*/k0) at the stiffness k0 = (4/3) E* a0 of zero load: an adhesive contact holds
+  // there, stiff however slowly the particles met.
+  ContactTime contact_time(const ContactCase& c) const {
+    ContactTime t = hertz_contact_time(effective_modulus, c);
+    if (!(c.surface_energy > 0)) return t;
+    const double a0 = jkr::zero_load_radius(c.effective_radius, effective_modulus, c.surface_energy);
+    const double k0 = 4.0 / 3.0 * effective_modulus * a0;
+    const double held = std::numbers::pi * std::sqrt(c.reduced_mass / k0);
+    t.zero_load_radius = a0;
+    if (held < t.seconds) {
+      t.seconds = held;
+      t.stiffness = k0;
+      t.basis = ContactTimeBasis::kAdhesion;
+    }
+    return t;
+  }
+
+  // Hertz's, then the adhesion's scales as operator() computes them: F_C, a0, delta_C, the work
+  // F_C delta_C (the stored energy is a few times it) and the rolling stiffness 4 F_C.
+  std::optional<DerivedProblem> range_problem(const ContactCase& c) const {
+    if (auto problem = hertz_range_problem(effective_modulus, effective_shear_modulus, c)) return problem;
+    if (!(c.surface_energy > 0)) return std::nullopt;
+    const jkr::Scales sc = jkr::scales(c.effective_radius, effective_modulus, c.surface_energy);
+    const double work = sc.pull_off_force * sc.critical_overlap;
+    if (std::isfinite(4.0 * sc.pull_off_force) && is_normal_positive(sc.zero_load_radius) &&
+        is_normal_positive(sc.critical_overlap) && std::isfinite(work))
+      return std::nullopt;
+    return DerivedProblem{"surface_energy",
+                          "of " + format_number(c.surface_energy) +
+                              " J/m^2 with R* = " + format_number(c.effective_radius) +
+                              " m gives a pull-off force F_C = " + format_number(sc.pull_off_force) +
+                              " N, a zero-load radius a0 = " + format_number(sc.zero_load_radius) +
+                              " m, a critical overlap delta_C = " + format_number(sc.critical_overlap) +
+                              " m and a work F_C delta_C = " + format_number(work) + " J: not all finite and positive"};
   }
 
   ContactLoad operator()(const ContactKinematics& c, double dt, ContactHistory& history) const {

@@ -22,8 +22,10 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>  // cross products
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <optional>
 #include <stdexcept>
 #include <string_view>
 
@@ -77,8 +79,21 @@ struct LinearSpringDashpot {
   double damping_ratio = 0;         // zeta: eta_N = 2 zeta sqrt(m* k_N)
   double friction = 0;              // mu_f
 
+  // The parameters' ranges; then the damping ratio, whose bisection fails for a restitution
+  // below about 1e-14 (the clamped restitution of a large zeta is no longer representable).
+  static std::optional<DerivedProblem> params_problem(const ContactParams& c) {
+    if (auto problem = contact_range_problem(kName, c)) return problem;
+    const double zeta = clamped_damping_ratio(c.restitution);
+    const double back = clamped_dashpot_restitution(zeta);
+    if (!std::isfinite(zeta) || !(std::abs(back - c.restitution) <= 1e-6 * c.restitution))
+      return DerivedProblem{"restitution", "of " + format_number(c.restitution) +
+                                               " is too small for the linear dashpot: no damping ratio that double "
+                                               "precision can find returns it; use a restitution of at least 1e-12"};
+    return std::nullopt;
+  }
+
   static LinearSpringDashpot from_params(const ContactParams& c) {
-    require_contact_params(kName, c);
+    throw_if(params_problem(c));
     LinearSpringDashpot m;
     m.normal_stiffness = c.normal_stiffness;
     m.tangential_stiffness = c.tangential_stiffness > 0 ? c.tangential_stiffness : (2.0 / 7.0) * c.normal_stiffness;
@@ -87,8 +102,35 @@ struct LinearSpringDashpot {
     return m;
   }
 
-  // The stiffness of the step limit (contact_time): k_N itself.
-  double step_stiffness(double /*effective_radius*/, double /*surface_energy*/) const { return normal_stiffness; }
+  // The half period pi sqrt(m*/k_N) of the spring, at any speed; a dashpot above half the
+  // critical damping (zeta > 1/2) sets the shorter pi m*/eta_N = pi sqrt(m*/k_N) / (2 zeta).
+  ContactTime contact_time(const ContactCase& c) const {
+    ContactTime t;
+    const double period_root = std::sqrt(c.reduced_mass / normal_stiffness);  // sqrt(m*/k_N)
+    t.stiffness = normal_stiffness;
+    t.seconds = std::numbers::pi * period_root;
+    if (damping_ratio > 0.5) {
+      t.seconds /= 2 * damping_ratio;
+      t.basis = ContactTimeBasis::kDamping;
+    }
+    t.peak_overlap = c.impact_speed * period_root;
+    return t;
+  }
+
+  // The force and energy of the springs at a displacement of R*, and the dashpot, as
+  // operator() computes them.
+  std::optional<DerivedProblem> range_problem(const ContactCase& c) const {
+    const double r = c.effective_radius;
+    const double force = std::max(normal_stiffness, tangential_stiffness) * r;
+    const double energy = 0.5 * force * r;
+    const double eta = 2.0 * damping_ratio * std::sqrt(c.reduced_mass * normal_stiffness);
+    if (std::isfinite(force) && std::isfinite(energy) && std::isfinite(eta)) return std::nullopt;
+    return DerivedProblem{"normal_stiffness",
+                          "of " + format_number(normal_stiffness) + " N/m with R* = " + format_number(r) +
+                              " m and m* = " + format_number(c.reduced_mass) + " kg gives a force k R* of " +
+                              format_number(force) + " N, an energy of " + format_number(energy) +
+                              " J and a damping of " + format_number(eta) + " kg/s: not all finite numbers"};
+  }
 
   // A contact breaks as soon as the overlap is gone.
   double break_separation(double /*effective_radius*/, double /*surface_energy*/) const { return 0.0; }

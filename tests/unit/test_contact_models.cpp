@@ -104,24 +104,118 @@ TEST(ContactParams, DefaultsAreTheDeclaredOnes) {
     }
 }
 
+// The contact time of the step limit (dem::ContactLaw), each model against its closed form: the
+// duration of a binary collision of the case at its impact speed.
 TEST(ContactParams, ContactTimeOfEachModel) {
   const double m = 1e-9, r = 1e-4;
   dem::ContactParams c;
   c.normal_stiffness = 10;
-  EXPECT_EQ(dem::contact_time("linear", c, m, r), std::sqrt(m / 10));
+  c.restitution = 0.5;  // zeta = 0.255: the spring sets it
+  const dem::ContactCase pair{m / 2, r / 2, 0, 0.1}, wall{m, r, 0, 0.1};
+  // Linear: the half period pi sqrt(m*/k_N), whatever the speed.
+  dem::ContactTime t = dem::ContactLaw("linear", c).contact_time(pair);
+  EXPECT_EQ(t.basis, dem::ContactTimeBasis::kSpring);
+  EXPECT_DOUBLE_EQ(t.seconds, kPi * std::sqrt(m / 2 / 10));
+  EXPECT_DOUBLE_EQ(t.peak_overlap, 0.1 * std::sqrt(m / 2 / 10));  // v / omega
+  EXPECT_DOUBLE_EQ(dem::ContactLaw("linear", c).contact_time(wall).seconds, kPi * std::sqrt(m / 10));
+  // A dashpot above half the critical damping (e = 0.1: zeta = 1.243) ends the contact sooner:
+  // pi m*/eta_N = pi sqrt(m*/k_N) / (2 zeta).
+  c.restitution = 0.1;
+  t = dem::ContactLaw("linear", c).contact_time(pair);
+  EXPECT_EQ(t.basis, dem::ContactTimeBasis::kDamping);
+  EXPECT_DOUBLE_EQ(t.seconds, kPi * std::sqrt(m / 2 / 10) / (2 * dem::clamped_damping_ratio(0.1)));
+  // Hertz: 2.8683 (m*^2 / (R* E*^2 v))^(1/5) at the impact speed, the constant
+  // 2 B(2/5, 1/2) / 5 (15/16)^(2/5); its largest overlap (15 m* v^2 / (16 E* sqrt(R*)))^(2/5); both
+  // to round-off.
+  const double hertz = 2 * std::tgamma(0.4) * std::tgamma(0.5) / std::tgamma(0.9) / 2.5 * std::pow(15.0 / 16, 0.4);
   c.youngs_modulus = 1e7;
   c.poisson_ratio = 0.25;
-  const double e_star = 1e7 / (2 * (1 - 0.25 * 0.25)), r_star = r / 2;
-  // Hertz: k_N = (4/3) E* a at a = R*/10; JKR without adhesion the same.
-  EXPECT_DOUBLE_EQ(dem::contact_time("hertz-mindlin", c, m, r), std::sqrt(m / (4.0 / 3.0 * e_star * 0.1 * r_star)));
-  EXPECT_DOUBLE_EQ(dem::contact_time("jkr", c, m, r), dem::contact_time("hertz-mindlin", c, m, r));
-  // JKR: at the zero-load radius a0 = (9 pi gamma R*^2 / E*)^(1/3) when that is larger.
+  const double e_star = 1e7 / (2 * (1 - 0.25 * 0.25));
+  t = dem::ContactLaw("hertz-mindlin", c).contact_time(pair);
+  EXPECT_EQ(t.basis, dem::ContactTimeBasis::kImpact);
+  EXPECT_NEAR(t.seconds, hertz * std::pow((m / 2) * (m / 2) / ((r / 2) * e_star * e_star * 0.1), 0.2),
+              1e-12 * t.seconds);
+  EXPECT_NEAR(t.peak_overlap, std::pow(15 * (m / 2) * 0.01 / (16 * e_star * std::sqrt(r / 2)), 0.4),
+              1e-12 * t.peak_overlap);
+  // Twice as fast: 2^(-1/5) as long.
+  EXPECT_NEAR(dem::ContactLaw("hertz-mindlin", c).contact_time({m / 2, r / 2, 0, 0.2}).seconds,
+              t.seconds * std::pow(2.0, -0.2), 1e-12 * t.seconds);
+  // No impact speed: the half period at the stiffness (4/3) E* a of an overlap of 1 % of R*.
+  t = dem::ContactLaw("hertz-mindlin", c).contact_time({m / 2, r / 2, 0, 0});
+  EXPECT_EQ(t.basis, dem::ContactTimeBasis::kNoSpeed);
+  EXPECT_DOUBLE_EQ(t.seconds, kPi * std::sqrt(m / 2 / (4.0 / 3.0 * e_star * 0.1 * r / 2)));
+  // JKR without adhesion: Hertz's.
+  EXPECT_DOUBLE_EQ(dem::ContactLaw("jkr", c).contact_time(pair).seconds,
+                   dem::ContactLaw("hertz-mindlin", c).contact_time(pair).seconds);
+  // JKR with adhesion: no longer than the half period at k0 = (4/3) E* a0, a0 = (9 pi gamma R*^2 / E*)^(1/3),
+  // however slowly the particles meet.
   c.surface_energy = 1.0;
-  const double a0 = std::cbrt(9 * std::numbers::pi * 1.0 * r_star * r_star / e_star);
-  ASSERT_GT(a0, 0.1 * r_star);
-  EXPECT_DOUBLE_EQ(dem::contact_time("jkr", c, m, r), std::sqrt(m / (4.0 / 3.0 * e_star * a0)));
+  const double a0 = std::cbrt(9 * kPi * 1.0 * (r / 2) * (r / 2) / e_star);
+  t = dem::ContactLaw("jkr", c).contact_time({m / 2, r / 2, 1.0, 1e-6});
+  EXPECT_EQ(t.basis, dem::ContactTimeBasis::kAdhesion);
+  EXPECT_DOUBLE_EQ(t.seconds, kPi * std::sqrt(m / 2 / (4.0 / 3.0 * e_star * a0)));
+  EXPECT_DOUBLE_EQ(t.zero_load_radius, a0);
+  // ... and Hertz's where the impact is the harder.
+  t = dem::ContactLaw("jkr", c).contact_time({m / 2, r / 2, 1.0, 100});
+  EXPECT_EQ(t.basis, dem::ContactTimeBasis::kImpact);
   EXPECT_EQ(dem::largest_stable_substep(1.0), 0.2);
   EXPECT_EQ(dem::largest_accurate_substep(1.0), 0.05);
+}
+
+// What a model derives from its parameters must be finite (class 1 of issue 24): the effective
+// moduli of E near the largest double with nu near -1, the linear damping ratio of a restitution
+// too small to invert; refused as the parameter, by the scene check and by make_contact_model.
+TEST(ContactParams, DerivedConstantsOutOfRangeAreRefusedNamingTheParameter) {
+  dem::ContactParams c;
+  c.youngs_modulus = 1e300;
+  c.poisson_ratio = -0.9999999999999999;
+  auto problem = dem::contact_params_problem("hertz-mindlin", c);
+  ASSERT_TRUE(problem);
+  EXPECT_EQ(problem->field, "youngs_modulus");
+  EXPECT_NE(problem->what.find("E* = inf Pa"), std::string::npos) << problem->what;
+  expect_invalid([&] { dem::make_contact_model("jkr", c); }, "contact.youngs_modulus of 1e+300 Pa");
+  c.youngs_modulus = 1e9;
+  EXPECT_FALSE(dem::contact_params_problem("hertz-mindlin", c));
+  c.normal_stiffness = 10;
+  for (const double e : {1e-12, 1e-6, 0.5, 1.0}) {
+    c.restitution = e;
+    EXPECT_FALSE(dem::contact_params_problem("linear", c)) << e;
+  }
+  for (const double e : {1e-17, 1e-300, 5e-324}) {
+    c.restitution = e;
+    problem = dem::contact_params_problem("linear", c);
+    ASSERT_TRUE(problem) << e;
+    EXPECT_EQ(problem->field, "restitution");
+    expect_invalid([&] { dem::make_contact_model("linear", c); }, "contact.restitution of");
+  }
+  // Ranges come first, as require_contact_params words them; an unknown model is named.
+  c.restitution = 2;
+  problem = dem::contact_params_problem("linear", c);
+  ASSERT_TRUE(problem);
+  EXPECT_EQ(problem->field, "restitution");
+  EXPECT_EQ(problem->what, "must be in (0, 1] (got 2)");
+  EXPECT_EQ(dem::contact_params_problem("spring", c)->field, "contact_model");
+}
+
+// The quantities a model computes for a contact must be finite: refused as the stiffness (or
+// for the JKR scales the surface energy), for the particle against a wall.
+TEST(ContactParams, ContactQuantitiesOutOfRangeAreRefusedNamingTheParameter) {
+  dem::ContactParams c;
+  c.normal_stiffness = 1e307;
+  EXPECT_FALSE(dem::ContactLaw("linear", c).range_problem({1e-9, 1e-4, 0, 0}));
+  auto problem = dem::ContactLaw("linear", c).range_problem({1e10, 100, 0, 0});  // k R* = 1e309
+  ASSERT_TRUE(problem);
+  EXPECT_EQ(problem->field, "normal_stiffness");
+  c.youngs_modulus = 1e300;
+  problem = dem::ContactLaw("hertz-mindlin", c).range_problem({1e10, 1e5, 0, 0});  // (4/3) E* R*^2
+  ASSERT_TRUE(problem);
+  EXPECT_EQ(problem->field, "youngs_modulus");
+  c.youngs_modulus = 1e9;
+  EXPECT_FALSE(dem::ContactLaw("jkr", c).range_problem({1e-9, 1e-4, 0.05, 0}));
+  problem = dem::ContactLaw("jkr", c).range_problem({1e-9, 1e-4, 1e300, 0});  // F_C delta_C = inf
+  ASSERT_TRUE(problem);
+  EXPECT_EQ(problem->field, "surface_energy");
+  EXPECT_NE(problem->what.find("F_C delta_C = inf J"), std::string::npos) << problem->what;
 }
 
 TEST(ContactModelTable, ListsTheModelsWithTheirAdhesionFlags) {
@@ -270,6 +364,9 @@ Rebound hertz_wall_rebound(double e, double v0, int steps_per_contact) {
   s.contact.friction = 0.3;
   s.substep = t_c / steps_per_contact;
   s.walls = {floor_wall()};
+  // The scene check's estimate (dem::ContactLaw) is this duration: the elastic rebound below
+  // measures it.
+  EXPECT_NEAR(dem::ContactLaw("hertz-mindlin", s.contact).contact_time({m, r, 0, v0}).seconds, t_c, 1e-3 * t_c);
   DemSystem sys(s);
   sys.add_particle(make_particle(1, r, rho, Vec3(5e-5, 5e-5, r + 1e-3 * v0 * s.substep), Vec3(0, 0, -v0)));
   int first = -1, last = -1;

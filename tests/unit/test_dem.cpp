@@ -780,6 +780,11 @@ TEST(DemHistory, SurvivesReorderingOfParticles) {
 
 using dem_test::expect_invalid;
 
+DemSetup with_substep(DemSetup s, double substep) {
+  s.substep = substep;
+  return s;
+}
+
 TEST(DemValidation, BadInputThrowsNamingTheParameter) {
   const DemSetup good = base_setup(1e3, 0.5, 0.5, 1e-5);
   auto with = [&](auto change) {
@@ -823,6 +828,43 @@ TEST(DemValidation, BadInputThrowsNamingTheParameter) {
   expect_invalid([&] { sys.advance(-1); }, "substeps must be >= 0");
   expect_invalid([] { DemSystem::contact_time_scale(0, 1); }, "min_mass must be > 0");
   EXPECT_EQ(sys.particles().size(), 1u);  // failed adds leave no trace
+}
+
+// What the system derives from a particle must be finite and in range, or add_particle refuses
+// it naming the input (issue 24, class 1): each of these used to be accepted and gave an infinite
+// or subnormal mass, an infinite kinetic energy, or a contact force or energy of inf.
+TEST(DemValidation, DerivedQuantitiesOutOfRangeAreRefusedNamingTheInput) {
+  DemSetup big = base_setup(1e3, 0.5, 0.5, 1e-5);
+  big.domain_hi = Vec3(1e112, 1e112, 1e112);
+  DemSystem huge(big);
+  const Vec3 middle(5e111, 5e111, 5e111);
+  expect_invalid([&] { huge.add_particle(make_particle(1, 1e110, 2500, middle)); },
+                 "particle 1: radius of 1e+110 m gives a volume");
+  const DemSetup good = base_setup(1e3, 0.5, 0.5, 1e-5);
+  DemSystem sys(good);
+  const Vec3 x(0.5, 0.5, 0.5);
+  expect_invalid([&] { sys.add_particle(make_particle(2, 1e-6, 1e-300, x)); },
+                 "particle 2: density of 1e-300 kg/m^3 gives the particle of radius 1e-06 m a mass of 4.18879e-318 kg");
+  expect_invalid([&] { sys.add_particle(make_particle(3, 1e-3, 2500, x, Vec3(1e200, 0, 0))); },
+                 "particle 3: velocity of (1e+200, 0, 0) m/s gives the particle of mass");
+  ParticleInit spin = make_particle(4, 1e-3, 2500, x);
+  spin.angular_velocity = Vec3(0, 0, 1e200);
+  expect_invalid([&] { sys.add_particle(spin); }, "particle 4: angular_velocity of (0, 0, 1e+200) rad/s");
+  spin.motion = dem::Motion::kFixed;  // held at rest: its spin is dropped
+  sys.add_particle(spin);
+  DemSetup heavy = good;
+  heavy.gravity = Vec3(0, 0, -1e308);
+  DemSystem weighed(heavy);
+  expect_invalid([&] { weighed.add_particle(make_particle(5, 0.1, 2500, x)); },
+                 "particle 5: gravity of (0, 0, -1e+308)");
+  // A contact of the particle (against a wall: m* = m, R* = R) with a force k R* of inf.
+  DemSetup stiff = base_setup(1e307, 0.5, 0.5, 1e-200);
+  stiff.domain_hi = Vec3(1e3, 1e3, 1e3);
+  DemSystem hard(stiff);
+  expect_invalid([&] { hard.add_particle(make_particle(6, 100, 2500, Vec3(500, 500, 500))); },
+                 "particle 6: contact.normal_stiffness of 1e+307 N/m");
+  expect_invalid([&] { DemSystem(with_substep(good, 5e-324)); }, "substep must be > 0 s and a normal number");
+  EXPECT_EQ(sys.particles().size(), 1u);  // the fixed one only
 }
 
 }  // namespace

@@ -15,6 +15,13 @@
 
 namespace {
 
+std::string replace(std::string s, const std::string& from, const std::string& to) {
+  const auto at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) s.replace(at, from.size(), to);
+  return s;
+}
+
 std::string refusal(const std::string& text) {
   try {
     coord::parse_scene(text, "s.pbtxt");
@@ -120,6 +127,207 @@ TEST(SceneParticles, OverlapCheckReportsTheFirstPairOfABruteForceSearch) {
   }
   EXPECT_GT(refused, 10);
   EXPECT_GT(accepted, 5);
+}
+
+// ---- class 1: every derived particle quantity finite and in range, before any server ----------------
+
+// Two particles in a closed box, linear contacts (line numbers: the particles are on lines 6, 7).
+const char* kDem = R"(domain { size { x: 1e-3 y: 1e-3 z: 1e-3 } }
+gravity { z: -9.81 }
+time { steps: 10 dt: 1e-4 }
+particles {
+  normal_stiffness: 10
+  particle { radius: 1e-4 density: 2500 position { x: 5e-4 y: 5e-4 z: 5e-4 } }
+  particle { radius: 1e-4 density: 2500 position { x: 2e-4 y: 5e-4 z: 5e-4 } }
+}
+)";
+
+// A box of 1 m with three particles of about 1 kg (r = 5 cm, 2000 kg/m^3) on lines 6-8.
+const char* kHeavy = R"(domain { size { x: 1 y: 1 z: 1 } }
+gravity { z: -9.81 }
+time { steps: 10 dt: 1e-4 }
+particles {
+  normal_stiffness: 10
+  particle { radius: 0.05 density: 2000 position { x: 0.2 y: 0.5 z: 0.5 } }
+  particle { radius: 0.05 density: 2000 position { x: 0.5 y: 0.5 z: 0.5 } }
+  particle { radius: 0.05 density: 2000 position { x: 0.8 y: 0.5 z: 0.5 } }
+}
+)";
+
+struct Bad {
+  const char* what;
+  std::string text;
+  std::string expect;  // "file:line: field: ..." (part of the message)
+};
+
+// Each of these passed the check before and then gave the DEM an infinite or subnormal number
+// (a mass, a moment of inertia, a kinetic energy, a weight, a damping ratio, a contact force, a
+// sub-step of 0), or was refused naming the stiffness for a density that made the mass
+// subnormal. Now each is refused up front, naming the field that causes it.
+TEST(SceneParticles, DerivedQuantitiesOutOfRangeAreRefusedNamingTheField) {
+  const std::string two = "particle { radius: 1e-4 density: 2500 position { x: 2e-4";
+  const std::vector<Bad> cases = {
+      {"radius 1e110: mass inf",
+       replace(replace(replace(kDem, "x: 1e-3 y: 1e-3 z: 1e-3", "x: 1e112 y: 1e112 z: 1e112"),
+                       "radius: 1e-4 density: 2500 position { x: 5e-4 y: 5e-4 z: 5e-4 }",
+                       "radius: 1e110 density: 2500 position { x: 5e111 y: 5e111 z: 5e111 }"),
+               "radius: 1e-4 density: 2500 position { x: 2e-4 y: 5e-4 z: 5e-4 }",
+               "radius: 1e-4 density: 2500 position { x: 2e111 y: 5e111 z: 5e111 }"),
+       "s.pbtxt:6: particles.particle[0].radius: of 1e+110 m gives a volume (4/3) pi r^3 of inf m^3"},
+      {"density 1e-300: a subnormal mass",
+       replace(kDem, two, "particle { radius: 1e-6 density: 1e-300 position { x: 2e-4"),
+       "s.pbtxt:7: particles.particle[1].density: of 1e-300 kg/m^3 gives the particle of radius 1e-06 m a mass of "
+       "4.18879e-318 kg"},
+      {"velocity 1e200: kinetic energy inf",
+       replace(kDem, "x: 2e-4 y: 5e-4 z: 5e-4 }", "x: 2e-4 y: 5e-4 z: 5e-4 } velocity { x: 1e200 }"),
+       "s.pbtxt:7: particles.particle[1].velocity: of (1e+200, 0, 0) m/s gives the particle of mass 1.0472e-08 kg a "
+       "kinetic energy m v^2 / 2 of inf J"},
+      {"spin 1e200: kinetic energy inf",
+       replace(kDem, "x: 2e-4 y: 5e-4 z: 5e-4 }", "x: 2e-4 y: 5e-4 z: 5e-4 } angular_velocity { z: -1e200 }"),
+       "s.pbtxt:7: particles.particle[1].angular_velocity: of (0, 0, -1e+200) rad/s"},
+      {"kinetic energies finite one by one, infinite together",
+       replace(replace(replace(kHeavy, "x: 0.2 y: 0.5 z: 0.5 }", "x: 0.2 y: 0.5 z: 0.5 } velocity { x: 1.27e154 }"),
+                       "x: 0.5 y: 0.5 z: 0.5 }", "x: 0.5 y: 0.5 z: 0.5 } velocity { y: 1.27e154 }"),
+               "x: 0.8 y: 0.5 z: 0.5 }", "x: 0.8 y: 0.5 z: 0.5 } velocity { z: 1.27e154 }"),
+       "s.pbtxt:8: particles.particle[2].velocity: brings the kinetic energy of the particles up to this one to inf J"},
+      {"gravity times mass inf", replace(kHeavy, "gravity { z: -9.81 }", "gravity { z: -1e308 }"),
+       "s.pbtxt:2: gravity: of (0, 0, -1e+308) m/s^2 gives the particle of mass 1.0472 kg a weight of inf N"},
+      {"a restitution the linear dashpot cannot invert",
+       replace(kDem, "normal_stiffness: 10", "normal_stiffness: 10 restitution: 1e-300"),
+       "s.pbtxt:5: particles.restitution: of 1e-300 is too small for the linear dashpot"},
+      {"effective moduli inf",
+       replace(kDem, "normal_stiffness: 10",
+               "contact_model: HERTZ_MINDLIN youngs_modulus: 1e300 poisson_ratio: -0.9999999999999999"),
+       "s.pbtxt:5: particles.youngs_modulus: of 1e+300 Pa with poisson_ratio -1 gives the effective moduli E* = inf "
+       "Pa"},
+      {"a contact force k R* of inf",
+       replace(replace(replace(replace(kHeavy, "normal_stiffness: 10", "normal_stiffness: 1e307"), "x: 1 y: 1 z: 1",
+                               "x: 1e3 y: 1e3 z: 1e3"),
+                       "dt: 1e-4", "dt: 1e-200"),
+               "radius: 0.05 density: 2000 position { x: 0.5 y: 0.5 z: 0.5 }",
+               "radius: 100 density: 2000 position { x: 500 y: 500 z: 500 }"),
+       "s.pbtxt:5: particles.normal_stiffness: of 1e+307 N/m with R* = 100 m"},
+      {"JKR scales inf",
+       replace(replace(kDem, "normal_stiffness: 10", "contact_model: JKR youngs_modulus: 1e9 surface_energy: 1e300"),
+               "dt: 1e-4", "dt: 1e-200"),
+       "s.pbtxt:5: particles.surface_energy: of 1e+300 J/m^2 with R* = 0.0001 m"},
+      {"adhesive walls' JKR scales inf",
+       replace(replace(kDem, "normal_stiffness: 10",
+                       "contact_model: JKR youngs_modulus: 1e9 surface_energy: 0.01 wall_surface_energy: 1e300"),
+               "dt: 1e-4", "dt: 1e-200"),
+       "s.pbtxt:5: particles.wall_surface_energy: of 1e+300 J/m^2"},
+      {"a sub-step of 0", replace(kDem, "dt: 1e-4", "dt: 5e-324"),
+       "s.pbtxt:3: time.dt: the DEM step dt/100 = 0 s is not a positive normal number"},
+  };
+  for (const Bad& c : cases) {
+    const std::string got = refusal(c.text);
+    EXPECT_NE(got.find(c.expect), std::string::npos)
+        << c.what << ":\n  expected: " << c.expect << "\n  got:      " << got;
+  }
+  // The same particles in range are accepted.
+  EXPECT_EQ(refusal(kDem), "accepted");
+  EXPECT_EQ(refusal(kHeavy), "accepted");
+  // A fixed particle is held at rest: its velocity is not the run's (as the DEM drops it).
+  EXPECT_EQ(refusal(replace(kDem, "x: 2e-4 y: 5e-4 z: 5e-4 }",
+                            "x: 2e-4 y: 5e-4 z: 5e-4 } velocity { x: 1e200 } kind: FIXED")),
+            "accepted");
+}
+
+// ---- class 9: the DEM step against the contact time at the scene's impact speeds ---------------------
+
+// Hertz-Mindlin spheres of the paper's Table 4 (R 2.5 um, 1400 kg/m^3, E 0.99 GPa, nu 0.31) on a
+// grid in a closed box, every other one moving at `speed` along x.
+std::string hertz_grid(int n_side, double speed, double dt) {
+  std::ostringstream s;
+  s.precision(17);
+  const double pitch = 6e-6, box = pitch * (n_side + 1);
+  s << "domain { size { x: " << box << " y: " << box << " z: " << box << " } }\n";
+  s << "time { steps: 1 dt: " << dt << " }\n";
+  s << "particles {\n  contact_model: HERTZ_MINDLIN youngs_modulus: 0.99e9 poisson_ratio: 0.31\n";
+  int k = 0;
+  for (int i = 1; i <= n_side; ++i)
+    for (int j = 1; j <= n_side; ++j)
+      for (int l = 1; l <= n_side; ++l, ++k) {
+        s << "  particle { radius: 2.5e-6 density: 1400 position { x: " << pitch * i << " y: " << pitch * j
+          << " z: " << pitch * l << " }";
+        if (k % 2 == 1) s << " velocity { x: " << speed << " }";
+        s << " }\n";
+      }
+  s << "}\n";
+  return s.str();
+}
+
+bool warns_about_the_dem_step(const coord::ResolvedScene& s) {
+  return std::any_of(s.warnings.begin(), s.warnings.end(),
+                     [](const std::string& w) { return w.find("DEM step is") != std::string::npos; });
+}
+
+// 10 648 such spheres, half at rest, half at 0.1 m/s: they meet at 0.1 m/s, and a Hertz
+// collision of two of them lasts 2.87 (m*^2 / (R* E*^2 v))^(1/5) = 1.02e-7 s (the DEM's own
+// rebound measures this law: HertzMindlinSystem.WallReboundHasTheRequestedRestitution). The old
+// estimate, sqrt(m/k_N) at an overlap of 1 % of R*, was 3.2e-8 s and warned at a sub-step of
+// 3e-9 s, 1/34 of the collision.
+TEST(SceneParticles, HertzContactTimeIsTheCollisionAtTheImpactSpeed) {
+  const auto s = coord::parse_scene(hertz_grid(22, 0.1, 3e-7), "hm.pbtxt");
+  ASSERT_EQ(s.dem.particles().id_size(), 10648);
+  const double m = 1400 * 4.0 / 3.0 * std::acos(-1.0) * std::pow(2.5e-6, 3);
+  const double e_star = 0.99e9 / (2 * (1 - 0.31 * 0.31));
+  const double hertz = 2.8682657 * std::pow((m / 2) * (m / 2) / (1.25e-6 * e_star * e_star * 0.1), 0.2);
+  EXPECT_NEAR(hertz, 1.02e-7, 0.005e-7);
+  EXPECT_NEAR(s.dem_contact_time, hertz, 1e-6 * hertz);
+  EXPECT_NE(s.dem_contact_estimate.find("at v = 0.1 m/s from the start's velocities"), std::string::npos)
+      << s.dem_contact_estimate;
+  EXPECT_FALSE(warns_about_the_dem_step(s));
+  // Faster impacts are shorter, 2^(-1/5) for twice the speed; the warning (a twentieth) and the
+  // refusal (a fifth) are where they were, on the new time.
+  const auto fast = coord::parse_scene(hertz_grid(3, 0.2, 3e-7), "hm.pbtxt");
+  EXPECT_NEAR(fast.dem_contact_time, hertz * std::pow(2.0, -0.2), 1e-6 * hertz);
+  EXPECT_TRUE(warns_about_the_dem_step(coord::parse_scene(hertz_grid(3, 0.1, 0.06 * hertz * 100), "hm.pbtxt")));
+  EXPECT_FALSE(warns_about_the_dem_step(coord::parse_scene(hertz_grid(3, 0.1, 0.04 * hertz * 100), "hm.pbtxt")));
+  EXPECT_NE(refusal(hertz_grid(3, 0.1, 0.21 * hertz * 100)).find("youngs_modulus: the DEM step"), std::string::npos);
+  EXPECT_EQ(refusal(hertz_grid(3, 0.1, 0.19 * hertz * 100)), "accepted");
+}
+
+// The refusal names what makes the contact short: the lightest particle's density (far below
+// any solid's), the surface energy (adhesion stiffens the contact at zero load), the particle
+// whose start velocity makes the impact hard, gravity; the stiffness only where nothing else
+// stands out. Each of the first four used to be blamed on the stiffness (normal_stiffness or
+// youngs_modulus).
+TEST(SceneParticles, DemStepRefusalNamesWhatSetsTheShortContact) {
+  const std::string hertz = "contact_model: HERTZ_MINDLIN youngs_modulus: 1e9";
+  const std::vector<Bad> cases = {
+      {"a density of 1e-300 (a normal mass: r = 0.1 m)",
+       replace(replace(replace(kHeavy, "radius: 0.05 density: 2000 position { x: 0.5",
+                               "radius: 0.1 density: 1e-300 position { x: 0.5"),
+                       "dt: 1e-4", "dt: 1e-3"),
+               "normal_stiffness: 10", "normal_stiffness: 10"),
+       "s.pbtxt:7: particles.particle[1].density: the DEM step dt/100 = 1e-05 s exceeds a fifth of the contact time"},
+      {"a surface energy of 1e6 J/m^2",
+       replace(replace(kDem, "normal_stiffness: 10", "contact_model: JKR youngs_modulus: 1e9 surface_energy: 1e6"),
+               "dt: 1e-4", "dt: 1e-4"),
+       "s.pbtxt:5: particles.surface_energy: the DEM step"},
+      {"a start at 100 m/s",
+       replace(replace(kDem, "normal_stiffness: 10", hertz), "x: 2e-4 y: 5e-4 z: 5e-4 }",
+               "x: 2e-4 y: 5e-4 z: 5e-4 } velocity { x: 100 }"),
+       "s.pbtxt:7: particles.particle[1].velocity: the DEM step"},
+      {"gravity of 1e8 m/s^2",
+       replace(replace(kDem, "normal_stiffness: 10", hertz), "gravity { z: -9.81 }", "gravity { z: -1e8 }"),
+       "s.pbtxt:2: gravity: the DEM step"},
+      {"a stiff spring", replace(kDem, "normal_stiffness: 10", "normal_stiffness: 1e9"),
+       "s.pbtxt:5: particles.normal_stiffness: the DEM step"},
+      {"a stiff material at ordinary speeds",
+       replace(replace(kDem, "normal_stiffness: 10", "contact_model: HERTZ_MINDLIN youngs_modulus: 1e15"), "dt: 1e-4",
+               "dt: 1e-4"),
+       "s.pbtxt:5: particles.youngs_modulus: the DEM step"},
+      {"a damping stronger than the spring",
+       replace(kDem, "normal_stiffness: 10", "normal_stiffness: 2e3 restitution: 1e-4"),
+       "s.pbtxt:5: particles.restitution: the DEM step"},
+  };
+  for (const Bad& c : cases) {
+    const std::string got = refusal(c.text);
+    EXPECT_NE(got.find(c.expect), std::string::npos)
+        << c.what << ":\n  expected: " << c.expect << "\n  got:      " << got;
+  }
 }
 
 }  // namespace

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <span>
 #include <string>
@@ -206,9 +207,24 @@ inline ContactParams::ContactParams() {
 // The entry called `name`; throws std::invalid_argument for a name not in the table.
 const ContactParamInfo& contact_parameter(std::string_view name);
 
+// What is wrong with a value derived from the input, and the input that causes it. `field` is
+// a contact parameter (kContactParams' name, or "contact_model"), a ParticleInit field
+// ("radius", "density", "velocity", "angular_velocity") or a DemSetup field ("gravity").
+// `what` reads after the field's name: "must be > 0 N/m (got -1)", "gives a mass of inf kg ...".
+struct DerivedProblem {
+  std::string field;
+  std::string what;
+};
+
 // Checks the parameters `model` reads (in table order) against what ContactParams may hold:
-// throws std::invalid_argument "contact.NAME must be RANGE (got VALUE)" for the first outside.
+// the first outside, as {NAME, "must be RANGE (got VALUE)"}; nullopt when all are inside.
+std::optional<DerivedProblem> contact_range_problem(std::string_view model, const ContactParams& c);
+// As contact_range_problem, throwing std::invalid_argument "contact.NAME must be RANGE (got VALUE)".
 void require_contact_params(std::string_view model, const ContactParams& c);
+// contact_range_problem, then the constants the model derives from the parameters (effective
+// moduli, the damping) that are not finite or do not hold (the linear model's damping ratio for a
+// restitution too small to invert): what make_contact_model refuses, as a problem.
+std::optional<DerivedProblem> contact_params_problem(std::string_view model, const ContactParams& c);
 
 // "linear, hertz-mindlin or jkr".
 std::string contact_model_list();
@@ -218,12 +234,63 @@ std::string contact_models_help();
 
 // ---- the checks before a run --------------------------------------------------------------------
 
-// Contact time sqrt(m_min / k_N) [s] of `model` with the parameters `c` for the smallest
-// particles (mass min_mass [kg], radius min_radius [m]): k_N is the model's normal stiffness for a
-// pair of them (the linear k_N; Hertz and JKR: (4/3) E* a at the JKR zero-load radius a0 or at
-// a = R*/10, an overlap of 1 % of R*, whichever is larger). Throws std::invalid_argument as
-// make_contact_model does for an unknown model or parameters out of range.
-double contact_time(std::string_view model, const ContactParams& c, double min_mass, double min_radius);
+// What a derived size, mass, stiffness, time or energy scale must be: finite, positive and not
+// below the smallest normal double (a subnormal number has lost its precision, and its inverse
+// overflows).
+inline bool is_normal_positive(double v) { return std::isfinite(v) && v >= std::numeric_limits<double>::min(); }
+
+// One kind of contact, for the checks before a run: two particles alike (m* = m/2, R* = R/2), or a
+// particle against a wall (m* = m, R* = R).
+struct ContactCase {
+  double reduced_mass = 0;      // m* [kg]
+  double effective_radius = 0;  // R* [m]
+  double surface_energy = 0;    // gamma of the contact [J/m^2]; 0 without adhesion
+  double impact_speed = 0;      // relative normal speed as the contact forms [m/s]; 0: none known
+};
+
+// What sets the contact time of a case.
+enum class ContactTimeBasis {
+  kSpring,    // linear: the half period pi sqrt(m*/k_N) of the spring, whatever the speed
+  kDamping,   // linear, damping ratio zeta above 1/2 (e < 0.3): the dashpot's time pi m*/eta_N,
+              // eta_N = 2 zeta sqrt(m* k_N), is the shorter (the explicit dashpot's own limit)
+  kImpact,    // Hertz (and JKR): a collision at the impact speed v, 2.868 (m*^2 / (R* E*^2 v))^(1/5)
+  kNoSpeed,   // Hertz (and JKR) with no impact speed: pi sqrt(m*/k) with k = (4/3) E* a at
+              // a = R*/10, an overlap of 1 % of R*
+  kAdhesion,  // JKR with adhesion: pi sqrt(m*/k0), k0 = (4/3) E* a0 at the zero-load radius a0,
+              // where it is shorter than the impact's (the contact stiffness at zero load)
+};
+
+struct ContactTime {
+  double seconds = 0;  // the duration of the (undamped) binary collision [s]
+  ContactTimeBasis basis = ContactTimeBasis::kSpring;
+  double stiffness = 0;         // k [N/m] of kSpring, kDamping, kNoSpeed, kAdhesion; 0 for kImpact
+  double peak_overlap = 0;      // largest overlap of the collision at the impact speed [m]; 0 with none
+  double zero_load_radius = 0;  // JKR a0 [m]; 0 without adhesion
+};
+
+// The contact law of a model with its parameters, built once (the linear model's damping is a
+// root solve), for the checks a caller makes before a run.
+class ContactLaw {
+ public:
+  // Throws std::invalid_argument as make_contact_model does (contact_params_problem, as text).
+  ContactLaw(std::string_view model, const ContactParams& c);
+  ~ContactLaw();
+  ContactLaw(const ContactLaw&);
+  ContactLaw& operator=(const ContactLaw&);
+
+  // The duration of a binary collision of the case (ContactTimeBasis says which law sets it).
+  ContactTime contact_time(const ContactCase& contact) const;
+  // The first quantity the model computes for a contact of the case that is not finite: its
+  // stiffness and damping, the force and the stored energy at an overlap of R*; JKR: the pull-off
+  // force, a0, delta_C and the work of adhesion. Named after its parameter (normal_stiffness,
+  // youngs_modulus; surface_energy for the JKR scales). Each grows with m* and R*: a particle
+  // against a wall bounds all its pairs. nullopt when all are finite.
+  std::optional<DerivedProblem> range_problem(const ContactCase& contact) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // A DEM step is stable up to a fifth of the contact time; contacts resolved by fewer than 20
 // steps are not accurate.

@@ -129,6 +129,15 @@ struct DemState {
   std::vector<Wall> walls;
 };
 
+// The first quantity DemSystem derives from particle `p` in `setup` that is not finite and in
+// range, named after the input that causes it: the volume (radius), the mass and moment of inertia
+// (density, or radius where the radius alone is out of range; both must be normal numbers: their
+// inverses are taken), the buoyancy factor 1 - rho_f V / m (density), the weight, the acceleration
+// of gravity and buoyancy and the potential energy in the box (gravity), and, unless the particle is fixed,
+// the kinetic energy of its velocity and of its spin (velocity, angular_velocity). nullopt when all
+// are. The radius and density must be finite and > 0 (add_particle checks them first).
+std::optional<DerivedProblem> particle_problem(const DemSetup& setup, const ParticleInit& p);
+
 class DemSystem {
  public:
   // Throws std::invalid_argument naming the parameter for a bad setup (non-positive step, ...).
@@ -140,8 +149,10 @@ class DemSystem {
   DemSystem& operator=(DemSystem&&) noexcept;
 
   // Throws std::invalid_argument for non-positive radius or density, a position outside the domain,
-  // a duplicate id, or a particle too large for a periodic axis (its length must be at least two
-  // largest diameters so that a pair touches through one periodic image only).
+  // a duplicate id, a particle too large for a periodic axis (its length must be at least two
+  // largest diameters so that a pair touches through one periodic image only), a derived quantity
+  // out of range (particle_problem), or a contact of the particle with a wall, or with another, in
+  // which the model would compute a number that is not finite (ContactLaw::range_problem).
   void add_particle(const ParticleInit& p);
 
   // Loads held constant over the next advance(); sizes must equal particles().size().
