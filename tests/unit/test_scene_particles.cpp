@@ -217,7 +217,8 @@ TEST(SceneParticles, DerivedQuantitiesOutOfRangeAreRefusedNamingTheField) {
                "dt: 1e-4", "dt: 1e-200"),
        "s.pbtxt:5: particles.wall_surface_energy: of 1e+300 J/m^2"},
       {"a sub-step of 0", replace(kDem, "dt: 1e-4", "dt: 5e-324"),
-       "s.pbtxt:3: time.dt: the DEM step dt/100 = 0 s is not a positive normal number"},
+       // the time section finds it first (bad scene dem_substep_underflows)
+       "s.pbtxt:3: time.dt: 4.94066e-324 makes the DEM sub-step dt / dem_substeps = 0 s"},
   };
   for (const Bad& c : cases) {
     const std::string got = refusal(c.text);
