@@ -378,9 +378,10 @@ void refuse_overlaps(const Where& wp, const ResolvedScene& r) {
 //    fastest one a wall);
 //  - the flow, with a fluid: the expected peak flow speed (a particle carried at it meets one at
 //    rest), or the starting flow speed where that is larger;
-//  - gravity: the speed a particle gains falling with |1 - rho_f/rho_p| g across the box along g
-//    (or for the whole run where g points along periodic axes only), with a fluid no more than its
-//    terminal speed in an unbounded fluid (Abraham's drag, stability.hpp).
+//  - gravity: the speed a particle gains falling with |1 - rho_f/rho_p| g until it meets something
+//    gravity does not move (a wall, a fixed or prescribed particle; with a fluid, a particle that
+//    settles slower), with a fluid no more than its terminal speed in an unbounded fluid
+//    (Abraham's drag, stability.hpp).
 struct ImpactSpeed {
   enum class Source { kNone, kStart, kFlow, kGravity };
   double speed = 0;
@@ -449,22 +450,41 @@ ImpactSpeed impact_speed(const sc::Particles& P, const ResolvedScene& r) {
   }
   const double g = std::hypot(r.gravity[0], r.gravity[1], r.gravity[2]);
   if (g > 0) {
-    double across = std::numeric_limits<double>::infinity();  // the box along g
-    for (int a = 0; a < 3; ++a)
-      if (!r.periodic[a] && r.gravity[a] != 0) across = std::min(across, r.size[a] * g / std::abs(r.gravity[a]));
+    // How far a particle can fall before it meets something at rest: across the box to a wall
+    // along g; where g points along periodic axes only, to an extra wall across g, no more than
+    // the longest way across the box; to a fixed or prescribed particle, for the whole run. Where
+    // there is none of these, all fall together in a vacuum, and gravity adds no speed between them.
+    double across = std::numeric_limits<double>::infinity(), longest = 0;
+    for (int a = 0; a < 3; ++a) {
+      if (r.gravity[a] == 0) continue;
+      const double d = r.size[a] * g / std::abs(r.gravity[a]);
+      longest = std::max(longest, d);
+      if (!r.periodic[a]) across = std::min(across, d);
+    }
+    for (const auto& w : r.dem.walls())
+      if (!std::isfinite(across) &&
+          w.normal(0) * r.gravity[0] + w.normal(1) * r.gravity[1] + w.normal(2) * r.gravity[2] != 0)
+        across = longest;
+    bool at_rest = false;  // a particle gravity does not move
+    for (const auto& p : P.particle()) at_rest = at_rest || p.kind() != sc::Particle::FREE;
     const double rho_f = r.has_fluid ? r.fluid.rho0 : 0.0;
     const double run = double(r.steps) * r.dt;
     for (int i = 0; i < P.particle_size(); ++i) {
       const auto& p = P.particle(i);
       if (p.kind() != sc::Particle::FREE) continue;
       const double g_eff = std::abs(1 - rho_f / p.density()) * g;
-      double v = std::isfinite(across) ? std::sqrt(2 * g_eff * across) : g_eff * run;
+      // In a fluid, particles of unlike sizes settle at unlike speeds: up to the terminal one.
+      double v = std::isfinite(across) ? std::sqrt(2 * g_eff * across) : at_rest || r.has_fluid ? g_eff * run : 0.0;
       if (r.has_fluid)
         v = std::min(v, stability::abraham_terminal_speed(2 * p.radius(), p.density() / rho_f, r.fluid.nu, g));
       if (v > out.speed) {
         out = {v, ImpactSpeed::Source::kGravity, i, "", ""};
         out.why = std::string(r.has_fluid ? "settling" : "falling") + " under gravity (particle[" + std::to_string(i) +
-                  "]" + (std::isfinite(across) ? " across the box" : " for the whole run") + ")";
+                  "]" +
+                  (std::isfinite(across) ? " across the box"
+                   : r.has_fluid         ? ""
+                                         : " for the whole run") +
+                  ")";
       }
     }
   }

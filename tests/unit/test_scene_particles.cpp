@@ -330,4 +330,23 @@ TEST(SceneParticles, DemStepRefusalNamesWhatSetsTheShortContact) {
   }
 }
 
+// Gravity gives an impact speed against what it does not move: the floor of a closed box
+// (sqrt(2 g H)), a fixed particle (g t over the run where nothing else stops the fall); in a
+// vacuum with g along periodic axes only, free particles fall together and meet at no speed.
+TEST(SceneParticles, GravityGivesImpactSpeedAgainstWhatItDoesNotMove) {
+  const std::string hertz = replace(kDem, "normal_stiffness: 10", "contact_model: HERTZ_MINDLIN youngs_modulus: 1e6");
+  auto speed = [](const coord::ResolvedScene& s) {
+    const auto at = s.dem_contact_estimate.find("at v = ");
+    return at == std::string::npos ? 0.0 : std::stod(s.dem_contact_estimate.substr(at + 7));
+  };
+  EXPECT_NEAR(speed(coord::parse_scene(hertz, "s.pbtxt")), std::sqrt(2 * 9.81 * 1e-3), 1e-5);
+  const std::string periodic = replace(hertz, "z: 1e-3 } }", "z: 1e-3 } periodic_z: true }");
+  const auto together = coord::parse_scene(periodic, "s.pbtxt");
+  EXPECT_NE(together.dem_contact_estimate.find("no impact speed in the scene"), std::string::npos)
+      << together.dem_contact_estimate;
+  const auto onto_fixed = coord::parse_scene(
+      replace(periodic, "x: 2e-4 y: 5e-4 z: 5e-4 }", "x: 2e-4 y: 5e-4 z: 5e-4 } kind: FIXED"), "s.pbtxt");
+  EXPECT_NEAR(speed(onto_fixed), 9.81 * 10 * 1e-4, 1e-9);  // g t over 10 steps of 1e-4 s
+}
+
 }  // namespace
