@@ -514,7 +514,7 @@ LimitingContact limiting_contact(const sc::Particles& P, const ParticleList& lis
     const dem::ContactCase c = wall ? dem::ContactCase{m, radius, wall_surface_energy, impact.speed}
                                     : dem::ContactCase{m / 2, radius / 2, r.dem.surface_energy(), impact.speed};
     const dem::ContactTime t = law.contact_time(c);
-    if (t.seconds < out.time.seconds) out = {t, i, wall};
+    if (out.particle < 0 || t.seconds < out.time.seconds) out = {t, i, wall};
   };
   for (int i = 0; i < P.particle_size(); ++i) {
     if (any_free && P.particle(i).kind() != sc::Particle::FREE) continue;
@@ -593,6 +593,9 @@ void check_dem_step(const Where& root, const Where& wp, const sc::Particles& P, 
   const LimitingContact c = limiting_contact(P, list, law, wall_gamma, impact, r);
   r.dem_contact_time = c.time.seconds;
   r.dem_contact_estimate = describe(c, impact, list);
+  if (!std::isfinite(r.dem_contact_time))  // a spring so soft against a mass so large: no contact at all
+    wp.fail(stiffness_parameter(model).c_str(), "gives a contact time of " + num(r.dem_contact_time) + " s (" +
+                                                    r.dem_contact_estimate + "): not a finite number");
   if (sub > dem::largest_stable_substep(r.dem_contact_time)) {
     const std::string what = "the DEM step dt/" + std::to_string(r.dem_substeps) + " = " + num(sub) +
                              " s exceeds a fifth of the contact time " + num(r.dem_contact_time) + " s (" +

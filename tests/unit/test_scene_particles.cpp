@@ -216,6 +216,10 @@ TEST(SceneParticles, DerivedQuantitiesOutOfRangeAreRefusedNamingTheField) {
                        "contact_model: JKR youngs_modulus: 1e9 surface_energy: 0.01 wall_surface_energy: 1e300"),
                "dt: 1e-4", "dt: 1e-200"),
        "s.pbtxt:5: particles.wall_surface_energy: of 1e+300 J/m^2"},
+      {"a contact time of inf",
+       "domain { size { x: 10 y: 10 z: 10 } }\ntime { steps: 1 dt: 1 }\nparticles {\n  normal_stiffness: 1e-300\n"
+       "  particle { radius: 1 density: 1e300 position { x: 5 y: 5 z: 5 } }\n}\n",
+       "s.pbtxt:4: particles.normal_stiffness: gives a contact time of inf s"},
       {"a sub-step of 0", replace(kDem, "dt: 1e-4", "dt: 5e-324"),
        "s.pbtxt:3: time.dt: the DEM step dt/100 = 0 s is not a positive normal number"},
   };
