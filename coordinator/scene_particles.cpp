@@ -374,8 +374,8 @@ void refuse_overlaps(const Where& wp, const ResolvedScene& r) {
 
 // The speed at which particles are expected to meet, for the contact time of the Hertz and JKR
 // laws (whose collisions are shorter the harder they hit): the largest of
-//  - the start: the two largest starting speeds together (two particles meeting head on, or the
-//    fastest one a wall);
+//  - the start: the largest relative speed of two particles (no more than the two largest speeds
+//    together, nor twice the spread of the velocities), or the fastest one's own against a wall;
 //  - the flow, with a fluid: the expected peak flow speed (a particle carried at it meets one at
 //    rest), or the starting flow speed where that is larger;
 //  - gravity: the speed a particle gains falling with |1 - rho_f/rho_p| g until it meets something
