@@ -216,6 +216,10 @@ TEST(SceneParticles, DerivedQuantitiesOutOfRangeAreRefusedNamingTheField) {
                        "contact_model: JKR youngs_modulus: 1e9 surface_energy: 0.01 wall_surface_energy: 1e300"),
                "dt: 1e-4", "dt: 1e-200"),
        "s.pbtxt:5: particles.wall_surface_energy: of 1e+300 J/m^2"},
+      {"a contact time of inf",
+       "domain { size { x: 10 y: 10 z: 10 } }\ntime { steps: 1 dt: 1 }\nparticles {\n  normal_stiffness: 1e-300\n"
+       "  particle { radius: 1 density: 1e300 position { x: 5 y: 5 z: 5 } }\n}\n",
+       "s.pbtxt:4: particles.normal_stiffness: gives a contact time of inf s"},
       {"a sub-step of 0", replace(kDem, "dt: 1e-4", "dt: 5e-324"),
        // the time section finds it first (bad scene dem_substep_underflows)
        "s.pbtxt:3: time.dt: 4.94066e-324 makes the DEM sub-step dt / dem_substeps = 0 s"},
@@ -329,6 +333,25 @@ TEST(SceneParticles, DemStepRefusalNamesWhatSetsTheShortContact) {
     EXPECT_NE(got.find(c.expect), std::string::npos)
         << c.what << ":\n  expected: " << c.expect << "\n  got:      " << got;
   }
+}
+
+// Gravity gives an impact speed against what it does not move: the floor of a closed box
+// (sqrt(2 g H)), a fixed particle (g t over the run where nothing else stops the fall); in a
+// vacuum with g along periodic axes only, free particles fall together and meet at no speed.
+TEST(SceneParticles, GravityGivesImpactSpeedAgainstWhatItDoesNotMove) {
+  const std::string hertz = replace(kDem, "normal_stiffness: 10", "contact_model: HERTZ_MINDLIN youngs_modulus: 1e6");
+  auto speed = [](const coord::ResolvedScene& s) {
+    const auto at = s.dem_contact_estimate.find("at v = ");
+    return at == std::string::npos ? 0.0 : std::stod(s.dem_contact_estimate.substr(at + 7));
+  };
+  EXPECT_NEAR(speed(coord::parse_scene(hertz, "s.pbtxt")), std::sqrt(2 * 9.81 * 1e-3), 1e-5);
+  const std::string periodic = replace(hertz, "z: 1e-3 } }", "z: 1e-3 } periodic_z: true }");
+  const auto together = coord::parse_scene(periodic, "s.pbtxt");
+  EXPECT_NE(together.dem_contact_estimate.find("no impact speed in the scene"), std::string::npos)
+      << together.dem_contact_estimate;
+  const auto onto_fixed = coord::parse_scene(
+      replace(periodic, "x: 2e-4 y: 5e-4 z: 5e-4 }", "x: 2e-4 y: 5e-4 z: 5e-4 } kind: FIXED"), "s.pbtxt");
+  EXPECT_NEAR(speed(onto_fixed), 9.81 * 10 * 1e-4, 1e-9);  // g t over 10 steps of 1e-4 s
 }
 
 }  // namespace
