@@ -44,9 +44,8 @@ void print_check(const ResolvedScene& r, std::ostream& out) {
     if (r.has_fluid) out << " (" << dmin / r.fluid.dx << " .. " << dmax / r.fluid.dx << " cells)";
     out << ", contact model " << r.dem.contact_model() << "\n";
     const double sub = r.dt / r.dem_substeps;
-    out << "  DEM step = dt/" << r.dem_substeps << " = " << sub
-        << " s; contact time sqrt(m_min/k_N) = " << r.dem_contact_time << " s; ratio " << sub / r.dem_contact_time
-        << " (limit 0.2)\n";
+    out << "  DEM step = dt/" << r.dem_substeps << " = " << sub << " s; contact time " << r.dem_contact_time << " s ("
+        << r.dem_contact_estimate << "); ratio " << sub / r.dem_contact_time << " (limit 0.2)\n";
     if (r.has_fluid) {
       const double up = r.fluid.expected_max_velocity;
       out << "  particle Reynolds number (peak fluid velocity x d / nu) = " << up * dmax / r.fluid.nu << "\n";

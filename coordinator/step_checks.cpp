@@ -129,9 +129,9 @@ std::string StepChecks::dem_cause() const {
   std::vector<std::string> why;
   const double sub = s_.dt / s_.dem_substeps;
   if (s_.dem_contact_time > 0 && sub > s_.dem_contact_time / 20)
-    why.push_back("the DEM step " + num(sub) + " s is " + num(sub / s_.dem_contact_time) +
-                  " of the contact time sqrt(m_min/k_N) = " + num(s_.dem_contact_time) +
-                  " s: too large for the stiffness (raise time.dem_substeps or lower the stiffness)");
+    why.push_back("the DEM step " + num(sub) + " s is " + num(sub / s_.dem_contact_time) + " of the contact time " +
+                  num(s_.dem_contact_time) + " s (" + s_.dem_contact_estimate + ")" +
+                  ": too large for the contact (raise time.dem_substeps)");
   if (s_.has_fluid && s_.min_density_ratio > 0 && s_.min_density_ratio < 1.2)
     why.push_back("a particle lighter than the explicit coupling tolerates (particle/fluid density ratio " +
                   num(s_.min_density_ratio) + ")");
