@@ -11,8 +11,11 @@
 #include <fstream>
 #include <sstream>
 #include <utility>
+#include "run_command.hpp"
 
 namespace {
+
+using test_helpers::run_command;
 
 namespace fs = std::filesystem;
 
@@ -22,16 +25,6 @@ std::string expectation(const fs::path& file) {
   while (std::getline(in, line))
     if (line.rfind("# expect: ", 0) == 0) last = line.substr(10);
   return last;
-}
-
-// Runs `cmd` through the shell with stderr joined to stdout: its output and pclose's status.
-std::pair<std::string, int> run_command(const std::string& cmd) {
-  FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
-  if (!pipe) return {"popen failed", -1};
-  std::string output;
-  std::array<char, 4096> buf;
-  while (std::size_t k = fread(buf.data(), 1, buf.size(), pipe)) output.append(buf.data(), k);
-  return {output, pclose(pipe)};
 }
 
 TEST(BadScenes, EachIsRefusedWithExit2NamingFileLineAndField) {

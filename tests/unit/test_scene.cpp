@@ -9,8 +9,12 @@
 #include "dem/contact_params.hpp"
 #include "scene.hpp"
 #include "scene.pb.h"
+#include "test_helpers.hpp"
 
 namespace {
+
+using test_helpers::refusal;
+using test_helpers::replace;
 
 const char* kDuct = R"(name: "duct"
 domain {
@@ -36,22 +40,6 @@ particles {
   particle { radius: 1e-4 density: 2500 position { x: 2e-4 y: 5e-4 z: 5e-4 } }
 }
 )";
-
-std::string refusal(const std::string& text) {
-  try {
-    coord::parse_scene(text, "s.pbtxt");
-  } catch (const coord::InputError& e) {
-    return e.what();
-  }
-  return "accepted";
-}
-
-std::string replace(std::string s, const std::string& from, const std::string& to) {
-  const auto at = s.find(from);
-  EXPECT_NE(at, std::string::npos) << from;
-  if (at != std::string::npos) s.replace(at, from.size(), to);
-  return s;
-}
 
 TEST(Scene, DerivesLatticeParametersOfTable4) {
   const auto s = coord::parse_scene(kDuct, "duct.pbtxt");

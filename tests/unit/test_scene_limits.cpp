@@ -20,8 +20,12 @@
 
 #include "fluid/fluid.hpp"
 #include "scene.hpp"
+#include "test_helpers.hpp"
 
 namespace {
+
+using test_helpers::refusal;
+using test_helpers::replace;
 
 namespace fs = std::filesystem;
 
@@ -47,22 +51,6 @@ particles {
   particle { radius: 1e-4 density: 2500 position { x: 5e-4 y: 5e-4 z: 5e-4 } }
 }
 )";
-
-std::string refusal(const std::string& text) {
-  try {
-    coord::parse_scene(text, "s.pbtxt");
-  } catch (const coord::InputError& e) {
-    return e.what();
-  }
-  return "accepted";
-}
-
-std::string replace(std::string s, const std::string& from, const std::string& to) {
-  const auto at = s.find(from);
-  EXPECT_NE(at, std::string::npos) << from;
-  if (at != std::string::npos) s.replace(at, from.size(), to);
-  return s;
-}
 
 // The scene on a lattice of spacing dx = 1`exponent` m ("e-170"): the same 20 x 12 x 12 cells.
 std::string on_lattice(const std::string& scene, const std::string& exponent) {

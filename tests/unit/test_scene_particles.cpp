@@ -12,24 +12,12 @@
 #include <vector>
 
 #include "scene.hpp"
+#include "test_helpers.hpp"
 
 namespace {
 
-std::string replace(std::string s, const std::string& from, const std::string& to) {
-  const auto at = s.find(from);
-  EXPECT_NE(at, std::string::npos) << from;
-  if (at != std::string::npos) s.replace(at, from.size(), to);
-  return s;
-}
-
-std::string refusal(const std::string& text) {
-  try {
-    coord::parse_scene(text, "s.pbtxt");
-  } catch (const coord::InputError& e) {
-    return e.what();
-  }
-  return "accepted";
-}
+using test_helpers::refusal;
+using test_helpers::replace;
 
 struct Sphere {
   double r, x, y, z;

@@ -13,8 +13,11 @@
 #include "scene.hpp"
 #include "stability.hpp"
 #include "stability_cases.hpp"
+#include "run_command.hpp"
 
 namespace {
+
+using test_helpers::run_command;
 
 namespace st = coord::stability;
 
@@ -140,16 +143,6 @@ TEST(StabilityMap, EmbeddedMap) {
   ASSERT_EQ(w.size(), 1u) << join(w);
   EXPECT_NE(w[0].text.find("inside the measured stable region"), std::string::npos) << w[0].text;
   EXPECT_FALSE(w[0].warning()) << join(w);
-}
-
-// Runs `cmd` through the shell with stderr joined to stdout: its output and pclose's status.
-std::pair<std::string, int> run_command(const std::string& cmd) {
-  FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
-  if (!pipe) return {"popen failed", -1};
-  std::string output;
-  std::array<char, 4096> buf;
-  while (std::size_t k = fread(buf.data(), 1, buf.size(), pipe)) output.append(buf.data(), k);
-  return {output, pclose(pipe)};
 }
 
 // What the user sees: `coordinator check` of the default scene (inside the measured stable
