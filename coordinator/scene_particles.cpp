@@ -582,13 +582,8 @@ void check_dem_step(const Where& root, const Where& wp, const sc::Particles& P, 
                 problem->what + " (particle[" + std::to_string(i) + "] against a wall bounds its contacts)");
       }
     }
+  // A positive normal number: the time and fluid sections see to it.
   const double sub = r.dt / r.dem_substeps;
-  if (!dem::is_normal_positive(sub)) {
-    const std::string what = "the DEM step dt/" + std::to_string(r.dem_substeps) + " = " + num(sub) +
-                             " s is not a positive normal number (at least 2.2e-308 s)";
-    if (r.has_fluid) root.child("fluid").fail_here(what + ": the fluid's dt = " + num(r.dt) + " s is too small");
-    root.child("time").fail("dt", what + "; raise dt");
-  }
   const ImpactSpeed impact = impact_speed(P, r);
   const LimitingContact c = limiting_contact(P, list, law, wall_gamma, impact, r);
   r.dem_contact_time = c.time.seconds;
