@@ -70,7 +70,10 @@ file(GLOB DEM_CORE_SRCS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/dem_server/src/*.c
 add_library(dem_core STATIC ${DEM_CORE_SRCS})
 target_include_directories(dem_core PUBLIC dem_server/include PRIVATE dem_server/src)
 target_link_libraries(dem_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
-target_compile_options(dem_core PRIVATE -O3)
+# No fused multiply-add contraction in the DEM: GCC fuses a * b + c only where the operands meet
+# after inlining, so the bits of a run would depend on which translation unit a helper lands in
+# and a restructuring could not be checked bit for bit (docs/dem.md, "Bits").
+target_compile_options(dem_core PRIVATE -O3 -ffp-contract=off)
 
 add_library(dem_service STATIC dem_server/service/dem_service.cpp)
 target_include_directories(dem_service PUBLIC dem_server/service)
