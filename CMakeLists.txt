@@ -50,6 +50,13 @@ target_include_directories(lbmdem_transport PUBLIC ${CMAKE_SOURCE_DIR}/common)
 target_link_libraries(lbmdem_transport PUBLIC lbmdem_proto cppzmq Threads::Threads)
 target_compile_definitions(lbmdem_transport PUBLIC LBMDEM_VERSION="${PROJECT_VERSION}")
 
+# ---- geometry (triangulated walls; Eigen only) ------------------------------------------------------
+file(GLOB GEOMETRY_SRCS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/geometry/src/*.cpp)
+add_library(lbmdem_geometry STATIC ${GEOMETRY_SRCS})
+target_include_directories(lbmdem_geometry PUBLIC geometry/include)
+target_link_libraries(lbmdem_geometry PUBLIC Eigen3::Eigen)
+target_compile_options(lbmdem_geometry PRIVATE -O3 -ffp-contract=off)
+
 # ---- fluid server ---------------------------------------------------------------------------------
 file(GLOB FLUID_CORE_SRCS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/fluid_server/src/*.cpp)
 add_library(fluid_core STATIC ${FLUID_CORE_SRCS})

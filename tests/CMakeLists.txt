@@ -19,6 +19,7 @@ target_include_directories(test_fluid PRIVATE ${CMAKE_SOURCE_DIR}/fluid_server/s
 lbmdem_test(test_imb unit SOURCES unit/test_imb.cpp LIBS fluid_core)
 target_include_directories(test_imb PRIVATE ${CMAKE_SOURCE_DIR}/fluid_server/src)
 lbmdem_test(test_fluid_limits unit SOURCES unit/test_fluid_limits.cpp LIBS fluid_core)
+lbmdem_test(test_geometry unit SOURCES unit/test_geometry.cpp LIBS lbmdem_geometry)
 lbmdem_test(test_dem unit SOURCES unit/test_dem.cpp LIBS dem_core)
 target_include_directories(test_dem PRIVATE ${CMAKE_SOURCE_DIR}/dem_server/src)
 lbmdem_test(test_jkr unit SOURCES unit/test_jkr.cpp LIBS dem_core)
