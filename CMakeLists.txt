@@ -76,7 +76,7 @@ target_link_libraries(fluid_server PRIVATE fluid_service)
 file(GLOB DEM_CORE_SRCS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/dem_server/src/*.cpp)
 add_library(dem_core STATIC ${DEM_CORE_SRCS})
 target_include_directories(dem_core PUBLIC dem_server/include PRIVATE dem_server/src)
-target_link_libraries(dem_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
+target_link_libraries(dem_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX lbmdem_geometry)
 # No fused multiply-add contraction in the DEM: GCC fuses a * b + c only where the operands meet
 # after inlining, so the bits of a run would depend on which translation unit a helper lands in
 # and a restructuring could not be checked bit for bit (docs/dem.md, "Bits").

@@ -22,6 +22,8 @@ lbmdem_test(test_fluid_limits unit SOURCES unit/test_fluid_limits.cpp LIBS fluid
 lbmdem_test(test_geometry unit SOURCES unit/test_geometry.cpp LIBS lbmdem_geometry)
 lbmdem_test(test_dem unit SOURCES unit/test_dem.cpp LIBS dem_core)
 target_include_directories(test_dem PRIVATE ${CMAKE_SOURCE_DIR}/dem_server/src)
+lbmdem_test(test_dem_surfaces unit SOURCES unit/test_dem_surfaces.cpp LIBS dem_core)
+target_include_directories(test_dem_surfaces PRIVATE ${CMAKE_SOURCE_DIR}/dem_server/src)
 lbmdem_test(test_jkr unit SOURCES unit/test_jkr.cpp LIBS dem_core)
 target_include_directories(test_jkr PRIVATE ${CMAKE_SOURCE_DIR}/dem_server/src)
 # Replaces the global operator new (counts allocations in the sub-step loop): its own binary.

@@ -47,12 +47,20 @@ void ContactBook::configure(const DemSetup& setup, const std::vector<PlaneWall>&
   skin_ = 0.2 * max_radius;
   grid_.configure(setup.domain_lo, setup.domain_hi, setup.periodic, 2.0 * max_radius + hold_margin_ + skin_,
                   n_particles);
+  // The triangles are binned once for a reach (they do not move); again only when it grows.
+  const double reach = max_radius + wall_hold_margin_ + skin_;
+  if (!setup.surfaces.empty() && reach > surface_reach_) {
+    surfaces_.configure(setup, max_radius, reach);
+    surface_reach_ = reach;
+  }
+  surfaces_.resize(n_particles);
   list_valid_ = false;
 }
 
 void ContactBook::forget_cached_constants() {
   for (ContactHistory& h : contacts_.history) h.zero_load_radius = 0;
   for (ContactHistory& h : wall_history_) h.zero_load_radius = 0;
+  surfaces_.forget_cached_constants();
 }
 
 void ContactBook::fill_rows(std::vector<PairEntry>& pairs, const std::vector<std::int64_t>& ids) {
@@ -78,6 +86,7 @@ bool ContactBook::sync(const Particles& p, std::size_t nw) {
     contacts_.row_start.resize(n + 1, contacts_.row_start.back());
     wall_history_.resize(n * nw);
     wall_in_contact_.resize(n * nw, 0);
+    surfaces_.resize(n);
     history_ids_ = p.id;
     return false;
   }
@@ -119,6 +128,12 @@ bool ContactBook::sync(const Particles& p, std::size_t nw) {
   }
   wall_history_.swap(wall_h);
   wall_in_contact_.swap(wall_on);
+  std::vector<std::int64_t> new_index(history_ids_.size(), -1);
+  for (std::size_t r = 0; r < history_ids_.size(); ++r) {
+    const auto it = index.find(history_ids_[r]);
+    if (it != index.end()) new_index[r] = it->second;
+  }
+  surfaces_.remap(new_index, n);
   history_ids_ = p.id;
   return true;
 }
@@ -173,47 +188,33 @@ void ContactBook::build(const ContactScene& scene, const Particles& p) {
         wall_slots_.push_back(slot);
     }
   }
+  surfaces_.build(p, inv_mass, wall_hold_margin_ + 0.5 * skin_);
   build_position_ = p.position;
   list_valid_ = true;
   ++list_builds_;
-}
-
-namespace {
-
-SpringState to_spring(const ContactHistory& h) {
-  return {h.tangential_displacement, h.rolling_displacement, h.twist_angle, h.contact_radius_root, h.zero_load_radius};
-}
-
-}  // namespace
-
-ContactHistory ContactBook::from_spring(const SpringState& s) {
-  ContactHistory h;
-  h.tangential_displacement = s.tangential;
-  h.rolling_displacement = s.rolling;
-  h.twist_angle = s.twist;
-  h.contact_radius_root = s.contact_radius_root;
-  h.zero_load_radius = s.zero_load_radius;
-  return h;
 }
 
 void ContactBook::export_to(DemState& out, std::size_t nw) const {
   const PairContacts& c = contacts_;
   for (std::size_t i = 0; i + 1 < c.row_start.size() && i < history_ids_.size(); ++i) {
     for (std::uint32_t k = c.row_start[i]; k < c.row_start[i + 1]; ++k) {
-      if (c.in_contact[k]) out.pairs.push_back({history_ids_[i], c.partner_id[k], to_spring(c.history[k])});
+      if (c.in_contact[k]) out.pairs.push_back({history_ids_[i], c.partner_id[k], to_spring_state(c.history[k])});
     }
   }
   for (std::size_t i = 0; i < history_ids_.size() && nw > 0; ++i) {
     for (std::size_t w = 0; w < nw; ++w) {
       if (wall_in_contact_[i * nw + w]) {
-        out.walls.push_back({history_ids_[i], static_cast<std::uint32_t>(w), to_spring(wall_history_[i * nw + w])});
+        out.walls.push_back(
+            {history_ids_[i], static_cast<std::uint32_t>(w), to_spring_state(wall_history_[i * nw + w])});
       }
     }
   }
+  surfaces_.export_to(out, history_ids_);
 }
 
-void ContactBook::restore(std::vector<PairEntry> pairs, const std::vector<WallEntry>& walls, const Particles& p,
-                          std::size_t nw) {
+void ContactBook::restore(std::vector<PairEntry> pairs, const std::vector<WallEntry>& walls,
+                          const std::vector<DemState::SurfaceContact>& surfaces,
+                          const std::vector<std::uint32_t>& surface_particle, const Particles& p, std::size_t nw) {
   const std::size_t n = p.size();
   fill_rows(pairs, p.id);
   wall_history_.assign(n * nw, ContactHistory{});
@@ -223,9 +224,10 @@ void ContactBook::restore(std::vector<PairEntry> pairs, const std::vector<WallEn
     wall_history_[slot] = w.history;
     wall_in_contact_[slot] = 1;
   }
+  surfaces_.restore(surfaces, surface_particle, n);
   history_ids_ = p.id;
   totals_.pair_contacts = pairs.size();
-  totals_.wall_contacts = walls.size();
+  totals_.wall_contacts = walls.size() + surfaces.size();
 }
 
 std::vector<std::pair<std::int64_t, std::int64_t>> ContactBook::contact_pairs() const {

@@ -15,6 +15,7 @@
 #include "contact_models.hpp"
 #include "dem/dem.hpp"
 #include "neighbor_grid.hpp"
+#include "surface_contacts.hpp"
 
 namespace dem {
 
@@ -67,6 +68,7 @@ struct ContactScene {
   const std::vector<PlaneWall>& walls;
   double pair_surface_energy;                      // [J/m^2]
   const std::vector<double>& wall_surface_energy;  // per wall [J/m^2]
+  const std::vector<double>& surface_energy;       // per triangulated surface [J/m^2]
   const std::vector<double>& inv_mass;             // 0 for particles no force moves
   const std::vector<Vec3>& predicted_velocity;     // v(n) + dt a(n), for the normal dashpot
 };
@@ -118,12 +120,13 @@ class ContactBook {
     std::uint32_t particle, wall;
     ContactHistory history;
   };
-  static ContactHistory from_spring(const SpringState& s);
   // The contacts in contact, as DemState carries them.
   void export_to(DemState& out, std::size_t n_walls) const;
   // Replaces every contact by `pairs` and `walls` (checked by the caller) of particles `p`.
-  void restore(std::vector<PairEntry> pairs, const std::vector<WallEntry>& walls, const Particles& p,
-               std::size_t n_walls);
+  // `surface_particle` holds the index of the particle of each of `surfaces`.
+  void restore(std::vector<PairEntry> pairs, const std::vector<WallEntry>& walls,
+               const std::vector<DemState::SurfaceContact>& surfaces,
+               const std::vector<std::uint32_t>& surface_particle, const Particles& p, std::size_t n_walls);
 
   std::vector<std::pair<std::int64_t, std::int64_t>> contact_pairs() const;
   std::size_t list_builds() const { return list_builds_; }
@@ -167,6 +170,8 @@ class ContactBook {
   // the gap without a rebuild and all its slots stay in the list.
   std::vector<std::uint8_t> wall_keeps_all_slots_;
   std::vector<std::pair<std::uint32_t, std::uint32_t>> found_;  // scratch of build()
+  SurfaceContacts surfaces_;                                    // triangulated walls
+  double surface_reach_ = -1;                                   // the reach the triangle grid was built for [m]
   ContactTotals totals_;
 };
 

@@ -135,6 +135,8 @@ void ContactBook::evaluate(const ContactScene& scene, Particles& p, double histo
         wall_forces(model, scene, p, history_dt);
       },
       scene.model);
+  surfaces_.evaluate(scene.model, scene.surface_energy, scene.predicted_velocity, p, history_dt, totals_.elastic_energy,
+                     totals_.max_overlap_ratio, totals_.wall_contacts);
 }
 
 }  // namespace dem

@@ -43,6 +43,24 @@ std::string str(const Vec3& v) {
   return out.str();
 }
 
+// The surface energy of a wall or surface `where`: its own, else the particles' (0 when it is not
+// adhesive); throws for one out of range or one that a non-adhesive model cannot honour.
+double wall_gamma(const DemSetup& setup, const std::string& where, bool adhesive_wall, std::optional<double> own) {
+  const bool adhesive = contact_model_is_adhesive(setup.contact_model);
+  if (own) {
+    const double gamma = *own;
+    const ContactParamInfo& declared = contact_parameter("wall_surface_energy");
+    if (!declared.range.contains(gamma)) {
+      fail(where, ": surface_energy must be ", declared.range.text(declared.unit), " (got ", gamma, ")");
+    }
+    if (!adhesive && gamma != 0) {
+      fail(where, ": surface_energy > 0 needs an adhesive contact model; '", setup.contact_model,
+           "' is not adhesive (got ", gamma, ")");
+    }
+  }
+  return adhesive_wall ? own.value_or(setup.contact.surface_energy) : 0.0;
+}
+
 }  // namespace
 
 std::optional<DerivedProblem> particle_problem(const DemSetup& setup, const ParticleInit& p) {
@@ -101,6 +119,7 @@ struct DemSystem::Impl {
   std::optional<ContactLaw> law;            // the same model, for the range checks of add_particle
   double pair_surface_energy = 0;           // gamma of particle-particle contacts [J/m^2]
   std::vector<double> wall_surface_energy;  // gamma per wall (0: non-adhesive) [J/m^2]
+  std::vector<double> surface_energy;       // gamma per triangulated surface [J/m^2]
   PeriodicBox box;
   std::vector<PlaneWall> walls;
 
@@ -115,7 +134,7 @@ struct DemSystem::Impl {
   ContactBook book;  // the Verlet list, wall slots and contact history
 
   ContactScene scene() const {
-    return {model, box, walls, pair_surface_energy, wall_surface_energy, inv_mass, predicted_velocity};
+    return {model, box, walls, pair_surface_energy, wall_surface_energy, surface_energy, inv_mass, predicted_velocity};
   }
 };
 
@@ -152,18 +171,15 @@ DemSystem::DemSystem(const DemSetup& setup) : setup_(setup), impl_(std::make_uni
            ", point ", str(wall.point), ")");
     }
     setup_.walls[w].normal = wall.normal / len;
-    if (wall.surface_energy) {
-      const double gamma = *wall.surface_energy;
-      const ContactParamInfo& declared = contact_parameter("wall_surface_energy");
-      if (!declared.range.contains(gamma)) {
-        fail("walls[", w, "]: surface_energy must be ", declared.range.text(declared.unit), " (got ", gamma, ")");
-      }
-      if (!adhesive && gamma != 0) {
-        fail("walls[", w, "]: surface_energy > 0 needs an adhesive contact model; '", setup.contact_model,
-             "' is not adhesive (got ", gamma, ")");
-      }
-    }
-    impl_->wall_surface_energy.push_back(wall.adhesive ? wall.surface_energy.value_or(c.surface_energy) : 0.0);
+    impl_->wall_surface_energy.push_back(
+        wall_gamma(setup, "walls[" + std::to_string(w) + "]", wall.adhesive, wall.surface_energy));
+  }
+  for (std::size_t k = 0; k < setup.surfaces.size(); ++k) {
+    const geom::Surface& surface = setup.surfaces[k];
+    const std::string where = "surfaces[" + std::to_string(k) + "] ('" + surface.name + "')";
+    if (surface.triangles.empty()) fail(where, ": has no triangles");
+    if (const auto problem = geom::surface_problem(surface)) fail(where, ": ", *problem);
+    impl_->surface_energy.push_back(wall_gamma(setup, where, surface.adhesive, surface.surface_energy));
   }
   impl_->pair_surface_energy = c.surface_energy;
   impl_->law = ContactLaw(setup.contact_model, c);
@@ -223,6 +239,7 @@ void DemSystem::add_particle(const ParticleInit& p) {
     const double mass = p.density * sphere_volume(p.radius);
     double gamma = impl_->pair_surface_energy;
     for (const double w : impl_->wall_surface_energy) gamma = std::max(gamma, w);
+    for (const double w : impl_->surface_energy) gamma = std::max(gamma, w);
     if (const auto problem = impl_->law->range_problem({mass, p.radius, gamma, 0.0}))
       fail("particle ", id, ": contact.", problem->field, " ", problem->what);
   }
@@ -323,6 +340,7 @@ void DemSystem::refresh_derived() {
   double wall_hold_margin = 0;
   for (const double gamma : m.wall_surface_energy)
     wall_hold_margin = std::max(wall_hold_margin, break_separation(gamma));
+  for (const double gamma : m.surface_energy) wall_hold_margin = std::max(wall_hold_margin, break_separation(gamma));
   m.book.configure(setup_, m.walls, m.max_radius, hold_margin, wall_hold_margin, n);
   if (m.book.sync(p, m.walls.size())) {
     m.ids.clear();
@@ -364,10 +382,23 @@ void DemSystem::restore(const DemState& s) {
     lookup(w.particle);
     if (w.wall >= nw) fail("restore: wall contact of particle ", w.particle, " names wall ", w.wall, " of ", nw);
   }
+  std::vector<std::uint32_t> surface_particle;
+  std::vector<std::uint8_t> per_particle(n, 0);
+  for (const DemState::SurfaceContact& c : s.surface_contacts) {
+    const std::uint32_t i = lookup(c.particle);
+    if (c.surface >= setup_.surfaces.size())
+      fail("restore: surface contact of particle ", c.particle, " names surface ", c.surface, " of ",
+           setup_.surfaces.size());
+    if (!finite(c.normal) || !(std::abs(c.normal.norm() - 1) < 1e-6))
+      fail("restore: surface contact of particle ", c.particle, " has a normal that is not a unit vector");
+    if (++per_particle[i] > SurfaceContacts::kMaxPerParticle)
+      fail("restore: particle ", c.particle, " has more than ", SurfaceContacts::kMaxPerParticle, " surface contacts");
+    surface_particle.push_back(i);
+  }
   std::vector<ContactBook::PairEntry> pairs;
   pairs.reserve(s.pairs.size());
   for (const DemState::Pair& e : s.pairs) {
-    ContactBook::PairEntry entry{lookup(e.owner), lookup(e.partner), ContactBook::from_spring(e.spring)};
+    ContactBook::PairEntry entry{lookup(e.owner), lookup(e.partner), from_spring_state(e.spring)};
     if (entry.owner > entry.partner) {
       std::swap(entry.owner, entry.partner);
       entry.history = entry.history.seen_from_partner();
@@ -376,15 +407,14 @@ void DemSystem::restore(const DemState& s) {
   }
   std::vector<ContactBook::WallEntry> walls;
   walls.reserve(s.walls.size());
-  for (const DemState::Wall& w : s.walls)
-    walls.push_back({index[w.particle], w.wall, ContactBook::from_spring(w.spring)});
+  for (const DemState::Wall& w : s.walls) walls.push_back({index[w.particle], w.wall, from_spring_state(w.spring)});
   // Validated: replace the state.
   Impl& m = *impl_;
   particles_ = p;
   substep_count_ = s.substep_count;
   m.ids.clear();
   for (std::size_t i = 0; i < n; ++i) m.ids.insert(p.id[i]);
-  m.book.restore(std::move(pairs), walls, p, nw);
+  m.book.restore(std::move(pairs), walls, s.surface_contacts, surface_particle, p, nw);
   refresh_derived();  // ids already match: the history just built is kept as it is
   forces_valid_ = true;
 }

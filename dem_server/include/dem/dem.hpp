@@ -35,6 +35,7 @@
 #include <vector>
 
 #include "dem/contact_params.hpp"
+#include "geometry/mesh.hpp"
 
 namespace dem {
 
@@ -72,6 +73,9 @@ struct DemSetup {
   std::string contact_model{kLinear};                 // a name of available_contact_models()
   ContactParams contact;
   std::vector<PlaneWall> walls;
+  // Triangulated walls (geometry/mesh.hpp: welded triangles, normals into the fluid, each
+  // surface with its own adhesion as PlaneWall's). Static.
+  std::vector<geom::Surface> surfaces;
 };
 
 enum class Motion : std::uint8_t {
@@ -125,8 +129,15 @@ struct DemState {
     std::uint32_t wall = 0;     // index into DemSetup::walls
     SpringState spring;
   };
+  struct SurfaceContact {       // a particle-surface contact (triangulated walls)
+    std::int64_t particle = 0;  // id
+    std::uint32_t surface = 0;  // index into DemSetup::surfaces
+    Vec3 normal{0, 0, 0};       // unit, towards the particle, at the last evaluation
+    SpringState spring;
+  };
   std::vector<Pair> pairs;
   std::vector<Wall> walls;
+  std::vector<SurfaceContact> surface_contacts;
 };
 
 // The first quantity DemSystem derives from particle `p` in `setup` that is not finite and in

@@ -1,0 +1,385 @@
+// SurfaceContacts: the triangle table and its grid, the candidate search and the contacts of
+// particles with triangulated walls (surface_contacts.hpp).
+#include "surface_contacts.hpp"
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <variant>
+
+namespace dem {
+namespace {
+
+// Cone tests and the merge of equal touches allow for rounding: a touch is dropped only where
+// the neighbouring feature is nearer by more than this (relative) amount, and two touches whose
+// normals and distances agree to it are one.
+constexpr double kConeSlack = 1e-12;
+constexpr double kSameNormal = 1e-10;
+
+int edge_of(geom::Feature f) { return static_cast<int>(f) - static_cast<int>(geom::Feature::kEdgeAB); }
+int vertex_of(geom::Feature f) { return static_cast<int>(f) - static_cast<int>(geom::Feature::kVertexA); }
+
+}  // namespace
+
+void SurfaceContacts::configure(const DemSetup& setup, double /*max_radius*/, double reach) {
+  triangles_.clear();
+  for (std::size_t s = 0; s < setup.surfaces.size(); ++s) {
+    const geom::Surface& surface = setup.surfaces[s];
+    for (const geom::Triangle& t : surface.triangles) {
+      Tri tri;
+      for (int k = 0; k < 3; ++k) tri.corner[k] = surface.vertices[t[k]];
+      tri.normal = (tri.corner[1] - tri.corner[0]).cross(tri.corner[2] - tri.corner[0]).normalized();
+      for (int k = 0; k < 3; ++k) tri.into[k] = tri.normal.cross(tri.corner[(k + 1) % 3] - tri.corner[k]).normalized();
+      tri.surface = static_cast<std::uint32_t>(s);
+      triangles_.push_back(tri);
+    }
+  }
+  image_shift_.assign(1, Vec3::Zero());
+  const Vec3 length = setup.domain_hi - setup.domain_lo;
+  periodic_ = setup.periodic;
+  period_ = length;
+  for (int a = 0; a < 3; ++a) {
+    if (!setup.periodic[a]) continue;
+    const std::size_t n = image_shift_.size();
+    for (std::size_t k = 0; k < n; ++k) {
+      for (const double sign : {-1.0, 1.0}) {
+        Vec3 s = image_shift_[k];
+        s[a] += sign * length[a];
+        image_shift_.push_back(s);
+      }
+    }
+  }
+  build_adjacency(setup);
+  bin_triangles(setup, reach);
+}
+
+// Topological vertices: corners equal to 1e-10 of the box, with a coordinate on the upper face
+// of a periodic axis taken as on the lower face (the same point of the periodic box).
+void SurfaceContacts::build_adjacency(const DemSetup& setup) {
+  const Vec3 length = setup.domain_hi - setup.domain_lo;
+  const double quantum = 1e-10 * length.norm();
+  std::map<std::array<long long, 4>, std::uint32_t> ids;
+  auto vertex_id = [&](const Vec3& v, std::uint32_t surface) {
+    std::array<long long, 4> key{0, 0, 0, surface};
+    for (int a = 0; a < 3; ++a) {
+      double x = v[a];
+      if (setup.periodic[a] && std::abs(x - setup.domain_hi[a]) <= quantum) x = setup.domain_lo[a];
+      key[a] = std::llround((x - setup.domain_lo[a]) / quantum);
+    }
+    return ids.emplace(key, static_cast<std::uint32_t>(ids.size())).first->second;
+  };
+  for (Tri& t : triangles_)
+    for (int k = 0; k < 3; ++k) t.vertex[k] = vertex_id(t.corner[k], t.surface);
+  std::map<std::pair<std::uint32_t, std::uint32_t>, std::vector<std::uint32_t>> edges;
+  for (std::uint32_t i = 0; i < triangles_.size(); ++i) {
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t u = triangles_[i].vertex[k], w = triangles_[i].vertex[(k + 1) % 3];
+      edges[{std::min(u, w), std::max(u, w)}].push_back(i);
+    }
+  }
+  for (std::uint32_t i = 0; i < triangles_.size(); ++i) {
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t u = triangles_[i].vertex[k], w = triangles_[i].vertex[(k + 1) % 3];
+      const auto& sharing = edges[{std::min(u, w), std::max(u, w)}];
+      triangles_[i].neighbour[k] = -1;
+      for (const std::uint32_t j : sharing)
+        if (j != i) {
+          triangles_[i].neighbour[k] = static_cast<std::int32_t>(j);
+          break;
+        }
+    }
+  }
+  vertex_start_.assign(ids.size() + 1, 0);
+  for (const Tri& t : triangles_)
+    for (const std::uint32_t v : t.vertex) ++vertex_start_[v + 1];
+  for (std::size_t v = 0; v < ids.size(); ++v) vertex_start_[v + 1] += vertex_start_[v];
+  vertex_tris_.assign(vertex_start_.back(), 0);
+  std::vector<std::uint32_t> fill(vertex_start_.begin(), vertex_start_.end() - 1);
+  for (std::uint32_t i = 0; i < triangles_.size(); ++i)
+    for (const std::uint32_t v : triangles_[i].vertex) vertex_tris_[fill[v]++] = i;
+}
+
+// Each (triangle, image) goes into every cell that its bounding box, grown by `reach`, overlaps.
+void SurfaceContacts::bin_triangles(const DemSetup& setup, double reach) {
+  const Vec3 length = setup.domain_hi - setup.domain_lo;
+  double cell = std::max(reach, 1e-300);
+  auto count_cells = [&](double c) {
+    double total = 1;
+    for (int a = 0; a < 3; ++a) total *= std::max(1.0, std::floor(length[a] / c));
+    return total;
+  };
+  while (count_cells(cell) > 4e6) cell *= 1.5;  // a bounded grid for tiny particles in a big box
+  for (int a = 0; a < 3; ++a) {
+    cells_[a] = static_cast<int>(std::max(1.0, std::floor(length[a] / cell)));
+    inv_cell_[a] = cells_[a] / length[a];
+  }
+  grid_lo_ = setup.domain_lo;
+  const std::size_t n_cells = std::size_t(cells_[0]) * cells_[1] * cells_[2];
+  std::vector<std::vector<std::pair<std::uint32_t, std::uint8_t>>> lists(n_cells);
+  for (std::uint32_t t = 0; t < triangles_.size(); ++t) {
+    const Tri& tri = triangles_[t];
+    const Vec3 lo = tri.corner[0].cwiseMin(tri.corner[1]).cwiseMin(tri.corner[2]).array() - reach;
+    const Vec3 hi = tri.corner[0].cwiseMax(tri.corner[1]).cwiseMax(tri.corner[2]).array() + reach;
+    for (std::size_t img = 0; img < image_shift_.size(); ++img) {
+      std::array<int, 3> c0, c1;
+      bool inside = true;
+      for (int a = 0; a < 3; ++a) {
+        const double l = (lo[a] + image_shift_[img][a] - grid_lo_[a]) * inv_cell_[a];
+        const double h = (hi[a] + image_shift_[img][a] - grid_lo_[a]) * inv_cell_[a];
+        if (h < 0 || l >= cells_[a]) inside = false;
+        c0[a] = std::clamp(static_cast<int>(std::floor(l)), 0, cells_[a] - 1);
+        c1[a] = std::clamp(static_cast<int>(std::floor(h)), 0, cells_[a] - 1);
+      }
+      if (!inside) continue;
+      for (int z = c0[2]; z <= c1[2]; ++z)
+        for (int y = c0[1]; y <= c1[1]; ++y)
+          for (int x = c0[0]; x <= c1[0]; ++x)
+            lists[(std::size_t(z) * cells_[1] + y) * cells_[0] + x].emplace_back(t, static_cast<std::uint8_t>(img));
+    }
+  }
+  cell_start_.assign(n_cells + 1, 0);
+  for (std::size_t c = 0; c < n_cells; ++c) cell_start_[c + 1] = cell_start_[c] + lists[c].size();
+  cell_entries_.clear();
+  cell_entries_.reserve(cell_start_.back());
+  for (const auto& l : lists) cell_entries_.insert(cell_entries_.end(), l.begin(), l.end());
+}
+
+void SurfaceContacts::build(const Particles& p, const std::vector<double>& inv_mass, double reach_extra) {
+  const std::size_t n = p.size();
+  candidate_start_.assign(n + 1, 0);
+  candidates_.clear();
+  if (triangles_.empty()) return;
+  build_x_ = p.position;
+  for (std::size_t i = 0; i < n; ++i) {
+    candidate_start_[i + 1] = candidate_start_[i];
+    if (inv_mass[i] == 0) continue;  // a fixed particle against a wall has no effect
+    const Vec3& x = p.position[i];
+    std::size_t cell = 0;
+    for (int a = 2; a >= 0; --a) {
+      const int c = std::clamp(static_cast<int>(std::floor((x[a] - grid_lo_[a]) * inv_cell_[a])), 0, cells_[a] - 1);
+      cell = cell * cells_[a] + c;
+    }
+    const double range = p.radius[i] + reach_extra;
+    for (std::uint32_t e = cell_start_[cell]; e < cell_start_[cell + 1]; ++e) {
+      const auto [t, img] = cell_entries_[e];
+      const Tri& tri = triangles_[t];
+      const Vec3 xs = x - image_shift_[img];
+      const Vec3 q = geom::closest_point_on_triangle(xs, tri.corner[0], tri.corner[1], tri.corner[2]).point;
+      if ((xs - q).squaredNorm() <= range * range) {
+        candidates_.emplace_back(t, img);
+        ++candidate_start_[i + 1];
+      }
+    }
+  }
+}
+
+// The touch is a local minimum of the distance over its surface (not over a nearer
+// neighbouring feature) and the first report of its feature.
+bool SurfaceContacts::keeps(const Touch& t, const std::vector<Touch>& all, const Vec3& /*x*/) const {
+  const Tri& tri = triangles_[t.tri];
+  if (t.feature == geom::Feature::kFace) return true;
+  if (geom::is_edge(t.feature)) {
+    const int k = edge_of(t.feature);
+    const std::int32_t nb = tri.neighbour[k];
+    if (nb < 0) return true;  // an open edge of the surface
+    const Tri& other = triangles_[nb];
+    const std::uint32_t u = tri.vertex[k], w = tri.vertex[(k + 1) % 3];
+    for (int j = 0; j < 3; ++j) {
+      const std::uint32_t a = other.vertex[j], b = other.vertex[(j + 1) % 3];
+      if ((a == u && b == w) || (a == w && b == u)) {
+        if (t.normal.dot(other.into[j]) > kConeSlack) return false;  // over the neighbour's face
+      }
+    }
+    for (const Touch& o : all) {
+      if (o.tri != static_cast<std::uint32_t>(nb)) continue;
+      if (o.feature == geom::Feature::kFace) return false;
+      if (geom::is_edge(o.feature) && o.tri < t.tri) {
+        const int j = edge_of(o.feature);
+        const std::uint32_t a = other.vertex[j], b = other.vertex[(j + 1) % 3];
+        if ((a == u && b == w) || (a == w && b == u)) return false;  // the same edge, reported first there
+      }
+    }
+    return true;
+  }
+  const std::uint32_t v = tri.vertex[vertex_of(t.feature)];
+  for (std::uint32_t q = vertex_start_[v]; q < vertex_start_[v + 1]; ++q) {
+    const Tri& f = triangles_[vertex_tris_[q]];
+    for (int j = 0; j < 3; ++j) {
+      if (f.vertex[j] != v) continue;
+      const double len = (f.corner[(j + 1) % 3] - f.corner[j]).norm() + (f.corner[(j + 2) % 3] - f.corner[j]).norm();
+      if (t.normal.dot(f.corner[(j + 1) % 3] - f.corner[j]) > kConeSlack * len ||
+          t.normal.dot(f.corner[(j + 2) % 3] - f.corner[j]) > kConeSlack * len)
+        return false;  // an incident edge comes nearer
+    }
+  }
+  for (const Touch& o : all) {
+    if (&o == &t) continue;
+    const Tri& f = triangles_[o.tri];
+    const bool incident = f.vertex[0] == v || f.vertex[1] == v || f.vertex[2] == v;
+    if (!incident) continue;
+    if (!geom::is_vertex(o.feature)) return false;
+    if (f.vertex[vertex_of(o.feature)] == v && o.tri < t.tri) return false;
+  }
+  return true;
+}
+
+template <class Model>
+void SurfaceContacts::particle_forces(const Model& model, const std::vector<double>& surface_energy,
+                                      const Vec3& predicted, Particles& p, std::size_t i, double history_dt,
+                                      double& elastic_energy, double& max_overlap_ratio, std::size_t& contacts) {
+  const double r = p.radius[i];
+  Vec3 x = p.position[i];
+  for (int a = 0; a < 3; ++a) {  // back to the image the candidates were found for
+    if (!periodic_[a]) continue;
+    const double d = x[a] - build_x_[i][a];
+    if (d > 0.5 * period_[a]) {
+      x[a] -= period_[a];
+    } else if (d < -0.5 * period_[a]) {
+      x[a] += period_[a];
+    }
+  }
+  Slot* const mine = &slots_[i * kMaxPerParticle];
+  const std::size_t had = count_[i];
+  auto held_on = [&](std::uint32_t surface) {
+    for (std::size_t k = 0; k < had; ++k)
+      if (mine[k].surface == surface) return true;
+    return false;
+  };
+  touches_.clear();
+  for (std::uint32_t e = candidate_start_[i]; e < candidate_start_[i + 1]; ++e) {
+    const auto [t, img] = candidates_[e];
+    const Tri& tri = triangles_[t];
+    const Vec3 xs = x - image_shift_[img];
+    const geom::ClosestPoint cp = geom::closest_point_on_triangle(xs, tri.corner[0], tri.corner[1], tri.corner[2]);
+    Touch touch{t, cp.feature, tri.normal, 0.0};
+    if (cp.feature == geom::Feature::kFace) {
+      touch.distance = (xs - tri.corner[0]).dot(tri.normal);  // signed: as for a plane wall
+    } else {
+      const Vec3 d = xs - cp.point;
+      touch.distance = d.norm();
+      if (touch.distance > 0) touch.normal = d / touch.distance;
+    }
+    const double gap = touch.distance - r;
+    if (gap < 0) {
+      touches_.push_back(touch);
+    } else if (held_on(tri.surface)) {  // a formed contact holds up to the model's break separation
+      const double hold = model.break_separation(r, surface_energy[tri.surface]);
+      if (hold > 0 && gap <= hold) touches_.push_back(touch);
+    }
+  }
+  kept_.clear();
+  for (const Touch& t : touches_) {
+    if (!keeps(t, touches_, x)) continue;
+    bool same = false;  // one contact reported through two features (to rounding)
+    for (const Touch& k : kept_)
+      same = same || (triangles_[k.tri].surface == triangles_[t.tri].surface &&
+                      k.normal.dot(t.normal) > 1 - kSameNormal && std::abs(k.distance - t.distance) <= kSameNormal * r);
+    if (!same && kept_.size() < kMaxPerParticle) kept_.push_back(t);
+  }
+  // Springs: each contact takes those of the previous contact on its surface with the nearest
+  // normal (within 60 degrees); the others start unstretched.
+  matched_.assign(had, 0);
+  std::size_t now = 0;
+  for (const Touch& t : kept_) {
+    const std::uint32_t surface = triangles_[t.tri].surface;
+    int best = -1;
+    double best_dot = 0.5;
+    for (std::size_t k = 0; k < had; ++k) {
+      if (matched_[k] || mine[k].surface != surface) continue;
+      const double d = mine[k].normal.dot(t.normal);
+      if (d > best_dot) best_dot = d, best = static_cast<int>(k);
+    }
+    Slot& slot = next_[now++];
+    slot.surface = surface;
+    slot.normal = t.normal;
+    slot.history = best >= 0 ? mine[best].history : ContactHistory{};
+    if (best >= 0) matched_[best] = 1;
+    const double gamma = surface_energy[surface];
+    ContactKinematics c;
+    c.normal = t.normal;
+    c.overlap = r - t.distance;
+    c.relative_velocity = p.velocity[i] - r * p.angular_velocity[i].cross(t.normal);
+    c.normal_velocity = predicted.dot(t.normal);
+    c.reduced_mass = p.mass[i];
+    c.twist_rate = 0.5 * p.angular_velocity[i].dot(t.normal);
+    c.effective_radius = r;
+    c.relative_angular_velocity = p.angular_velocity[i];
+    c.surface_energy = gamma;
+    const ContactLoad load = model(c, history_dt, slot.history);
+    p.contact_force[i] += load.normal_force + load.tangential_force;
+    p.contact_torque[i] -= r * t.normal.cross(load.tangential_force);
+    if constexpr (Model::kResistsRollingAndTwisting) p.contact_torque[i] += load.resistance_torque;
+    ++contacts;
+    elastic_energy += load.elastic_energy;
+    max_overlap_ratio = std::max(max_overlap_ratio, c.overlap / r);
+  }
+  for (std::size_t k = 0; k < now; ++k) mine[k] = next_[k];
+  count_[i] = static_cast<std::uint8_t>(now);
+}
+
+void SurfaceContacts::evaluate(const ContactModel& model, const std::vector<double>& surface_energy,
+                               const std::vector<Vec3>& predicted_velocity, Particles& p, double history_dt,
+                               double& elastic_energy, double& max_overlap_ratio, std::size_t& contacts) {
+  if (triangles_.empty()) return;
+  std::visit(
+      [&](const auto& m) {
+        for (std::size_t i = 0; i + 1 < candidate_start_.size(); ++i) {
+          if (candidate_start_[i] == candidate_start_[i + 1] && count_[i] == 0) continue;
+          particle_forces(m, surface_energy, predicted_velocity[i], p, i, history_dt, elastic_energy, max_overlap_ratio,
+                          contacts);
+        }
+      },
+      model);
+}
+
+void SurfaceContacts::resize(std::size_t n) {
+  slots_.resize(n * kMaxPerParticle);
+  count_.resize(n, 0);
+}
+
+void SurfaceContacts::remap(const std::vector<std::int64_t>& new_index, std::size_t n) {
+  std::vector<Slot> slots(n * kMaxPerParticle);
+  std::vector<std::uint8_t> count(n, 0);
+  for (std::size_t old = 0; old < new_index.size() && old < count_.size(); ++old) {
+    if (new_index[old] < 0) continue;
+    const std::size_t i = static_cast<std::size_t>(new_index[old]);
+    count[i] = count_[old];
+    std::copy_n(&slots_[old * kMaxPerParticle], count_[old], &slots[i * kMaxPerParticle]);
+  }
+  slots_.swap(slots);
+  count_.swap(count);
+  candidate_start_.assign(n + 1, 0);  // rebuilt with the list
+  candidates_.clear();
+}
+
+void SurfaceContacts::forget_cached_constants() {
+  for (Slot& s : slots_) s.history.zero_load_radius = 0;
+}
+
+void SurfaceContacts::export_to(DemState& out, const std::vector<std::int64_t>& ids) const {
+  for (std::size_t i = 0; i < count_.size() && i < ids.size(); ++i)
+    for (std::size_t k = 0; k < count_[i]; ++k) {
+      const Slot& s = slots_[i * kMaxPerParticle + k];
+      out.surface_contacts.push_back({ids[i], s.surface, s.normal, to_spring_state(s.history)});
+    }
+}
+
+void SurfaceContacts::restore(const std::vector<DemState::SurfaceContact>& contacts,
+                              const std::vector<std::uint32_t>& particle, std::size_t n) {
+  slots_.assign(n * kMaxPerParticle, Slot{});
+  count_.assign(n, 0);
+  for (std::size_t k = 0; k < contacts.size(); ++k) {
+    const std::uint32_t i = particle[k];
+    if (count_[i] >= kMaxPerParticle) continue;  // checked by DemSystem::restore
+    Slot& s = slots_[i * kMaxPerParticle + count_[i]++];
+    s.surface = contacts[k].surface;
+    s.normal = contacts[k].normal;
+    s.history = from_spring_state(contacts[k].spring);
+  }
+  candidate_start_.assign(n + 1, 0);
+  candidates_.clear();
+}
+
+}  // namespace dem

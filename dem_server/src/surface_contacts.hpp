@@ -1,0 +1,127 @@
+// SurfaceContacts: particles against triangulated walls (DemSetup::surfaces), their candidate
+// triangles and the springs of each contact.
+//
+// A particle may touch several triangles of one surface at once. Where the surface is smooth it
+// has one contact: the touches are reduced to the local minima of the distance over the
+// surface (face touches; an edge touch only where the particle lies in the edge's normal cone,
+// i.e. not over the neighbouring face; a vertex touch only in the vertex's cone), and a feature
+// reported by each of the triangles sharing it counts once. In a concave corner the particle has
+// one contact per face. The adjacency is that of the welded vertices, with vertices on opposite
+// faces of a periodic axis taken as one, so a surface that runs across a periodic box stays
+// smooth across it. The springs of a contact are carried from one evaluation to the next by
+// matching its normal with the contacts the particle had on that surface (a contact rolling from
+// triangle to triangle keeps them).
+//
+// Candidates are found as for the planes: at each Verlet-list build, the (triangle, periodic
+// image) pairs within hold margin + skin / 2 of each free particle, from a grid of the triangles
+// (built once: the walls do not move).
+//
+// Units: SI.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "contact_models.hpp"
+#include "dem/dem.hpp"
+#include "geometry/closest_point.hpp"
+
+namespace dem {
+
+// A contact's springs as DemState carries them, and back.
+inline SpringState to_spring_state(const ContactHistory& h) {
+  return {h.tangential_displacement, h.rolling_displacement, h.twist_angle, h.contact_radius_root, h.zero_load_radius};
+}
+inline ContactHistory from_spring_state(const SpringState& s) {
+  ContactHistory h;
+  h.tangential_displacement = s.tangential;
+  h.rolling_displacement = s.rolling;
+  h.twist_angle = s.twist;
+  h.contact_radius_root = s.contact_radius_root;
+  h.zero_load_radius = s.zero_load_radius;
+  return h;
+}
+
+class SurfaceContacts {
+ public:
+  static constexpr std::size_t kMaxPerParticle = 6;  // contacts a particle keeps with all surfaces
+
+  // One contact of a particle: the surface, the unit normal towards the particle at the last
+  // evaluation, and its springs.
+  struct Slot {
+    std::uint32_t surface = 0;
+    Vec3 normal{0, 0, 0};
+    ContactHistory history;
+  };
+
+  // Flattens the surfaces, builds their adjacency and the triangle grid over the box.
+  void configure(const DemSetup& setup, double max_radius, double reach);
+  bool empty() const { return triangles_.empty(); }
+  std::size_t triangle_count() const { return triangles_.size(); }
+
+  // The candidates of every free particle (inv_mass != 0) within `reach_extra` beyond touching.
+  void build(const Particles& p, const std::vector<double>& inv_mass, double reach_extra);
+
+  // Forces of every contact of particle with the surfaces, added to p.contact_force/torque.
+  void evaluate(const ContactModel& model, const std::vector<double>& surface_energy,
+                const std::vector<Vec3>& predicted_velocity, Particles& p, double history_dt, double& elastic_energy,
+                double& max_overlap_ratio, std::size_t& contacts);
+
+  // Re-keys the slots after the particles were re-ordered: new_index[old] (or -1: gone).
+  void remap(const std::vector<std::int64_t>& new_index, std::size_t n_particles);
+  void resize(std::size_t n_particles);
+  void forget_cached_constants();
+  void export_to(DemState& out, const std::vector<std::int64_t>& ids) const;
+  // Replaces the slots; `particle` holds the index of each state contact's particle.
+  void restore(const std::vector<DemState::SurfaceContact>& contacts, const std::vector<std::uint32_t>& particle,
+               std::size_t n_particles);
+
+ private:
+  struct Tri {
+    std::array<Vec3, 3> corner;
+    Vec3 normal;  // unit, into the fluid
+    std::uint32_t surface;
+    std::array<std::uint32_t, 3> vertex{};  // topological vertex ids
+    std::array<std::int32_t, 3> neighbour{-1, -1, -1};  // across edge k (corner k to k + 1)
+    std::array<Vec3, 3> into;               // per edge k: in the plane, perpendicular to it, into this triangle
+  };
+  struct Touch {
+    std::uint32_t tri;
+    geom::Feature feature;
+    Vec3 normal;
+    double distance;  // centre to surface (signed for a face)
+  };
+  void bin_triangles(const DemSetup& setup, double reach);
+  void build_adjacency(const DemSetup& setup);
+  bool keeps(const Touch& t, const std::vector<Touch>& all, const Vec3& x) const;
+  template <class Model>
+  void particle_forces(const Model& model, const std::vector<double>& surface_energy, const Vec3& predicted,
+                       Particles& p, std::size_t i, double history_dt, double& elastic_energy,
+                       double& max_overlap_ratio, std::size_t& contacts);
+
+  std::vector<Tri> triangles_;
+  std::vector<std::uint32_t> vertex_start_, vertex_tris_;  // topological vertex -> incident triangles
+  std::vector<Vec3> image_shift_;                          // periodic images: shift subtracted from x
+  std::array<bool, 3> periodic_{false, false, false};
+  Vec3 period_{0, 0, 0};
+  // Positions at the candidate search: a particle that has wrapped across a periodic face since
+  // is taken back to the image near it, to which the candidates' shifts refer.
+  std::vector<Vec3> build_x_;
+  // Grid of (triangle, image) entries: cell c holds [cell_start_[c], cell_start_[c + 1]).
+  Vec3 grid_lo_{0, 0, 0}, inv_cell_{1, 1, 1};
+  std::array<int, 3> cells_{1, 1, 1};
+  std::vector<std::uint32_t> cell_start_;
+  std::vector<std::pair<std::uint32_t, std::uint8_t>> cell_entries_;
+  // Verlet candidates per particle (CSR): (triangle, image).
+  std::vector<std::uint32_t> candidate_start_{0};
+  std::vector<std::pair<std::uint32_t, std::uint8_t>> candidates_;
+  // Contacts: slots [i * kMaxPerParticle, + count_[i]).
+  std::vector<Slot> slots_;
+  std::vector<std::uint8_t> count_;
+  std::vector<Touch> touches_, kept_;  // scratch
+  std::vector<std::uint8_t> matched_;  // scratch
+  std::array<Slot, kMaxPerParticle> next_;
+};
+
+}  // namespace dem
