@@ -13,7 +13,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 seconds="${1:-20}"
 build="${BUILD_DIR:-$here/build-fuzz}"
 jobs="${JOBS:-2}"
-targets=(${FUZZ_TARGETS:-fuzz_scene fuzz_fluid_service fuzz_dem_service fuzz_client_reply fuzz_checkpoint fuzz_command_line})
+targets=(${FUZZ_TARGETS:-fuzz_scene fuzz_fluid_service fuzz_dem_service fuzz_client_reply fuzz_checkpoint fuzz_command_line fuzz_stl})
 
 # scripts/setup.sh installs the project's libraries (CI runs it first, through scripts/test.sh);
 # the fuzz build also needs clang, its sanitizer and libFuzzer runtimes and its OpenMP.

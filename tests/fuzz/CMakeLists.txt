@@ -18,6 +18,7 @@ lbmdem_fuzz_target(fuzz_dem_service dem_service)
 lbmdem_fuzz_target(fuzz_client_reply lbmdem_transport)
 lbmdem_fuzz_target(fuzz_checkpoint coordinator_lib)
 lbmdem_fuzz_target(fuzz_command_line coordinator_lib)
+lbmdem_fuzz_target(fuzz_stl lbmdem_geometry)
 
 # Writes the seed envelopes (tests/fuzz/corpus/) from C++: fuzz_make_corpus DIR.
 add_executable(fuzz_make_corpus make_corpus.cpp)
@@ -25,4 +26,4 @@ target_include_directories(fuzz_make_corpus PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fuzz_make_corpus PRIVATE coordinator_lib)
 
 add_custom_target(fuzz_targets DEPENDS fuzz_scene fuzz_fluid_service fuzz_dem_service fuzz_client_reply fuzz_checkpoint
-                                        fuzz_command_line)
+                                        fuzz_command_line fuzz_stl)
