@@ -4,6 +4,9 @@
 // 1 % and 10 % solid fraction, for each contact model. The cost per particle sub-step must not
 // grow with N (Verlet list built from linked cells): the "vs N=1k" columns compare with the 1k
 // figure, for particles stored in random order and in cell order (memory locality).
+// A second table: 100 particles resting on the floor of a slot (the paper's channel aperture,
+// 20 um), its two walls as planes and as triangulated surfaces of 10 000 triangles: the cost of
+// the triangle contacts per particle sub-step.
 // Usage: bench_dem [--quick] [--model NAME]...   (default models: every model this build has)
 #include <chrono>
 #include <cmath>
@@ -15,6 +18,7 @@
 #include <vector>
 
 #include "dem/dem.hpp"
+#include "geometry/mesh.hpp"
 
 namespace {
 
@@ -79,6 +83,77 @@ Row measure(const std::string& model, int n, double phi, bool quick, bool cell_o
   return {double(n) * substeps / sec, double(sys.contact_count()) / n};
 }
 
+// A flat wall z = height over the box's x-y extent as n x n quads (2 n^2 triangles), normal +z
+// (or -z when `down`).
+geom::Surface wall_mesh(double lx, double ly, double height, int n, bool down) {
+  std::vector<std::array<geom::Vec3, 3>> soup;
+  auto at = [&](int i, int j) { return geom::Vec3(lx * i / n, ly * j / n, height); };
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) {
+      const geom::Vec3 a = at(i, j), b = at(i + 1, j), c = at(i + 1, j + 1), d = at(i, j + 1);
+      if (down) {
+        soup.push_back({a, c, b});
+        soup.push_back({a, d, c});
+      } else {
+        soup.push_back({a, b, c});
+        soup.push_back({a, c, d});
+      }
+    }
+  return geom::weld(down ? "top" : "floor", soup);
+}
+
+// Sub-steps per second of 100 JKR particles on the floor of a 130 x 30 x 20 um slot, periodic
+// in x and y, with the walls as planes or as meshes.
+double slot_rate(const std::string& model, bool mesh, bool quick) {
+  const double r = 2.5e-6, rho = 1400, lx = 130e-6, ly = 30e-6, lz = 20e-6;
+  dem::DemSetup s;
+  s.domain_lo = {0, 0, 0};
+  s.domain_hi = {lx, ly, lz};
+  s.periodic = {true, true, false};
+  s.gravity = {0, 0, -9.81e3};  // settles the bed onto the floor within the warm-up
+  s.contact_model = model;
+  s.contact.restitution = 0.6;
+  s.contact.friction = 0.3;
+  double k_n = 1.0;
+  if (model == "linear") {
+    s.contact.normal_stiffness = k_n;
+  } else {
+    s.contact.youngs_modulus = 0.99e9;
+    s.contact.poisson_ratio = 0.31;
+    s.contact.surface_energy = model == "jkr" ? 3e-3 : 0.0;
+    const double e_star = 0.99e9 / (2 * (1 - 0.31 * 0.31)), r_star = r / 2;
+    k_n = 4.0 / 3.0 * e_star * std::cbrt(9 * std::numbers::pi * 3e-3 * r_star * r_star / e_star);
+  }
+  const double m = rho * 4.0 / 3.0 * std::numbers::pi * r * r * r;
+  s.substep = std::sqrt(m / k_n) / 25;
+  if (mesh) {  // 2 x 5000 triangles
+    s.surfaces.push_back(wall_mesh(lx, ly, 0, 50, false));
+    s.surfaces.push_back(wall_mesh(lx, ly, lz, 50, true));
+  } else {
+    dem::PlaneWall floor, top;
+    floor.normal = {0, 0, 1};
+    top.point = {0, 0, lz};
+    top.normal = {0, 0, -1};
+    s.walls = {floor, top};
+  }
+  dem::DemSystem sys(s);
+  // 100 particles on a 20 x 5 grid one layer above the floor.
+  for (int i = 0; i < 100; ++i) {
+    dem::ParticleInit p;
+    p.id = i;
+    p.radius = r;
+    p.density = rho;
+    p.position = {(i % 20 + 0.5) * lx / 20, (i / 20 + 0.5) * ly / 5, r * 1.02};
+    sys.add_particle(p);
+  }
+  sys.advance(quick ? 2000 : 20000);
+  const int substeps = quick ? 20000 : 200000;
+  const auto t0 = std::chrono::steady_clock::now();
+  sys.advance(substeps);
+  const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return 100.0 * substeps / sec;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -114,5 +189,12 @@ int main(int argc, char** argv) {
         std::fflush(stdout);
       }
     }
+  std::printf("\n100 particles on the floor of a 20 um slot: walls as 2 planes and as 2 x 5000 triangles\n");
+  std::printf("%-14s %16s %16s %10s\n", "model", "planes: s/s", "mesh: s/s", "mesh cost");
+  for (const auto& model : models) {
+    const double planes = slot_rate(model, false, quick), mesh = slot_rate(model, true, quick);
+    std::printf("%-14s %16.3e %16.3e %9.0f%%\n", model.c_str(), planes, mesh, 100 * (planes / mesh - 1));
+    std::fflush(stdout);
+  }
   return 0;
 }

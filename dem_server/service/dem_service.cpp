@@ -36,6 +36,30 @@ void put(google::protobuf::RepeatedField<double>* out, const std::vector<dem::Ve
     for (int k = 0; k < 3; ++k) p[3 * i + k] = v[i][k];
 }
 
+// A protocol surface as the DEM's: vertex and index arrays checked for length and range (the
+// DemSystem checks the triangles themselves).
+geom::Surface surface(const pb::Surface& in, int k) {
+  const std::string where = "surfaces[" + std::to_string(k) + "] ('" + in.name() + "')";
+  if (in.vertices_size() % 3 != 0 || in.triangles_size() % 3 != 0)
+    throw std::invalid_argument(where + ": vertex and triangle arrays must hold 3 numbers per entry");
+  geom::Surface s;
+  s.name = in.name();
+  const int nv = in.vertices_size() / 3;
+  s.vertices.reserve(nv);
+  for (int v = 0; v < nv; ++v) s.vertices.push_back(row(in.vertices(), v));
+  for (int t = 0; t < in.triangles_size(); t += 3) {
+    geom::Triangle tri{in.triangles(t), in.triangles(t + 1), in.triangles(t + 2)};
+    for (const std::uint32_t v : tri)
+      if (v >= static_cast<std::uint32_t>(nv))
+        throw std::invalid_argument(where + ": triangle " + std::to_string(t / 3) + " names vertex " +
+                                    std::to_string(v) + " of " + std::to_string(nv));
+    s.triangles.push_back(tri);
+  }
+  s.adhesive = !in.non_adhesive();
+  if (in.has_surface_energy()) s.surface_energy = in.surface_energy();
+  return s;
+}
+
 }  // namespace
 
 dem::ContactParams contact_params(const pb::DemSetup& s) {
@@ -73,6 +97,7 @@ pb::Envelope DemService::handle(const pb::Envelope& request, lbmdem::ServeResult
       caps->add_contact_models(contact_model_);
       caps->set_adhesion(adhesive_);
       caps->set_walls(true);
+      caps->set_surfaces(true);
       caps->set_periodic(true);
       caps->set_checkpoint(true);
       return reply;
@@ -171,6 +196,12 @@ pb::Envelope DemService::on_checkpoint() {
     out.add_wall_index(w.wall);
     put_spring(out.add_wall_spring(), w.spring);
   }
+  for (const auto& c : st.surface_contacts) {
+    out.add_surface_particle(c.particle);
+    out.add_surface_index(c.surface);
+    for (int k = 0; k < 3; ++k) out.add_surface_normal(c.normal[k]);
+    put_spring(out.add_surface_spring(), c.spring);
+  }
   pb::Envelope reply;
   reply.set_step(step_);
   reply.mutable_server_state()->set_step(step_);
@@ -215,12 +246,18 @@ pb::Envelope DemService::on_restore(const pb::Restore& request) {
       std::unordered_set<std::int64_t>(p.id.begin(), p.id.end()))
     throw std::invalid_argument("restore: the state's particle ids are not those of the scene");
   if (in.pair_partner_size() != in.pair_owner_size() || in.pair_spring_size() != in.pair_owner_size() ||
-      in.wall_index_size() != in.wall_particle_size() || in.wall_spring_size() != in.wall_particle_size())
+      in.wall_index_size() != in.wall_particle_size() || in.wall_spring_size() != in.wall_particle_size() ||
+      in.surface_index_size() != in.surface_particle_size() ||
+      in.surface_spring_size() != in.surface_particle_size() ||
+      in.surface_normal_size() != 3 * in.surface_particle_size())
     throw std::invalid_argument("restore: contact arrays of different lengths");
   for (int k = 0; k < in.pair_owner_size(); ++k)
     st.pairs.push_back({in.pair_owner(k), in.pair_partner(k), get_spring(in.pair_spring(k))});
   for (int k = 0; k < in.wall_particle_size(); ++k)
     st.walls.push_back({in.wall_particle(k), in.wall_index(k), get_spring(in.wall_spring(k))});
+  for (int k = 0; k < in.surface_particle_size(); ++k)
+    st.surface_contacts.push_back(
+        {in.surface_particle(k), in.surface_index(k), row(in.surface_normal(), k), get_spring(in.surface_spring(k))});
   st.substep_count = in.substep_count();
   system_->restore(st);  // throws std::invalid_argument, changing nothing, on an inconsistent state
   step_ = in.step();
@@ -252,6 +289,7 @@ pb::Envelope DemService::on_setup(const pb::DemSetup& s) {
     if (w.has_surface_energy()) wall.surface_energy = w.surface_energy();
     setup.walls.push_back(wall);
   }
+  for (int k = 0; k < s.surfaces_size(); ++k) setup.surfaces.push_back(surface(s.surfaces(k), k));
   auto system = std::make_unique<dem::DemSystem>(setup);
   const auto& p = s.particles();
   const int n = p.id_size();

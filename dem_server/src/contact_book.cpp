@@ -188,7 +188,7 @@ void ContactBook::build(const ContactScene& scene, const Particles& p) {
         wall_slots_.push_back(slot);
     }
   }
-  surfaces_.build(p, inv_mass, wall_hold_margin_ + 0.5 * skin_);
+  surfaces_.build(p, inv_mass, wall_hold_margin_ + 0.5 * skin_, wall_hold_margin_);
   build_position_ = p.position;
   list_valid_ = true;
   ++list_builds_;

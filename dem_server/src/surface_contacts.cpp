@@ -53,6 +53,7 @@ void SurfaceContacts::configure(const DemSetup& setup, double /*max_radius*/, do
   }
   build_adjacency(setup);
   bin_triangles(setup, reach);
+  hold_cache_.assign(setup.surfaces.size(), HoldCache{});
 }
 
 // Topological vertices: corners equal to 1e-10 of the box, with a coordinate on the upper face
@@ -146,7 +147,9 @@ void SurfaceContacts::bin_triangles(const DemSetup& setup, double reach) {
   for (const auto& l : lists) cell_entries_.insert(cell_entries_.end(), l.begin(), l.end());
 }
 
-void SurfaceContacts::build(const Particles& p, const std::vector<double>& inv_mass, double reach_extra) {
+void SurfaceContacts::build(const Particles& p, const std::vector<double>& inv_mass, double reach_extra,
+                            double hold_margin) {
+  hold_margin_ = hold_margin;
   const std::size_t n = p.size();
   candidate_start_.assign(n + 1, 0);
   candidates_.clear();
@@ -167,8 +170,9 @@ void SurfaceContacts::build(const Particles& p, const std::vector<double>& inv_m
       const Tri& tri = triangles_[t];
       const Vec3 xs = x - image_shift_[img];
       const Vec3 q = geom::closest_point_on_triangle(xs, tri.corner[0], tri.corner[1], tri.corner[2]).point;
-      if ((xs - q).squaredNorm() <= range * range) {
-        candidates_.emplace_back(t, img);
+      const double d2 = (xs - q).squaredNorm();
+      if (d2 <= range * range) {
+        candidates_.push_back({t, img, std::sqrt(d2)});
         ++candidate_start_[i + 1];
       }
     }
@@ -248,8 +252,11 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
     return false;
   };
   touches_.clear();
+  const double reach = r + hold_margin_ + (x - build_x_[i]).norm();
   for (std::uint32_t e = candidate_start_[i]; e < candidate_start_[i + 1]; ++e) {
-    const auto [t, img] = candidates_[e];
+    const Candidate& cand = candidates_[e];
+    if (cand.near > reach) continue;  // cannot touch yet (see Candidate)
+    const std::uint32_t t = cand.tri, img = cand.image;
     const Tri& tri = triangles_[t];
     const Vec3 xs = x - image_shift_[img];
     const geom::ClosestPoint cp = geom::closest_point_on_triangle(xs, tri.corner[0], tri.corner[1], tri.corner[2]);
@@ -264,9 +271,10 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
     const double gap = touch.distance - r;
     if (gap < 0) {
       touches_.push_back(touch);
-    } else if (held_on(tri.surface)) {  // a formed contact holds up to the model's break separation
-      const double hold = model.break_separation(r, surface_energy[tri.surface]);
-      if (hold > 0 && gap <= hold) touches_.push_back(touch);
+    } else if (gap <= hold_margin_ && held_on(tri.surface)) {  // a formed contact holds up to the
+      HoldCache& h = hold_cache_[tri.surface];                 // model's break separation
+      if (h.radius != r) h = {r, model.break_separation(r, surface_energy[tri.surface])};
+      if (h.hold > 0 && gap <= h.hold) touches_.push_back(touch);
     }
   }
   kept_.clear();
@@ -280,7 +288,7 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
   }
   // Springs: each contact takes those of the previous contact on its surface with the nearest
   // normal (within 60 degrees); the others start unstretched.
-  matched_.assign(had, 0);
+  matched_.fill(0);
   std::size_t now = 0;
   for (const Touch& t : kept_) {
     const std::uint32_t surface = triangles_[t.tri].surface;

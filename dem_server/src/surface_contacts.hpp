@@ -60,8 +60,9 @@ class SurfaceContacts {
   bool empty() const { return triangles_.empty(); }
   std::size_t triangle_count() const { return triangles_.size(); }
 
-  // The candidates of every free particle (inv_mass != 0) within `reach_extra` beyond touching.
-  void build(const Particles& p, const std::vector<double>& inv_mass, double reach_extra);
+  // The candidates of every free particle (inv_mass != 0) within `reach_extra` beyond touching;
+  // a formed contact holds up to `hold_margin` beyond touching.
+  void build(const Particles& p, const std::vector<double>& inv_mass, double reach_extra, double hold_margin);
 
   // Forces of every contact of particle with the surfaces, added to p.contact_force/torque.
   void evaluate(const ContactModel& model, const std::vector<double>& surface_energy,
@@ -82,9 +83,9 @@ class SurfaceContacts {
     std::array<Vec3, 3> corner;
     Vec3 normal;  // unit, into the fluid
     std::uint32_t surface;
-    std::array<std::uint32_t, 3> vertex{};  // topological vertex ids
+    std::array<std::uint32_t, 3> vertex{};              // topological vertex ids
     std::array<std::int32_t, 3> neighbour{-1, -1, -1};  // across edge k (corner k to k + 1)
-    std::array<Vec3, 3> into;               // per edge k: in the plane, perpendicular to it, into this triangle
+    std::array<Vec3, 3> into;  // per edge k: in the plane, perpendicular to it, into this triangle
   };
   struct Touch {
     std::uint32_t tri;
@@ -113,14 +114,29 @@ class SurfaceContacts {
   std::array<int, 3> cells_{1, 1, 1};
   std::vector<std::uint32_t> cell_start_;
   std::vector<std::pair<std::uint32_t, std::uint8_t>> cell_entries_;
-  // Verlet candidates per particle (CSR): (triangle, image).
+  // Verlet candidates per particle (CSR): the triangle, its image and the particle's distance to
+  // it at the build. A particle that has moved m since is at least `near - m` away (the distance
+  // to a triangle changes no faster than the particle moves), so a candidate with
+  // near - m - radius > hold_margin_ cannot touch and is skipped. (A centre that has passed
+  // behind a face by more than the radius is not seen: the particle went through the wall.)
+  struct Candidate {
+    std::uint32_t tri;
+    std::uint8_t image;
+    double near;
+  };
   std::vector<std::uint32_t> candidate_start_{0};
-  std::vector<std::pair<std::uint32_t, std::uint8_t>> candidates_;
+  std::vector<Candidate> candidates_;
+  double hold_margin_ = 0;
   // Contacts: slots [i * kMaxPerParticle, + count_[i]).
   std::vector<Slot> slots_;
   std::vector<std::uint8_t> count_;
-  std::vector<Touch> touches_, kept_;  // scratch
-  std::vector<std::uint8_t> matched_;  // scratch
+  std::vector<Touch> touches_, kept_;                    // scratch
+  std::array<std::uint8_t, kMaxPerParticle> matched_{};  // scratch
+  // Per surface: the model's break separation for the last radius asked (a cube root for JKR).
+  struct HoldCache {
+    double radius = -1, hold = 0;
+  };
+  std::vector<HoldCache> hold_cache_;
   std::array<Slot, kMaxPerParticle> next_;
 };
 
