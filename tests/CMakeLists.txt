@@ -21,6 +21,7 @@ target_include_directories(test_imb PRIVATE ${CMAKE_SOURCE_DIR}/fluid_server/src
 lbmdem_test(test_fluid_limits unit SOURCES unit/test_fluid_limits.cpp LIBS fluid_core)
 lbmdem_test(test_geometry unit SOURCES unit/test_geometry.cpp LIBS lbmdem_geometry)
 lbmdem_test(test_stl unit SOURCES unit/test_stl.cpp LIBS lbmdem_geometry)
+lbmdem_test(test_channel unit SOURCES unit/test_channel.cpp LIBS lbmdem_geometry fluid_core)
 lbmdem_test(test_dem unit SOURCES unit/test_dem.cpp LIBS dem_core)
 target_include_directories(test_dem PRIVATE ${CMAKE_SOURCE_DIR}/dem_server/src)
 lbmdem_test(test_dem_surfaces unit SOURCES unit/test_dem_surfaces.cpp LIBS dem_core)
@@ -45,6 +46,7 @@ lbmdem_test(test_fluid_verify verify SOURCES verify/test_fluid_verify.cpp LIBS f
 target_include_directories(test_fluid_verify PRIVATE ${CMAKE_SOURCE_DIR}/fluid_server/src)
 lbmdem_test(test_imb_verify verify SOURCES verify/test_imb_verify.cpp LIBS fluid_core)
 target_include_directories(test_imb_verify PRIVATE ${CMAKE_SOURCE_DIR}/fluid_server/src)
+lbmdem_test(test_slot_flux verify SOURCES verify/test_slot_flux.cpp LIBS lbmdem_geometry fluid_core)
 lbmdem_test(test_duct_flow verify SOURCES verify/test_duct_flow.cpp LIBS coordinator_lib)
 lbmdem_test(test_coupled integration SOURCES verify/test_coupled.cpp LIBS coordinator_lib)
 
