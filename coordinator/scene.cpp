@@ -65,6 +65,7 @@ ResolvedScene parse_scene(const std::string& text, const std::string& file_label
   r.name = s.name().empty() ? file_label : s.name();
 
   resolve_domain(root, r);
+  resolve_geometry(root, r);
   resolve_time_settings(root, r);
   r.has_fluid = s.has_fluid();
   if (r.has_fluid)

@@ -13,6 +13,7 @@
 
 #include "coupling.pb.h"
 #include "dem_step.hpp"
+#include "geometry/mesh.hpp"
 #include "scene.pb.h"
 
 namespace coord {
@@ -54,7 +55,10 @@ struct ResolvedScene {
   std::string name;
 
   std::array<double, 3> origin{}, size{};
-  std::array<bool, 3> periodic{};
+  std::array<bool, 3> periodic{};                // the fluid's (and the particles' unless overridden)
+  std::array<bool, 3> particle_periodic{};       // the particles' (particles.periodic_*)
+  std::vector<geom::Surface> surfaces;           // geometry.surface, resolved (SI)
+  std::vector<geom::Surface> obstacle_surfaces;  // domain.obstacles boxes, as the particles meet them
   std::array<double, 3> gravity{};
 
   bool has_fluid = false;

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "fluid/fluid.hpp"
+#include "geometry/solid_cells.hpp"
 #include "scene_sections.hpp"
 
 namespace coord {
@@ -102,8 +103,14 @@ void resolve_obstacles(const Where& root, ResolvedScene& r) {
       wo.fail_here("an obstacle needs a shape: box { } or half_space { }");
     }
   }
+  if (!r.surfaces.empty()) {
+    if (f.solid.empty()) f.solid.assign(std::size_t(f.cells()), 0);
+    geom::mark_solid_surfaces(f.solid, f.nx, f.ny, f.nz, geom::Vec3(r.origin[0], r.origin[1], r.origin[2]), f.dx,
+                              r.surfaces, r.periodic);
+  }
   if (!f.solid.empty() && std::all_of(f.solid.begin(), f.solid.end(), [](auto v) { return v != 0; }))
-    wd.fail("obstacles", "fill the whole box: no fluid cell is left");
+    wd.fail("obstacles", r.surfaces.empty() ? "fill the whole box: no fluid cell is left"
+                                            : "and the geometry's surfaces fill the whole box: no fluid cell is left");
 }
 
 }  // namespace coord

@@ -201,6 +201,24 @@ void refuse_what_the_solver_refuses(const Where& root, const ResolvedScene& r) {
 
 // Largest expected velocity of a body-force driven flow from the exact steady solution
 // (plane channel or rectangular duct, physics.md section 2). 0 when no estimate applies.
+// The longest run of consecutive fluid cells along axis a over all lattice lines (n_a when
+// some line along a has no solid cell).
+int longest_fluid_run(const FluidLattice& f, int a) {
+  const std::array<int, 3> n{f.nx, f.ny, f.nz};
+  const int b = (a + 1) % 3, c = (a + 2) % 3;
+  int longest = 0;
+  std::array<int, 3> i{};
+  for (i[c] = 0; i[c] < n[c]; ++i[c])
+    for (i[b] = 0; i[b] < n[b]; ++i[b]) {
+      int run = 0;
+      for (i[a] = 0; i[a] < n[a]; ++i[a]) {
+        run = f.solid[(std::size_t(i[2]) * n[1] + i[1]) * n[0] + i[0]] ? 0 : run + 1;
+        longest = std::max(longest, run);
+      }
+    }
+  return longest;
+}
+
 void estimate_flow(ResolvedScene& s) {
   FluidLattice& f = s.fluid;
   const auto& G = f.pressure_gradient;
@@ -225,9 +243,15 @@ void estimate_flow(ResolvedScene& s) {
     return;
   }
   const double mu = f.rho0 * f.nu;
+  // Across the flow: the box's walled axes, or with solid cells the longest straight run of fluid
+  // across (a periodic axis with a line of fluid all through it bounds nothing).
   std::vector<double> widths;
-  for (int a = 0; a < 3; ++a)
-    if (a != axis && !s.periodic[a]) widths.push_back(s.size[a]);
+  const std::array<int, 3> n{f.nx, f.ny, f.nz};
+  for (int a = 0; a < 3; ++a) {
+    if (a == axis) continue;
+    const int run = f.solid.empty() ? n[a] : longest_fluid_run(f, a);
+    if (!s.periodic[a] || run < n[a]) widths.push_back(run * f.dx);
+  }
   if (widths.empty() && s.scene.has_particles() && s.scene.particles().particle_size() > 0) {
     f.flow_estimate = "periodic in every direction, resisted by the particles only: no estimate";
     return;
@@ -247,7 +271,7 @@ void estimate_flow(ResolvedScene& s) {
     f.expected_max_velocity = duct_velocity(0, 0, a, b, gmag / mu);
     f.flow_estimate = "rectangular duct " + num(2 * a) + " x " + num(2 * b) + " m";
   }
-  if (!f.solid.empty()) f.flow_estimate += " (obstacles ignored: an upper bound)";
+  if (!f.solid.empty()) f.flow_estimate += " (the longest straight runs of fluid across: an upper bound)";
 }
 
 }  // namespace

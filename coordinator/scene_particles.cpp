@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <utility>
@@ -101,17 +102,69 @@ void resolve_contact(const Where& wp, const sc::Particles& P, lbmdem::coupling::
     wp.fail(problem->field.c_str(), problem->what);
 }
 
+void add_surface(lbmdem::coupling::DemSetup& d, const geom::Surface& s) {
+  auto* out = d.add_surfaces();
+  out->set_name(s.name);
+  for (const geom::Vec3& v : s.vertices)
+    for (int k = 0; k < 3; ++k) out->add_vertices(v[k]);
+  for (const geom::Triangle& t : s.triangles)
+    for (const std::uint32_t v : t) out->add_triangles(v);
+  out->set_non_adhesive(!s.adhesive);
+  if (s.surface_energy) out->set_surface_energy(*s.surface_energy);
+}
+
+// The geometry as the particles meet it: the surfaces, each obstacle box as its 12 triangles and
+// each half-space as a plane wall (also returned in `planes`, for the start checks).
+void add_geometry(const Where& wp, const sc::Particles& P, ResolvedScene& r, std::vector<Plane>& planes) {
+  auto& d = r.dem;
+  for (const geom::Surface& s : r.surfaces) add_surface(d, s);
+  const auto& obstacles = r.scene.domain().obstacles();
+  for (int i = 0; i < obstacles.size(); ++i) {
+    const auto& ob = obstacles[i];
+    if (ob.has_box()) {
+      geom::Surface box = geom::box_surface("obstacles[" + std::to_string(i) + "]",
+                                            geom::Vec3(ob.box().lo().x(), ob.box().lo().y(), ob.box().lo().z()),
+                                            geom::Vec3(ob.box().hi().x(), ob.box().hi().y(), ob.box().hi().z()));
+      if (P.has_wall_surface_energy()) box.surface_energy = P.wall_surface_energy();
+      r.obstacle_surfaces.push_back(box);
+      add_surface(d, box);
+    } else if (ob.has_half_space()) {
+      const auto point = arr(ob.half_space().point()), nrm = arr(ob.half_space().normal());
+      const double len = std::hypot(nrm[0], nrm[1], nrm[2]);
+      auto* w = d.add_walls();
+      if (P.has_wall_surface_energy()) w->set_surface_energy(P.wall_surface_energy());
+      std::array<double, 3> unit{};
+      for (int k = 0; k < 3; ++k) {
+        w->add_point(point[k]);
+        unit[k] = nrm[k] / len;
+        w->add_normal(unit[k]);
+      }
+      planes.push_back({point, unit});
+    }
+  }
+  (void)wp;
+}
+
 // The box, clock and buoyancy of the DEM setup; its walls: every closed face of the box (adhesive
 // unless listed in non_adhesive_walls), then the scene's extra walls, returned as planes.
 std::vector<Plane> resolve_walls(const Where& wp, const sc::Particles& P, ResolvedScene& r) {
   auto& d = r.dem;
+  const std::array<bool, 3> own{P.has_periodic_x(), P.has_periodic_y(), P.has_periodic_z()};
+  const std::array<bool, 3> value{P.periodic_x(), P.periodic_y(), P.periodic_z()};
+  constexpr const char* kField[3] = {"periodic_x", "periodic_y", "periodic_z"};
+  for (int a = 0; a < 3; ++a) {
+    r.particle_periodic[a] = own[a] ? value[a] : r.periodic[a];
+    if (r.particle_periodic[a] && !r.periodic[a])
+      wp.fail(kField[a], std::string("is true but the domain is walled along ") + kAxis[a] +
+                             ": particles cannot pass through the fluid's wall");
+  }
   std::array<std::array<bool, 2>, 3> non_adhesive{};
   for (int i = 0; i < P.non_adhesive_walls_size(); ++i) {
     const std::string& face = P.non_adhesive_walls(i);
     const int axis = face.empty() ? -1 : face[0] - 'x';
     if (axis < 0 || axis > 2 || face.size() > 2 || (face.size() == 2 && face[1] != '-' && face[1] != '+'))
       wp.fail("non_adhesive_walls", "'" + face + "' is not a face: use x-, x+, y-, y+, z-, z+, x, y or z", i);
-    if (r.periodic[axis]) wp.fail("non_adhesive_walls", "'" + face + "' is periodic: it has no wall", i);
+    if (r.particle_periodic[axis]) wp.fail("non_adhesive_walls", "'" + face + "' is periodic: it has no wall", i);
     if (face.size() == 1 || face[1] == '-') non_adhesive[axis][0] = true;
     if (face.size() == 1 || face[1] == '+') non_adhesive[axis][1] = true;
   }
@@ -120,14 +173,14 @@ std::vector<Plane> resolve_walls(const Where& wp, const sc::Particles& P, Resolv
     d.add_domain_hi(r.origin[a] + r.size[a]);
     d.add_gravity(r.gravity[a]);
   }
-  d.set_periodic_x(r.periodic[0]);
-  d.set_periodic_y(r.periodic[1]);
-  d.set_periodic_z(r.periodic[2]);
+  d.set_periodic_x(r.particle_periodic[0]);
+  d.set_periodic_y(r.particle_periodic[1]);
+  d.set_periodic_z(r.particle_periodic[2]);
   d.set_fluid_density(r.has_fluid ? r.fluid.rho0 : 0.0);
   d.set_substeps_per_step(r.dem_substeps);
   d.set_substep(r.dt / r.dem_substeps);
   for (int a = 0; a < 3; ++a) {
-    if (r.periodic[a]) continue;
+    if (r.particle_periodic[a]) continue;
     for (int side = 0; side < 2; ++side) {
       auto* w = d.add_walls();
       for (int k = 0; k < 3; ++k) {
@@ -139,6 +192,7 @@ std::vector<Plane> resolve_walls(const Where& wp, const sc::Particles& P, Resolv
     }
   }
   std::vector<Plane> planes;
+  add_geometry(wp, P, r, planes);
   for (int i = 0; i < P.wall_size(); ++i) {
     require_finite(wp.child("wall", i), "point", P.wall(i).point());
     const auto nrm = arr(P.wall(i).normal());
@@ -170,6 +224,10 @@ ParticleList resolve_particle_list(const Where& root, const Where& wp, const sc:
   derived.fluid_density = d.fluid_density();
   double kinetic_energy = 0;
   std::vector<std::int64_t> ids;
+  double max_radius = 0;
+  for (const auto& p : P.particle()) max_radius = std::max(max_radius, std::isfinite(p.radius()) ? p.radius() : 0.0);
+  std::optional<SurfaceClearance> clearance;
+  if (!r.surfaces.empty() || !r.obstacle_surfaces.empty()) clearance.emplace(r, max_radius);
   for (int i = 0; i < P.particle_size(); ++i) {
     const auto& p = P.particle(i);
     const Where w = wp.child("particle", i);
@@ -189,15 +247,35 @@ ParticleList resolve_particle_list(const Where& root, const Where& wp, const sc:
       if (x[a] < lo || x[a] >= hi)
         w.fail("position",
                "lies outside the domain along " + std::string(1, "xyz"[a]) + " ([" + num(lo) + ", " + num(hi) + ") m)");
-      if (!r.periodic[a] && (x[a] - p.radius() < lo || x[a] + p.radius() > hi))
+      if (!r.particle_periodic[a] && (x[a] - p.radius() < lo || x[a] + p.radius() > hi))
         w.fail("position", "the sphere cuts the wall at the " + std::string(1, "xyz"[a]) + " face");
-      if (r.periodic[a] && 4 * p.radius() > r.size[a])
+      if (r.particle_periodic[a] && 4 * p.radius() > r.size[a])
         w.fail("radius", "exceeds a quarter of the periodic box along " + std::string(1, "xyz"[a]) +
                              " (a pair must touch through one periodic image only)");
     }
     for (const auto& [pt, nrm] : planes) {
       const double dist = (x[0] - pt[0]) * nrm[0] + (x[1] - pt[1]) * nrm[1] + (x[2] - pt[2]) * nrm[2];
       if (dist < p.radius()) w.fail("position", "the sphere cuts (or lies behind) a particles.wall plane");
+    }
+    if (clearance)
+      if (const auto cut = clearance->cut(x, p.radius())) w.fail("position", "the sphere cuts " + *cut);
+    for (int k = 0; k < r.scene.domain().obstacles_size(); ++k) {
+      const auto& ob = r.scene.domain().obstacles(k);
+      if (!ob.has_box()) continue;
+      const auto lo = arr(ob.box().lo()), hi = arr(ob.box().hi());
+      bool inside = true;
+      for (int a = 0; a < 3; ++a) inside = inside && x[a] > lo[a] && x[a] < hi[a];
+      if (inside) w.fail("position", "lies inside the obstacle box domain.obstacles[" + std::to_string(k) + "]");
+    }
+    if (r.has_fluid && !r.fluid.solid.empty()) {
+      std::array<int, 3> c;
+      const std::array<int, 3> n{r.fluid.nx, r.fluid.ny, r.fluid.nz};
+      for (int a = 0; a < 3; ++a)
+        c[a] = std::clamp(static_cast<int>(std::floor((x[a] - r.origin[a]) / r.fluid.dx)), 0, n[a] - 1);
+      if (r.fluid.solid[(std::size_t(c[2]) * n[1] + c[1]) * n[0] + c[0]])
+        w.fail("position", "lies inside the solid (its lattice cell (" + std::to_string(c[0]) + ", " +
+                               std::to_string(c[1]) + ", " + std::to_string(c[2]) +
+                               ") is an obstacle's or behind a surface)");
     }
     if (r.has_fluid && 2 * p.radius() / r.fluid.dx < 4)
       w.fail("radius", "the particle is " + num(2 * p.radius() / r.fluid.dx) +
@@ -331,7 +409,7 @@ void refuse_overlaps(const Where& wp, const ResolvedScene& r) {
         for (std::int64_t d = -1; d <= 1; ++d) {
           std::int64_t q = c + d;
           if (q < 0 || q >= n) {
-            if (!r.periodic[std::size_t(a)]) continue;
+            if (!r.particle_periodic[std::size_t(a)]) continue;
             q = (q + n) % n;
           }
           auto& list = around[std::size_t(a)];
@@ -352,7 +430,8 @@ void refuse_overlaps(const Where& wp, const ResolvedScene& r) {
               double d2 = 0;
               for (int a = 0; a < 3; ++a) {
                 double dd = pos(p, a) - pos(q, a);
-                if (r.periodic[std::size_t(a)]) dd -= r.size[std::size_t(a)] * std::round(dd / r.size[std::size_t(a)]);
+                if (r.particle_periodic[std::size_t(a)])
+                  dd -= r.size[std::size_t(a)] * std::round(dd / r.size[std::size_t(a)]);
                 d2 += dd * dd;
               }
               const double rr = st.radius(p) + st.radius(q);
@@ -459,7 +538,7 @@ ImpactSpeed impact_speed(const sc::Particles& P, const ResolvedScene& r) {
       if (r.gravity[a] == 0) continue;
       const double d = r.size[a] * g / std::abs(r.gravity[a]);
       longest = std::max(longest, d);
-      if (!r.periodic[a]) across = std::min(across, d);
+      if (!r.particle_periodic[a]) across = std::min(across, d);
     }
     for (const auto& w : r.dem.walls())
       if (!std::isfinite(across) &&
@@ -651,8 +730,6 @@ void resolve_particles(const Where& root, ResolvedScene& r) {
   if (!r.has_particles) return;
   const Where wp = root.child("particles");
   const sc::Particles& P = s.particles();
-  if (r.has_fluid && s.domain().obstacles_size() > 0)
-    root.child("domain").fail("obstacles", "particles do not see obstacles in this version; a scene cannot have both");
   resolve_contact(wp, P, r.dem);
   const std::vector<Plane> planes = resolve_walls(wp, P, r);
   const ParticleList list = resolve_particle_list(root, wp, P, planes, r);

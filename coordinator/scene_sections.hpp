@@ -12,6 +12,26 @@ namespace coord {
 void resolve_domain(const Where& root, ResolvedScene& r);
 void resolve_obstacles(const Where& root, ResolvedScene& r);
 
+// scene_geometry.cpp: the geometry's surfaces (STL files, the generated channel), checked; fills
+// r.surfaces.
+void resolve_geometry(const Where& root, ResolvedScene& r);
+// The first surface (r.surfaces, then r.obstacle_surfaces) that a sphere at x of the radius cuts,
+// as "surface 'NAME' (triangle N, d m from the centre)", or nullopt. Triangles are binned once.
+class SurfaceClearance {
+ public:
+  SurfaceClearance(const ResolvedScene& r, double max_radius);
+  std::optional<std::string> cut(const std::array<double, 3>& x, double radius) const;
+
+ private:
+  struct Entry {
+    const geom::Surface* surface;
+    std::uint32_t triangle;
+  };
+  std::array<double, 3> lo_{}, inv_cell_{};
+  std::array<int, 3> cells_{1, 1, 1};
+  std::vector<std::vector<Entry>> bins_;
+};
+
 // scene_time.cpp: the sub-step count and the server timeout (before the fluid); the coupling step
 // of a scene without fluid; the run length (after the fluid, which sets the step).
 void resolve_time_settings(const Where& root, ResolvedScene& r);

@@ -31,7 +31,7 @@ void resolve_time_settings(const Where& root, ResolvedScene& r) {
   }
 }
 
-// Without a fluid the scene gives the coupling step itself (and can have no obstacles).
+// Without a fluid the scene gives the coupling step itself.
 void resolve_step_without_fluid(const Where& root, ResolvedScene& r) {
   const sc::Scene& s = r.scene;
   const Where wt = root.child("time");
@@ -39,8 +39,6 @@ void resolve_step_without_fluid(const Where& root, ResolvedScene& r) {
   if (!t.has_dt()) wt.fail("dt", "missing: a scene without fluid needs the coupling step time.dt [s]");
   require_positive(wt, "dt", true, t.dt(), "s");
   r.dt = t.dt();
-  if (s.domain().obstacles_size() > 0)
-    root.child("domain").fail("obstacles", "obstacles are fluid-only; this scene has no fluid");
 }
 
 std::vector<Factor> dt_factors(const Where& root, const ResolvedScene& r) {

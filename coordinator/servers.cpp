@@ -194,6 +194,10 @@ void ServerSet::handshake_one(Server& server, const std::string& role) {
       throw InputError(s_.file + ": " + caps.server_name() + " does not support periodic boundaries");
     if (s_.dem.walls_size() > 0 && !caps.walls())
       throw InputError(s_.file + ": " + caps.server_name() + " does not support walls");
+    if (s_.dem.surfaces_size() > 0 && !caps.surfaces())
+      throw InputError(s_.file + ": " + caps.server_name() +
+                       " does not support triangulated walls (capability surfaces = false): the scene's geometry "
+                       "has surfaces or obstacle boxes the particles meet");
   }
 }
 

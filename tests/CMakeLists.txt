@@ -52,6 +52,8 @@ lbmdem_test(test_coupled integration SOURCES verify/test_coupled.cpp LIBS coordi
 
 lbmdem_test(test_integration integration SOURCES integration/test_integration.cpp LIBS coordinator_lib)
 add_dependencies(test_integration fluid_server dem_server coordinator)
+lbmdem_test(test_geometry_scenes integration SOURCES integration/test_geometry_scenes.cpp LIBS coordinator_lib)
+target_include_directories(test_geometry_scenes PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/integration)
 lbmdem_test(test_checkpoint integration SOURCES integration/test_checkpoint.cpp LIBS coordinator_lib)
 add_dependencies(test_checkpoint fluid_server dem_server coordinator)
 lbmdem_test(test_finite_output integration SOURCES integration/test_finite_output.cpp LIBS coordinator_lib)

@@ -247,8 +247,7 @@ pb::Envelope DemService::on_restore(const pb::Restore& request) {
     throw std::invalid_argument("restore: the state's particle ids are not those of the scene");
   if (in.pair_partner_size() != in.pair_owner_size() || in.pair_spring_size() != in.pair_owner_size() ||
       in.wall_index_size() != in.wall_particle_size() || in.wall_spring_size() != in.wall_particle_size() ||
-      in.surface_index_size() != in.surface_particle_size() ||
-      in.surface_spring_size() != in.surface_particle_size() ||
+      in.surface_index_size() != in.surface_particle_size() || in.surface_spring_size() != in.surface_particle_size() ||
       in.surface_normal_size() != 3 * in.surface_particle_size())
     throw std::invalid_argument("restore: contact arrays of different lengths");
   for (int k = 0; k < in.pair_owner_size(); ++k)

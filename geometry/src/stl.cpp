@@ -1,5 +1,7 @@
 #include "geometry/stl.hpp"
 
+#include <sys/stat.h>
+
 #include <Eigen/Geometry>
 
 #include <array>
@@ -258,6 +260,14 @@ Surface parse_stl(std::string_view bytes, const std::string& source, const std::
 }
 
 Surface read_stl(const std::string& path, const std::string& name, const StlTransform& transform) {
+  // A regular file of bounded size: a directory, a device (/dev/zero never ends) or a file of
+  // more than kLargestStlFile bytes is refused before it is read.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) fail(path, "cannot open: " + os_reason(errno));
+  if (!S_ISREG(st.st_mode)) fail(path, "is not a regular file (a directory or a device): give an STL file");
+  if (st.st_size > kLargestStlFile)
+    fail(path, "is " + std::to_string(st.st_size) + " bytes, more than the " + std::to_string(kLargestStlFile >> 20) +
+                   " MiB an STL file may have here");
   std::FILE* f = std::fopen(path.c_str(), "rb");
   if (!f) fail(path, "cannot open: " + os_reason(errno));
   std::string bytes;
@@ -265,7 +275,7 @@ Surface read_stl(const std::string& path, const std::string& name, const StlTran
   for (;;) {
     const std::size_t got = std::fread(chunk.data(), 1, chunk.size(), f);
     bytes.append(chunk.data(), got);
-    if (got < chunk.size()) break;
+    if (got < chunk.size() || bytes.size() > std::size_t(kLargestStlFile)) break;
   }
   const int err = errno;
   const bool bad = std::ferror(f) != 0;

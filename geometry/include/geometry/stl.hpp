@@ -57,6 +57,9 @@ inline constexpr std::size_t kMaxStlTriangles = 50'000'000;
 Surface parse_stl(std::string_view bytes, const std::string& source, const std::string& name,
                   const StlTransform& transform = {});
 
+// The largest STL file read_stl reads: 1 GiB, some 21 million triangles in binary.
+inline constexpr long long kLargestStlFile = 1LL << 30;
+
 // Reads the file at `path` and parses it (messages start with the path; a file that cannot be read
 // gives the operating system's reason).
 Surface read_stl(const std::string& path, const std::string& name, const StlTransform& transform = {});

@@ -1,0 +1,123 @@
+// Scenes with triangulated walls, end to end over inproc: every Table 6 curved-channel case as a
+// reduced run, the straight channel as the slot it is, a particle settling on an STL floor.
+#include <gtest/gtest.h>
+#include <hdf5.h>
+
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "geometry/stl.hpp"
+#include "process_helpers.hpp"
+#include "run.hpp"
+#include "scene.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using it::h5_groups;
+using it::out_dir;
+
+std::vector<double> read_doubles(const fs::path& file, const std::string& dataset) {
+  hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  EXPECT_GE(f, 0);
+  hid_t d = H5Dopen2(f, dataset.c_str(), H5P_DEFAULT);
+  EXPECT_GE(d, 0) << dataset;
+  hid_t space = H5Dget_space(d);
+  std::vector<double> v(std::size_t(H5Sget_simple_extent_npoints(space)));
+  H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+  H5Sclose(space);
+  H5Dclose(d);
+  H5Fclose(f);
+  return v;
+}
+
+bool solid_at(const coord::ResolvedScene& r, double x, double y, double z) {
+  const auto& f = r.fluid;
+  const int i = std::clamp(int(std::floor((x - r.origin[0]) / f.dx)), 0, f.nx - 1);
+  const int j = std::clamp(int(std::floor((y - r.origin[1]) / f.dx)), 0, f.ny - 1);
+  const int k = std::clamp(int(std::floor((z - r.origin[2]) / f.dx)), 0, f.nz - 1);
+  return f.solid[(std::size_t(k) * f.ny + j) * f.nx + i] != 0;
+}
+
+// Each case of Table 6 (tools/make_channel_scenes.py) runs 40 coupling steps: the scene is
+// accepted, the channel is where the particles are, and none of them ends inside the solid.
+TEST(GeometryScenes, EachTable6CaseRunsAsAReducedScene) {
+  for (int c = 1; c <= 7; ++c) {
+    const fs::path file =
+        fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "curved_channel" / ("case" + std::to_string(c) + ".pbtxt");
+    coord::ResolvedScene r = coord::load_scene_file(file.string());
+    ASSERT_FALSE(r.fluid.solid.empty()) << file;
+    r.steps = 40;
+    r.field_interval = r.particle_interval = 40;
+    r.report_interval = 20;
+    coord::RunOptions opt;
+    opt.transport = coord::Transport::kInproc;
+    opt.out_dir = out_dir("channel_case" + std::to_string(c));
+    opt.progress = false;
+    std::ostringstream log;
+    ASSERT_EQ(coord::run_scene(r, opt, log), 0) << file << "\n" << log.str();
+    const auto x = read_doubles(opt.out_dir / "run.h5", "/particles/0000000040/position");
+    ASSERT_EQ(x.size(), 3u * r.dem.particles().id_size());
+    for (std::size_t p = 0; p < x.size() / 3; ++p)
+      EXPECT_FALSE(solid_at(r, x[3 * p], x[3 * p + 1], x[3 * p + 2])) << "case " << c << ": particle " << p;
+  }
+}
+
+// alpha = 180: the generator's channel is a straight slot of the aperture, centred in the box:
+// its solid cells are exactly those whose centre is more than h = 10 um from the mid-plane.
+TEST(GeometryScenes, TheStraightChannelIsTheSlot) {
+  const fs::path file = fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "curved_channel" / "clean_alpha180.pbtxt";
+  const coord::ResolvedScene r = coord::load_scene_file(file.string());
+  const auto& f = r.fluid;
+  const double mid = r.origin[2] + 0.5 * r.size[2], h = 10e-6;
+  int fluid_cells = 0;
+  for (int k = 0; k < f.nz; ++k) {
+    const double z = r.origin[2] + (k + 0.5) * f.dx;
+    const bool solid = std::abs(z - mid) > h;
+    for (int j = 0; j < f.ny; ++j)
+      for (int i = 0; i < f.nx; ++i) {
+        ASSERT_EQ(f.solid[(std::size_t(k) * f.ny + j) * f.nx + i] != 0, solid) << "cell " << i << " " << j << " " << k;
+        fluid_cells += !solid;
+      }
+  }
+  EXPECT_EQ(fluid_cells, 20 * f.nx * f.ny);  // 20 cells across
+}
+
+// A DEM-only scene: a sphere dropped onto a floor read from a binary STL (in micrometres) comes
+// to rest on it: its centre one radius above, less the Hertz overlap under its weight.
+TEST(GeometryScenes, AParticleComesToRestOnAnStlFloor) {
+  const fs::path dir = out_dir("stl_floor_input");
+  fs::create_directories(dir);
+  geom::Surface floor =
+      geom::weld("floor", {{geom::Vec3(0, 0, 100), geom::Vec3(4000, 0, 100), geom::Vec3(4000, 4000, 100)},
+                           {geom::Vec3(0, 0, 100), geom::Vec3(4000, 4000, 100), geom::Vec3(0, 4000, 100)}});
+  geom::write_stl_binary((dir / "floor.stl").string(), floor);
+  const std::string text = R"(name: "sphere on an STL floor"
+domain { size { x: 4e-3 y: 4e-3 z: 4e-3 } }
+geometry { surface { name: "floor" stl { path: ")" +
+                           (dir / "floor.stl").string() + R"(" scale: 1e-6 } } }
+gravity { z: -9.81 }
+time { steps: 4000 dt: 1e-4 }
+particles {
+  normal_stiffness: 200 restitution: 0.3 friction: 0.3
+  particle { radius: 2e-4 density: 2500 position { x: 2e-3 y: 2e-3 z: 6e-4 } }
+}
+output { particle_interval: 4000 report_interval: 1000 }
+)";
+  const coord::ResolvedScene r = coord::parse_scene(text, (dir / "scene.pbtxt").string());
+  coord::RunOptions opt;
+  opt.transport = coord::Transport::kInproc;
+  opt.out_dir = out_dir("stl_floor");
+  opt.progress = false;
+  std::ostringstream log;
+  ASSERT_EQ(coord::run_scene(r, opt, log), 0) << log.str();
+  const auto x = read_doubles(opt.out_dir / "run.h5", "/particles/0000004000/position");
+  const double m = 2500 * 4.0 / 3.0 * M_PI * 8e-12, overlap = m * 9.81 / 200;  // linear spring at rest
+  // The bounce has decayed (e = 0.3, 0.4 s of rest): to 1 % of the static overlap.
+  EXPECT_NEAR(x[2], 1e-4 + 2e-4 - overlap, 0.01 * overlap);
+}
+
+}  // namespace
