@@ -102,6 +102,23 @@ void resolve_contact(const Where& wp, const sc::Particles& P, lbmdem::coupling::
     wp.fail(problem->field.c_str(), problem->what);
 }
 
+// A wall's or obstacle's own surface energy: in [0, 1] J/m^2, and only for adhesive models.
+void own_adhesion(const Where& w, bool given, double gamma, const ResolvedScene& r) {
+  if (!given) return;
+  if (!(gamma >= 0 && gamma <= 1)) w.fail("surface_energy", "must be in [0, 1] J/m^2, got " + num(gamma));
+  if (gamma > 0 && !is_adhesive(r.dem.contact_model()))
+    w.fail("surface_energy", std::string(dem::refusal_text::kNotAdhesive));
+}
+
+// A plane's adhesion for the particles: its own, else particles.wall_surface_energy.
+void set_adhesion(const Where& where, lbmdem::coupling::Wall* w, const sc::Particles& P, const sc::Plane& plane,
+                  const ResolvedScene& r) {
+  own_adhesion(where, plane.has_surface_energy(), plane.surface_energy(), r);
+  if (P.has_wall_surface_energy()) w->set_surface_energy(P.wall_surface_energy());
+  if (plane.has_surface_energy()) w->set_surface_energy(plane.surface_energy());
+  w->set_non_adhesive(plane.non_adhesive());
+}
+
 void add_surface(lbmdem::coupling::DemSetup& d, const geom::Surface& s) {
   auto* out = d.add_surfaces();
   out->set_name(s.name);
@@ -115,7 +132,8 @@ void add_surface(lbmdem::coupling::DemSetup& d, const geom::Surface& s) {
 
 // The geometry as the particles meet it: the surfaces, each obstacle box as its 12 triangles and
 // each half-space as a plane wall (also returned in `planes`, for the start checks).
-void add_geometry(const Where& wp, const sc::Particles& P, ResolvedScene& r, std::vector<Plane>& planes) {
+void add_geometry(const Where& root, const sc::Particles& P, ResolvedScene& r, std::vector<Plane>& planes) {
+  const Where wd = root.child("domain");
   auto& d = r.dem;
   for (const geom::Surface& s : r.surfaces) add_surface(d, s);
   const auto& obstacles = r.scene.domain().obstacles();
@@ -126,13 +144,16 @@ void add_geometry(const Where& wp, const sc::Particles& P, ResolvedScene& r, std
                                             geom::Vec3(ob.box().lo().x(), ob.box().lo().y(), ob.box().lo().z()),
                                             geom::Vec3(ob.box().hi().x(), ob.box().hi().y(), ob.box().hi().z()));
       if (P.has_wall_surface_energy()) box.surface_energy = P.wall_surface_energy();
+      own_adhesion(wd.child("obstacles", i).child("box"), ob.box().has_surface_energy(), ob.box().surface_energy(), r);
+      if (ob.box().has_surface_energy()) box.surface_energy = ob.box().surface_energy();
+      box.adhesive = !ob.box().non_adhesive();
       r.obstacle_surfaces.push_back(box);
       add_surface(d, box);
     } else if (ob.has_half_space()) {
       const auto point = arr(ob.half_space().point()), nrm = arr(ob.half_space().normal());
       const double len = std::hypot(nrm[0], nrm[1], nrm[2]);
       auto* w = d.add_walls();
-      if (P.has_wall_surface_energy()) w->set_surface_energy(P.wall_surface_energy());
+      set_adhesion(wd.child("obstacles", i).child("half_space"), w, P, ob.half_space(), r);
       std::array<double, 3> unit{};
       for (int k = 0; k < 3; ++k) {
         w->add_point(point[k]);
@@ -142,12 +163,11 @@ void add_geometry(const Where& wp, const sc::Particles& P, ResolvedScene& r, std
       planes.push_back({point, unit});
     }
   }
-  (void)wp;
 }
 
 // The box, clock and buoyancy of the DEM setup; its walls: every closed face of the box (adhesive
 // unless listed in non_adhesive_walls), then the scene's extra walls, returned as planes.
-std::vector<Plane> resolve_walls(const Where& wp, const sc::Particles& P, ResolvedScene& r) {
+std::vector<Plane> resolve_walls(const Where& root, const Where& wp, const sc::Particles& P, ResolvedScene& r) {
   auto& d = r.dem;
   const std::array<bool, 3> own{P.has_periodic_x(), P.has_periodic_y(), P.has_periodic_z()};
   const std::array<bool, 3> value{P.periodic_x(), P.periodic_y(), P.periodic_z()};
@@ -192,14 +212,14 @@ std::vector<Plane> resolve_walls(const Where& wp, const sc::Particles& P, Resolv
     }
   }
   std::vector<Plane> planes;
-  add_geometry(wp, P, r, planes);
+  add_geometry(root, P, r, planes);
   for (int i = 0; i < P.wall_size(); ++i) {
     require_finite(wp.child("wall", i), "point", P.wall(i).point());
     const auto nrm = arr(P.wall(i).normal());
     const double len = std::hypot(nrm[0], nrm[1], nrm[2]);
     if (!(len > 0) || !std::isfinite(len)) wp.child("wall", i).fail("normal", "must be a non-zero vector");
     auto* w = d.add_walls();
-    if (P.has_wall_surface_energy()) w->set_surface_energy(P.wall_surface_energy());
+    set_adhesion(wp.child("wall", i), w, P, P.wall(i), r);
     std::array<double, 3> unit{};
     for (int k = 0; k < 3; ++k) {
       w->add_point(arr(P.wall(i).point())[k]);
@@ -510,7 +530,7 @@ ImpactSpeed impact_speed(const sc::Particles& P, const ResolvedScene& r) {
         spread, std::hypot(v[0] - 0.5 * (lo[0] + hi[0]), v[1] - 0.5 * (lo[1] + hi[1]), v[2] - 0.5 * (lo[2] + hi[2])));
   }
   const double pair = P.particle_size() > 1 ? std::min(first + second, 2 * spread) : 0.0;
-  const double start = std::max(pair, r.dem.walls_size() > 0 ? first : 0.0);
+  const double start = std::max(pair, r.dem.walls_size() + r.dem.surfaces_size() > 0 ? first : 0.0);
   if (start > 0) {
     out = {start, ImpactSpeed::Source::kStart, fastest, "", ""};
     out.why =
@@ -544,7 +564,8 @@ ImpactSpeed impact_speed(const sc::Particles& P, const ResolvedScene& r) {
       if (!std::isfinite(across) &&
           w.normal(0) * r.gravity[0] + w.normal(1) * r.gravity[1] + w.normal(2) * r.gravity[2] != 0)
         across = longest;
-    bool at_rest = false;  // a particle gravity does not move
+    if (!std::isfinite(across) && r.dem.surfaces_size() > 0) across = longest;  // a surface may lie across g
+    bool at_rest = false;                                                       // a particle gravity does not move
     for (const auto& p : P.particle()) at_rest = at_rest || p.kind() != sc::Particle::FREE;
     const double rho_f = r.has_fluid ? r.fluid.rho0 : 0.0;
     const double run = double(r.steps) * r.dt;
@@ -583,7 +604,7 @@ struct LimitingContact {
 
 LimitingContact limiting_contact(const sc::Particles& P, const ParticleList& list, const dem::ContactLaw& law,
                                  double wall_surface_energy, const ImpactSpeed& impact, const ResolvedScene& r) {
-  const bool pairs = P.particle_size() > 1, walls = r.dem.walls_size() > 0;
+  const bool pairs = P.particle_size() > 1, walls = r.dem.walls_size() + r.dem.surfaces_size() > 0;
   bool any_free = false;
   for (const auto& p : P.particle()) any_free = any_free || p.kind() == sc::Particle::FREE;
   LimitingContact out;
@@ -648,7 +669,12 @@ void check_dem_step(const Where& root, const Where& wp, const sc::Particles& P, 
   for (const auto& w : r.dem.walls())
     if (!w.non_adhesive())
       wall_gamma = std::max(wall_gamma, w.has_surface_energy() ? w.surface_energy() : r.dem.surface_energy());
-  const bool wall_gamma_given = P.has_wall_surface_energy() && wall_gamma != r.dem.surface_energy();
+  for (const auto& s : r.dem.surfaces())
+    if (!s.non_adhesive())
+      wall_gamma = std::max(wall_gamma, s.has_surface_energy() ? s.surface_energy() : r.dem.surface_energy());
+  bool own_gamma = P.has_wall_surface_energy();
+  for (const auto& s : r.dem.surfaces()) own_gamma = own_gamma || s.has_surface_energy();
+  const bool wall_gamma_given = own_gamma && wall_gamma != r.dem.surface_energy();
   // Every contact of a particle is bounded by the particle against a wall (dem::ContactLaw).
   for (int i = 0; i < P.particle_size(); ++i)
     for (const bool wall : {false, true}) {
@@ -731,7 +757,7 @@ void resolve_particles(const Where& root, ResolvedScene& r) {
   const Where wp = root.child("particles");
   const sc::Particles& P = s.particles();
   resolve_contact(wp, P, r.dem);
-  const std::vector<Plane> planes = resolve_walls(wp, P, r);
+  const std::vector<Plane> planes = resolve_walls(root, wp, P, r);
   const ParticleList list = resolve_particle_list(root, wp, P, planes, r);
   refuse_overlaps(wp, r);
   check_dem_step(root, wp, P, list, r);

@@ -343,3 +343,51 @@ TEST(SceneParticles, GravityGivesImpactSpeedAgainstWhatItDoesNotMove) {
 }
 
 }  // namespace
+
+namespace {
+
+// ---- walls of their own: adhesion per plane and obstacle, periodicity per axis ------------------
+
+TEST(SceneParticles, WallsAndObstaclesCarryTheirOwnAdhesionToTheDem) {
+  const std::string text = R"(domain { size { x: 1e-3 y: 1e-3 z: 1e-3 } periodic_x: true
+  obstacles { box { lo { x: 0 y: 0 z: 0 } hi { x: 1e-3 y: 1e-3 z: 1e-4 } non_adhesive: true } }
+  obstacles { half_space { point { z: 9e-4 } normal { z: -1 } surface_energy: 0.02 } } }
+time { steps: 1 dt: 1e-9 }
+particles {
+  contact_model: JKR youngs_modulus: 1e7 poisson_ratio: 0.3 restitution: 0.5 friction: 0.3
+  surface_energy: 0.001 critical_rolling_angle: 0.01 wall_surface_energy: 0.005
+  periodic_x: false
+  wall { point { y: 9e-4 } normal { y: -1 } non_adhesive: true }
+  particle { radius: 5e-5 density: 2500 position { x: 5e-4 y: 5e-4 z: 5e-4 } }
+}
+)";
+  const coord::ResolvedScene r = coord::parse_scene(text, "walls.pbtxt");
+  // Particles walled in x although the domain is periodic there.
+  EXPECT_FALSE(r.dem.periodic_x());
+  EXPECT_TRUE(r.periodic[0]);
+  // The DEM's walls: the 4 closed box faces of x and z... then the half-space, then the plane.
+  const auto& walls = r.dem.walls();
+  ASSERT_GE(walls.size(), 2);
+  const auto& half_space = walls[walls.size() - 2];
+  const auto& plane = walls[walls.size() - 1];
+  EXPECT_DOUBLE_EQ(half_space.surface_energy(), 0.02);
+  EXPECT_FALSE(half_space.non_adhesive());
+  EXPECT_TRUE(plane.non_adhesive());
+  ASSERT_EQ(r.dem.surfaces_size(), 1);  // the box, as 12 triangles
+  EXPECT_EQ(r.dem.surfaces(0).triangles_size(), 36);
+  EXPECT_TRUE(r.dem.surfaces(0).non_adhesive());
+  // x walls for the particles only: 2 faces of x and 2 of z, as for walled axes.
+  int x_walls = 0;
+  for (const auto& w : walls) x_walls += w.normal(0) != 0;
+  EXPECT_EQ(x_walls, 2);
+  // A surface energy where the model has no adhesion is refused, naming the plane.
+  std::string linear = text;
+  linear = replace(linear, "contact_model: JKR youngs_modulus: 1e7 poisson_ratio: 0.3",
+                   "contact_model: LINEAR normal_stiffness: 10");
+  linear = replace(linear, "  surface_energy: 0.001 critical_rolling_angle: 0.01 wall_surface_energy: 0.005\n", "");
+  EXPECT_NE(refusal(linear).find("domain.obstacles[1].half_space.surface_energy: needs an adhesive contact model"),
+            std::string::npos)
+      << refusal(linear);
+}
+
+}  // namespace
