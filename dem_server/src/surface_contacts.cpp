@@ -102,7 +102,9 @@ void SurfaceContacts::build_adjacency(const DemSetup& setup) {
     for (const std::uint32_t v : triangles_[i].vertex) vertex_tris_[fill[v]++] = i;
 }
 
-// Each (triangle, image) goes into every cell that its bounding box, grown by `reach`, overlaps.
+// Each (triangle, image) goes into every cell that its bounding box, grown by `reach`, overlaps
+// (a counting sort in two passes). The cells are at least `reach` wide, and grown until there are
+// at most max(4096, 32 triangles) of them: a few big triangles in a big box get a small grid.
 void SurfaceContacts::bin_triangles(const DemSetup& setup, double reach) {
   const Vec3 length = setup.domain_hi - setup.domain_lo;
   double cell = std::max(reach, 1e-300);
@@ -111,40 +113,44 @@ void SurfaceContacts::bin_triangles(const DemSetup& setup, double reach) {
     for (int a = 0; a < 3; ++a) total *= std::max(1.0, std::floor(length[a] / c));
     return total;
   };
-  while (count_cells(cell) > 4e6) cell *= 1.5;  // a bounded grid for tiny particles in a big box
+  const double most = std::max(4096.0, 32.0 * double(triangles_.size()));
+  while (count_cells(cell) > most) cell *= 1.5;
   for (int a = 0; a < 3; ++a) {
     cells_[a] = static_cast<int>(std::max(1.0, std::floor(length[a] / cell)));
     inv_cell_[a] = cells_[a] / length[a];
   }
   grid_lo_ = setup.domain_lo;
   const std::size_t n_cells = std::size_t(cells_[0]) * cells_[1] * cells_[2];
-  std::vector<std::vector<std::pair<std::uint32_t, std::uint8_t>>> lists(n_cells);
-  for (std::uint32_t t = 0; t < triangles_.size(); ++t) {
-    const Tri& tri = triangles_[t];
-    const Vec3 lo = tri.corner[0].cwiseMin(tri.corner[1]).cwiseMin(tri.corner[2]).array() - reach;
-    const Vec3 hi = tri.corner[0].cwiseMax(tri.corner[1]).cwiseMax(tri.corner[2]).array() + reach;
-    for (std::size_t img = 0; img < image_shift_.size(); ++img) {
-      std::array<int, 3> c0, c1;
-      bool inside = true;
-      for (int a = 0; a < 3; ++a) {
-        const double l = (lo[a] + image_shift_[img][a] - grid_lo_[a]) * inv_cell_[a];
-        const double h = (hi[a] + image_shift_[img][a] - grid_lo_[a]) * inv_cell_[a];
-        if (h < 0 || l >= cells_[a]) inside = false;
-        c0[a] = std::clamp(static_cast<int>(std::floor(l)), 0, cells_[a] - 1);
-        c1[a] = std::clamp(static_cast<int>(std::floor(h)), 0, cells_[a] - 1);
+  // Calls visit(cell, triangle, image) for every entry.
+  auto for_each_entry = [&](auto&& visit) {
+    for (std::uint32_t t = 0; t < triangles_.size(); ++t) {
+      const Tri& tri = triangles_[t];
+      const Vec3 lo = tri.corner[0].cwiseMin(tri.corner[1]).cwiseMin(tri.corner[2]).array() - reach;
+      const Vec3 hi = tri.corner[0].cwiseMax(tri.corner[1]).cwiseMax(tri.corner[2]).array() + reach;
+      for (std::size_t img = 0; img < image_shift_.size(); ++img) {
+        std::array<int, 3> c0, c1;
+        bool inside = true;
+        for (int a = 0; a < 3; ++a) {
+          const double l = (lo[a] + image_shift_[img][a] - grid_lo_[a]) * inv_cell_[a];
+          const double h = (hi[a] + image_shift_[img][a] - grid_lo_[a]) * inv_cell_[a];
+          if (h < 0 || l >= cells_[a]) inside = false;
+          c0[a] = std::clamp(static_cast<int>(std::floor(std::max(l, -1.0))), 0, cells_[a] - 1);
+          c1[a] = std::clamp(static_cast<int>(std::floor(std::min(h, double(cells_[a])))), 0, cells_[a] - 1);
+        }
+        if (!inside) continue;
+        for (int z = c0[2]; z <= c1[2]; ++z)
+          for (int y = c0[1]; y <= c1[1]; ++y)
+            for (int x = c0[0]; x <= c1[0]; ++x)
+              visit((std::size_t(z) * cells_[1] + y) * cells_[0] + x, t, static_cast<std::uint8_t>(img));
       }
-      if (!inside) continue;
-      for (int z = c0[2]; z <= c1[2]; ++z)
-        for (int y = c0[1]; y <= c1[1]; ++y)
-          for (int x = c0[0]; x <= c1[0]; ++x)
-            lists[(std::size_t(z) * cells_[1] + y) * cells_[0] + x].emplace_back(t, static_cast<std::uint8_t>(img));
     }
-  }
+  };
   cell_start_.assign(n_cells + 1, 0);
-  for (std::size_t c = 0; c < n_cells; ++c) cell_start_[c + 1] = cell_start_[c] + lists[c].size();
-  cell_entries_.clear();
-  cell_entries_.reserve(cell_start_.back());
-  for (const auto& l : lists) cell_entries_.insert(cell_entries_.end(), l.begin(), l.end());
+  for_each_entry([&](std::size_t c, std::uint32_t, std::uint8_t) { ++cell_start_[c + 1]; });
+  for (std::size_t c = 0; c < n_cells; ++c) cell_start_[c + 1] += cell_start_[c];
+  cell_entries_.assign(cell_start_.back(), {0, 0});
+  std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
+  for_each_entry([&](std::size_t c, std::uint32_t t, std::uint8_t img) { cell_entries_[fill[c]++] = {t, img}; });
 }
 
 void SurfaceContacts::build(const Particles& p, const std::vector<double>& inv_mass, double reach_extra,
