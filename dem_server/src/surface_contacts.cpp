@@ -18,6 +18,13 @@ namespace {
 constexpr double kConeSlack = 1e-12;
 constexpr double kSameNormal = 1e-10;
 
+// The cell of a coordinate in cell units, clamped into [0, n) (NaN: 0).
+int cell_index(double v, int n) {
+  if (!(v > 0)) return 0;
+  if (!(v < n)) return n - 1;
+  return static_cast<int>(v);
+}
+
 int edge_of(geom::Feature f) { return static_cast<int>(f) - static_cast<int>(geom::Feature::kEdgeAB); }
 int vertex_of(geom::Feature f) { return static_cast<int>(f) - static_cast<int>(geom::Feature::kVertexA); }
 
@@ -133,9 +140,9 @@ void SurfaceContacts::bin_triangles(const DemSetup& setup, double reach) {
         for (int a = 0; a < 3; ++a) {
           const double l = (lo[a] + image_shift_[img][a] - grid_lo_[a]) * inv_cell_[a];
           const double h = (hi[a] + image_shift_[img][a] - grid_lo_[a]) * inv_cell_[a];
-          if (h < 0 || l >= cells_[a]) inside = false;
-          c0[a] = std::clamp(static_cast<int>(std::floor(std::max(l, -1.0))), 0, cells_[a] - 1);
-          c1[a] = std::clamp(static_cast<int>(std::floor(std::min(h, double(cells_[a])))), 0, cells_[a] - 1);
+          if (!(h >= 0 && l < cells_[a])) inside = false;
+          c0[a] = cell_index(l, cells_[a]);
+          c1[a] = cell_index(h, cells_[a]);
         }
         if (!inside) continue;
         for (int z = c0[2]; z <= c1[2]; ++z)
@@ -167,7 +174,7 @@ void SurfaceContacts::build(const Particles& p, const std::vector<double>& inv_m
     const Vec3& x = p.position[i];
     std::size_t cell = 0;
     for (int a = 2; a >= 0; --a) {
-      const int c = std::clamp(static_cast<int>(std::floor((x[a] - grid_lo_[a]) * inv_cell_[a])), 0, cells_[a] - 1);
+      const int c = cell_index((x[a] - grid_lo_[a]) * inv_cell_[a], cells_[a]);
       cell = cell * cells_[a] + c;
     }
     const double range = p.radius[i] + reach_extra;
