@@ -32,6 +32,8 @@ struct FluidLattice {
   std::array<double, 3> body_force{};         // lattice
   std::array<double, 3> initial_velocity{};   // lattice
   std::vector<std::uint8_t> solid;            // obstacles, C order; empty = none
+  std::vector<std::int64_t> wall_cells;       // fluid.smooth_walls: cut cells and their solid fractions
+  std::vector<double> wall_fraction;
   std::string precision = "double";
   std::string solid_fraction = "linear";  // IMB solid-fraction method
   int sampling_points = 8;

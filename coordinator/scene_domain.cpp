@@ -103,10 +103,25 @@ void resolve_obstacles(const Where& root, ResolvedScene& r) {
       wo.fail_here("an obstacle needs a shape: box { } or half_space { }");
     }
   }
+  const bool smooth = s.fluid().smooth_walls();
+  if (smooth && r.surfaces.empty())
+    root.child("fluid").fail("smooth_walls", "needs walls of the geometry section (geometry.surface) to smooth");
   if (!r.surfaces.empty()) {
     if (f.solid.empty()) f.solid.assign(std::size_t(f.cells()), 0);
-    geom::mark_solid_surfaces(f.solid, f.nx, f.ny, f.nz, geom::Vec3(r.origin[0], r.origin[1], r.origin[2]), f.dx,
-                              r.surfaces, r.periodic);
+    const std::vector<std::uint8_t> obstacles = f.solid;
+    const geom::Vec3 origin(r.origin[0], r.origin[1], r.origin[2]);
+    geom::mark_solid_surfaces(f.solid, f.nx, f.ny, f.nz, origin, f.dx, r.surfaces, r.periodic);
+    if (smooth) {  // the cut cells are fluid with their solid share, unless an obstacle fills them
+      constexpr int kPoints = 8;
+      for (const geom::CellFraction& c :
+           geom::cut_cell_fractions(f.nx, f.ny, f.nz, origin, f.dx, r.surfaces, r.periodic, kPoints)) {
+        if (obstacles[std::size_t(c.cell)]) continue;
+        f.solid[std::size_t(c.cell)] = 0;
+        if (c.solid <= 0) continue;
+        f.wall_cells.push_back(c.cell);
+        f.wall_fraction.push_back(c.solid);
+      }
+    }
   }
   if (!f.solid.empty() && std::all_of(f.solid.begin(), f.solid.end(), [](auto v) { return v != 0; }))
     wd.fail("obstacles", r.surfaces.empty() ? "fill the whole box: no fluid cell is left"

@@ -195,6 +195,8 @@ void refuse_what_the_solver_refuses(const Where& root, const ResolvedScene& r) {
       wf.fail("solid_fraction", what);
     case fluid::SetupField::kSamplingPoints:
       wf.fail("sampling_points", what);
+    case fluid::SetupField::kWallFraction:
+      wf.fail("smooth_walls", what);
   }
   wf.fail_here(problem->message());  // a field added to fluid::SetupField and not mapped here
 }

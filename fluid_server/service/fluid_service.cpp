@@ -99,6 +99,8 @@ pb::Envelope FluidService::on_setup(const pb::FluidSetup& s) {
   else
     throw std::invalid_argument("unknown solid fraction method '" + s.solid_fraction() + "'");
   if (s.sampling_points() > 0) setup.sampling_points = s.sampling_points();
+  setup.wall_cells.assign(s.wall_cells().begin(), s.wall_cells().end());
+  setup.wall_fraction.assign(s.wall_fraction().begin(), s.wall_fraction().end());
   fluid::Precision precision;
   if (s.precision() == "float")
     precision = fluid::Precision::kFloat;

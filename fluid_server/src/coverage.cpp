@@ -59,10 +59,14 @@ double coverage_reach(SolidFractionMethod method, double radius) {
   return reach * (1.0 + 1e-9);  // round-off of d and of the caller's distances
 }
 
-void FreeRows::build(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method) {
+void FreeRows::build(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method,
+                     const std::vector<std::uint8_t>& fixed_rows) {
   const int ny = g.ny, nz = g.nz;
   const std::int64_t n_rows = g.rows();
-  reached.assign(static_cast<std::size_t>(n_rows), 0);
+  if (fixed_rows.empty())
+    reached.assign(static_cast<std::size_t>(n_rows), 0);
+  else
+    reached = fixed_rows;
   for (const ParticleState& p : particles) {
     const double reach = coverage_reach(method, p.radius);
     int j0 = static_cast<int>(std::floor(p.position[1] - 0.5 - reach));
@@ -370,8 +374,13 @@ class CellRecords {
   }
   // Entry of particle p for a candidate (offset from the image the loops used; u_s = v + w x r).
   CoverEntry entry_of(std::int64_t pi, const CoverCandidate& cand) const {
-    const ParticleState& p = particles_[static_cast<std::size_t>(pi)];
     CoverEntry e;
+    if (pi >= static_cast<std::int64_t>(particles_.size())) {  // a static wall cell: at rest, no load
+      e.particle = -1;
+      e.eps = cand.eps;
+      return e;
+    }
+    const ParticleState& p = particles_[static_cast<std::size_t>(pi)];
     e.particle = static_cast<std::int32_t>(pi);
     e.eps = cand.eps;
     for (int a = 0; a < 3; ++a) e.offset[static_cast<std::size_t>(a)] = cand.index[a] + 0.5 - p.position[a];
@@ -403,23 +412,27 @@ class CellRecords {
 }  // namespace
 
 void build_coverage(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method,
-                    int sampling_points, double tau, Coverage& coverage, int threads) {
-  if (coverage.slot.empty() && !particles.empty()) coverage.slot.assign(static_cast<std::size_t>(g.cells), -1);
+                    int sampling_points, double tau, Coverage& coverage, int threads,
+                    const std::vector<CoverCandidate>& fixed) {
+  if (coverage.slot.empty() && (!particles.empty() || !fixed.empty()))
+    coverage.slot.assign(static_cast<std::size_t>(g.cells), -1);
   clear_slots(coverage, threads);
   coverage.dropped_entries = 0;
   const std::int64_t np = static_cast<std::int64_t>(particles.size());
+  const std::int64_t lists = np + (fixed.empty() ? 0 : 1);
   std::vector<std::vector<CoverCandidate>>& found = coverage.scratch;
-  if (found.size() < particles.size()) found.resize(particles.size());
+  if (found.size() < static_cast<std::size_t>(lists)) found.resize(static_cast<std::size_t>(lists));
+  if (!fixed.empty()) found[static_cast<std::size_t>(np)] = fixed;  // the walls' list, after the particles
 #pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (np >= kMinParticlesForThreads)
   for (std::int64_t pi = 0; pi < np; ++pi)
     find_cells(g, particles[static_cast<std::size_t>(pi)], method, sampling_points,
                found[static_cast<std::size_t>(pi)]);
-  const bool overfull = assign_slots(np, coverage);
+  const bool overfull = assign_slots(lists, coverage);
   CellRecords records(g, particles, tau, coverage);
   if (!overfull)
-    records.fill(np, threads);
+    records.fill(lists, threads);
   else
-    records.fill_overfull(np);
+    records.fill_overfull(lists);
 }
 
 }  // namespace fluid

@@ -53,16 +53,18 @@ struct FreeRows {
   std::vector<std::uint8_t> reached;              // build()'s per-row scratch, kept between builds
   std::vector<std::array<std::int32_t, 2>> runs;  // and its runs [first, end)
 
-  void build(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method);
+  // `fixed_rows`: per row, 1 where a static wall cell lies (such a row is never free); may be empty.
+  void build(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method,
+             const std::vector<std::uint8_t>& fixed_rows);
   void clear() { rows.clear(); }
   std::size_t bytes() const {
     return rows.capacity() * sizeof(std::int32_t) + reached.capacity() + runs.capacity() * sizeof(runs[0]);
   }
 };
 
-// One particle's share of a covered cell.
+// One particle's share of a covered cell (or a static wall's: particle -1, at rest).
 struct CoverEntry {
-  std::int32_t particle = -1;              // index into the particle list of set_particles()
+  std::int32_t particle = -1;              // index into the particle list of set_particles(); -1: wall
   double eps = 0;                          // eps_p
   double weight = 0;                       // B_p (Eq. 10, rescaled so that B <= 1)
   std::array<double, 3> offset{};          // r = x_cell - x_p for the image that covers the cell
@@ -127,7 +129,10 @@ void validate_particles(const Geometry& g, const std::vector<ParticleState>& par
 // Wall-solid cells are never covered. Cost ~ (2 R + 3)^3 cells per particle: the particles'
 // cells are found on `threads` threads, then merged in particle order on one, so the result does
 // not depend on the thread count.
+// `fixed`: the static wall cells (FluidSetup::wall_cells) as candidates of one more list after the
+// particles' (their entries come last in a cell, with particle -1 and u_s = 0).
 void build_coverage(const Geometry& g, const std::vector<ParticleState>& particles, SolidFractionMethod method,
-                    int sampling_points, double tau, Coverage& coverage, int threads = 1);
+                    int sampling_points, double tau, Coverage& coverage, int threads = 1,
+                    const std::vector<CoverCandidate>& fixed = {});
 
 }  // namespace fluid

@@ -48,6 +48,7 @@ void add_exchange_loads(const Coverage& coverage, const std::vector<ParticleStat
     const CoveredCell& c = coverage.cells[k];
     for (int e = 0; e < c.count; ++e) {
       const CoverEntry& entry = c.entry[static_cast<std::size_t>(e)];
+      if (entry.particle < 0) continue;  // a static wall: its load goes nowhere
       const double r[3] = {entry.offset[0], entry.offset[1], entry.offset[2]};
       add(sum[static_cast<std::size_t>(entry.particle)], exchange[k][static_cast<std::size_t>(e)], r);
     }

@@ -58,6 +58,17 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
     }
   }
   store_.write_canonical([&](int q, std::int64_t c) { return geometry_.solid[c] ? feq_solid[q] : feq_fluid[q]; });
+  if (!setup.wall_cells.empty()) {
+    fixed_rows_.assign(static_cast<std::size_t>(geometry_.rows()), 0);
+    for (std::size_t k = 0; k < setup.wall_cells.size(); ++k) {
+      const std::int64_t c = setup.wall_cells[k], x = c % setup.nx, y = (c / setup.nx) % setup.ny,
+                         z = c / (std::int64_t(setup.nx) * setup.ny);
+      CoverCandidate cand{c, setup.wall_fraction[k], {int(x), int(y), int(z)}};
+      fixed_cover_.push_back(cand);
+      fixed_rows_[static_cast<std::size_t>(y + std::int64_t(setup.ny) * z)] = 1;
+    }
+    coverage_stale_ = true;  // the first step builds the walls' coverage
+  }
 }
 
 // A step is the in-place fast kernel over every fluid cell; with particles the covered cells are
@@ -74,7 +85,7 @@ LatticeSolver<Real>::LatticeSolver(const FluidSetup& setup)
 template <class Real>
 void LatticeSolver<Real>::coverage_of_particles(Coverage& coverage, int threads) const {
   build_coverage(geometry_, particles_, setup_.solid_fraction_method, setup_.sampling_points, setup_.tau, coverage,
-                 threads);
+                 threads, fixed_cover_);
 }
 
 template <class Real>
@@ -266,7 +277,7 @@ void LatticeSolver<Real>::set_particles(const std::vector<ParticleState>& partic
   // the sweep for the duct of case 9 on this machine).
   free_rows_.clear();
   if (threads_ != 2 || particles_.empty() || geometry_.rows() > std::numeric_limits<std::int32_t>::max()) return;
-  free_rows_.build(geometry_, particles_, setup_.solid_fraction_method);
+  free_rows_.build(geometry_, particles_, setup_.solid_fraction_method, fixed_rows_);
   if (static_cast<std::int64_t>(free_rows_.rows.size()) * 16 < geometry_.rows()) free_rows_.clear();
 }
 
@@ -412,6 +423,24 @@ std::optional<SetupProblem> check_setup(const FluidSetup& s, Precision precision
   if (s.sampling_points < 1 || s.sampling_points > 64)
     return problem(SetupField::kSamplingPoints, "sampling_points",
                    "must be between 1 and 64, got " + std::to_string(s.sampling_points));
+  if (s.wall_cells.size() != s.wall_fraction.size())
+    return problem(SetupField::kWallFraction, "wall_fraction",
+                   "must hold one fraction per wall cell (" + std::to_string(s.wall_cells.size()) + "), got " +
+                       std::to_string(s.wall_fraction.size()));
+  const std::int64_t n_cells = std::int64_t(s.nx) * s.ny * s.nz;
+  for (std::size_t k = 0; k < s.wall_cells.size(); ++k) {
+    const std::int64_t c = s.wall_cells[k];
+    if (c < 0 || c >= n_cells || (k > 0 && c <= s.wall_cells[k - 1]))
+      return problem(SetupField::kWallFraction, "wall_cells",
+                     "must be cell indices below " + std::to_string(n_cells) + ", ascending and distinct (entry " +
+                         std::to_string(k) + ": " + std::to_string(c) + ")");
+    if (!(s.wall_fraction[k] > 0 && s.wall_fraction[k] <= 1))
+      return problem(SetupField::kWallFraction, "wall_fraction",
+                     "must be in (0, 1] (entry " + std::to_string(k) + ": " + std::to_string(s.wall_fraction[k]) + ")");
+    if (!s.solid.empty() && s.solid[static_cast<std::size_t>(c)])
+      return problem(SetupField::kWallFraction, "wall_cells",
+                     "must be fluid cells (cell " + std::to_string(c) + " is solid)");
+  }
   // A lattice this machine cannot hold, refused before any of it is allocated.
   const double cells = double(s.nx) * s.ny * s.nz;
   const double need = cells * lattice_bytes_per_cell(precision);

@@ -91,6 +91,10 @@ class LatticeSolver final : public FluidSolver {
   std::vector<HydroLoad> load_sum_;  // Eq. 12-13 sums over the steps of the current advance
   std::vector<HydroLoad> loads_;
   bool coverage_stale_ = false;  // particles_ set, coverage_ not rebuilt yet
+  // The static wall cells (FluidSetup::wall_cells) as coverage candidates, and per row whether
+  // one lies in it (such a row is never swept early).
+  std::vector<CoverCandidate> fixed_cover_;
+  std::vector<std::uint8_t> fixed_rows_;
   // Rows no particle reaches, swept by first_half while it builds the coverage (set_particles();
   // empty unless two threads and enough of them).
   FreeRows free_rows_;

@@ -285,4 +285,100 @@ void mark_solid_surfaces(std::vector<std::uint8_t>& solid, int nx, int ny, int n
     if (band.side[cell] == kSolid) solid[cell] = 1;
 }
 
+namespace {
+
+// A triangle near a cell: the surface, the triangle and its corners moved by whole periods.
+struct Near {
+  std::uint32_t surface, triangle;
+  std::array<Vec3, 3> corner;
+};
+
+// Every cell within `reach` of each triangle (and its periodic images), with the triangle.
+std::vector<std::pair<std::int64_t, Near>> cells_near_triangles(const Lattice& L, const std::vector<Surface>& surfaces,
+                                                                double reach) {
+  std::vector<std::pair<std::int64_t, Near>> out;
+  for (std::size_t s = 0; s < surfaces.size(); ++s)
+    for (std::size_t t = 0; t < surfaces[s].triangles.size(); ++t) {
+      std::array<Vec3, 3> c = corners(surfaces[s], surfaces[s].triangles[t]);
+      Vec3 lo = c[0].cwiseMin(c[1]).cwiseMin(c[2]), hi = c[0].cwiseMax(c[1]).cwiseMax(c[2]);
+      for (int a = 0; a < 3; ++a) {  // as scan_triangle: the lowest corner into the lattice
+        if (!L.periodic[a]) continue;
+        const double period = double(L.n[a]) * L.dx;
+        const double shift = -std::floor((lo[a] - L.origin[a]) / period) * period;
+        for (Vec3& v : c) v[a] += shift;
+        lo[a] += shift;
+        hi[a] += shift;
+      }
+      std::array<std::array<std::int64_t, 2>, 3> range;
+      bool any = true;
+      for (int a = 0; a < 3; ++a) any = any && axis_range(L, a, lo[a], hi[a], reach, range[a]);
+      if (!any) continue;
+      for (std::int64_t k = range[2][0]; k <= range[2][1]; ++k)
+        for (std::int64_t j = range[1][0]; j <= range[1][1]; ++j)
+          for (std::int64_t i = range[0][0]; i <= range[0][1]; ++i) {
+            const Vec3 p = L.centre(i, j, k);
+            const ClosestPoint q = closest_point_on_triangle(p, c[0], c[1], c[2]);
+            if ((p - q.point).squaredNorm() > reach * reach) continue;
+            // The corners as seen from the wrapped cell: shift them by the wrap.
+            const Vec3 wrapped = L.centre(L.wrap(i, 0), L.wrap(j, 1), L.wrap(k, 2));
+            Near n{static_cast<std::uint32_t>(s), static_cast<std::uint32_t>(t), c};
+            for (Vec3& v : n.corner) v += wrapped - p;
+            out.push_back({L.index(L.wrap(i, 0), L.wrap(j, 1), L.wrap(k, 2)), n});
+          }
+    }
+  std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  return out;
+}
+
+}  // namespace
+
+std::vector<CellFraction> cut_cell_fractions(int nx, int ny, int nz, const Vec3& origin, double dx,
+                                             const std::vector<Surface>& surfaces, std::array<bool, 3> periodic,
+                                             int points) {
+  std::vector<std::uint8_t> unused;
+  check_arguments(unused, nx, ny, nz, origin, dx, surfaces);
+  if (points < 1 || points > 32) throw std::invalid_argument("cut_cell_fractions: points must be in [1, 32]");
+  const Lattice L{{nx, ny, nz}, origin, dx, periodic};
+  std::vector<Normals> normals;
+  normals.reserve(surfaces.size());
+  for (const Surface& s : surfaces) normals.push_back(pseudonormals(s));
+  const double half_diagonal = 0.5 * std::sqrt(3.0) * dx;
+  const auto nearby = cells_near_triangles(L, surfaces, 3 * half_diagonal);
+  std::vector<CellFraction> out;
+  for (std::size_t g = 0; g < nearby.size();) {
+    std::size_t end = g;
+    while (end < nearby.size() && nearby[end].first == nearby[g].first) ++end;
+    const auto c = L.cell(nearby[g].first);
+    const Vec3 centre = L.centre(c[0], c[1], c[2]);
+    bool cut = false;  // some triangle within half a diagonal of the centre
+    for (std::size_t e = g; e < end && !cut; ++e) {
+      const auto& k = nearby[e].second.corner;
+      cut = (centre - closest_point_on_triangle(centre, k[0], k[1], k[2]).point).norm() <= half_diagonal;
+    }
+    if (cut) {
+      int solid = 0;
+      for (int sz = 0; sz < points; ++sz)
+        for (int sy = 0; sy < points; ++sy)
+          for (int sx = 0; sx < points; ++sx) {
+            const Vec3 p =
+                centre + dx * Vec3((sx + 0.5) / points - 0.5, (sy + 0.5) / points - 0.5, (sz + 0.5) / points - 0.5);
+            double best = std::numeric_limits<double>::infinity(), side = 1;
+            for (std::size_t e = g; e < end; ++e) {
+              const Near& n = nearby[e].second;
+              const ClosestPoint q = closest_point_on_triangle(p, n.corner[0], n.corner[1], n.corner[2]);
+              const double d2 = (p - q.point).squaredNorm();
+              if (!(d2 < best)) continue;  // ties: the first triangle met, as mark_solid_surfaces
+              best = d2;
+              side = side_value(p, n.corner, surfaces[n.surface].triangles[n.triangle], n.triangle, normals[n.surface],
+                                q.feature);
+            }
+            solid += side > 0 ? 0 : 1;
+          }
+      out.push_back({nearby[g].first, double(solid) / (points * points * points)});
+    }
+    g = end;
+  }
+  return out;
+}
+
 }  // namespace geom

@@ -86,6 +86,46 @@ TEST(GeometryScenes, TheStraightChannelIsTheSlot) {
   EXPECT_EQ(fluid_cells, 20 * f.nx * f.ny);  // 20 cells across
 }
 
+// fluid.smooth_walls: the cells the 60 degree channel's walls cut become fluid cells with their
+// solid share, and a reduced run of case 1 with them goes through.
+TEST(GeometryScenes, SmoothWallsGiveTheCutCellsTheirSolidShare) {
+  const fs::path file = fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "curved_channel" / "case1.pbtxt";
+  std::string text = it::slurp(file);
+  const std::string tau = "tau: 0.65";
+  text.replace(text.find(tau), tau.size(), "tau: 0.65 smooth_walls: true");
+  coord::ResolvedScene r = coord::parse_scene(text, file.string());
+  const coord::ResolvedScene staircase = coord::load_scene_file(file.string());
+  ASSERT_FALSE(r.fluid.wall_cells.empty());
+  double solid_volume = 0, staircase_volume = 0;
+  for (std::size_t k = 0; k < r.fluid.wall_cells.size(); ++k) {
+    EXPECT_GT(r.fluid.wall_fraction[k], 0);
+    EXPECT_LE(r.fluid.wall_fraction[k], 1);
+    EXPECT_EQ(r.fluid.solid[std::size_t(r.fluid.wall_cells[k])], 0);
+    solid_volume += r.fluid.wall_fraction[k];
+  }
+  for (std::size_t c = 0; c < r.fluid.solid.size(); ++c) {
+    solid_volume += r.fluid.solid[c];
+    staircase_volume += staircase.fluid.solid[c];
+  }
+  // The exact fluid volume: the profile's area aperture (P/2 + P/(2 cos theta)) (channel.hpp),
+  // theta = 90 - 60/2 degrees, times the width; in cells of 1 um. The smooth walls' solid share
+  // sums to it within 0.05 % of the fluid volume (8^3 sample points per cut cell: a plane's
+  // sampling errors of either sign over some 1.2e4 cut cells); the staircase is further off.
+  const double fluid_exact = 20 * (65 + 65 / std::cos(M_PI / 3)) * 30;
+  const double box = double(r.fluid.cells());
+  std::printf("fluid volume of the 60 degree channel: exact %.0f, smooth walls %.1f, staircase %.0f cells\n",
+              fluid_exact, box - solid_volume, box - staircase_volume);
+  EXPECT_NEAR(box - solid_volume, fluid_exact, 5e-4 * fluid_exact);
+  r.steps = 20;
+  r.field_interval = r.particle_interval = r.report_interval = 20;
+  coord::RunOptions opt;
+  opt.transport = coord::Transport::kInproc;
+  opt.out_dir = out_dir("channel_smooth");
+  opt.progress = false;
+  std::ostringstream log;
+  ASSERT_EQ(coord::run_scene(r, opt, log), 0) << log.str();
+}
+
 // A DEM-only scene: a sphere dropped onto a floor read from a binary STL (in micrometres) comes
 // to rest on it: its centre one radius above, less the Hertz overlap under its weight.
 TEST(GeometryScenes, AParticleComesToRestOnAnStlFloor) {

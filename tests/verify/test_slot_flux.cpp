@@ -50,8 +50,10 @@ struct SlotFlow {
   std::int64_t steps = 0;
 };
 
-// The slot whose lower wall passes through (x, z) = (0, z0).
-SlotFlow run_slot(const SlotCase& c, double z0) {
+// The slot whose lower wall passes through (x, z) = (0, z0); `smooth`: the cut cells carry their
+// solid fraction (FluidSetup::wall_cells) instead of the staircase. The flux sums the velocity of
+// every non-solid cell: in a cut cell the mixture's, the solid at rest included.
+SlotFlow run_slot(const SlotCase& c, double z0, bool smooth = false, double tau = 0.5 + std::sqrt(2.0) / 4) {
   const int ly = 1;
   const Eigen::Vector2d period = c.aligned ? Eigen::Vector2d(c.lx, 0) : Eigen::Vector2d(c.lx, c.lz);
   const double length = period.norm();
@@ -64,28 +66,40 @@ SlotFlow run_slot(const SlotCase& c, double z0) {
     upper.push_back(p0 + c.h * n + period * (k / 4.0));
   }
   std::vector<std::uint8_t> solid;
-  geom::mark_solid_surfaces(
-      solid, c.lx, ly, c.lz, {0, 0, 0}, 1,
-      {geom::extruded_polyline("lower", lower, 0, ly, true), geom::extruded_polyline("upper", upper, 0, ly, false)},
-      {true, true, true});
+  const std::vector<geom::Surface> walls = {geom::extruded_polyline("lower", lower, 0, ly, true),
+                                            geom::extruded_polyline("upper", upper, 0, ly, false)};
+  geom::mark_solid_surfaces(solid, c.lx, ly, c.lz, {0, 0, 0}, 1, walls, {true, true, true});
+  std::vector<std::int64_t> wall_cells;
+  std::vector<double> wall_fraction;
+  if (smooth)
+    for (const geom::CellFraction& f :
+         geom::cut_cell_fractions(c.lx, ly, c.lz, {0, 0, 0}, 1, walls, {true, true, true}, 8)) {
+      solid[std::size_t(f.cell)] = 0;
+      if (f.solid <= 0) continue;
+      wall_cells.push_back(f.cell);
+      wall_fraction.push_back(f.solid);
+    }
 
   fluid::FluidSetup s;
   s.nx = c.lx;
   s.ny = ly;
   s.nz = c.lz;
   s.periodic = {true, true, true};
-  s.tau = 0.5 + std::sqrt(2.0) / 4;
+  s.tau = tau;
   const double nu = (s.tau - 0.5) / 3;
   const double g = 8 * nu * 0.01 / (c.h * c.h);  // u_max = 0.01: Mach effects ~1e-4 of u
   s.body_force = {g * t.x(), 0, g * t.y()};
   s.solid = solid;
+  s.wall_cells = wall_cells;
+  s.wall_fraction = wall_fraction;
   auto solver = fluid::make_fluid_solver(s, fluid::Precision::kDouble);
 
   SlotFlow out;
   out.q_exact = g * c.h * c.h * c.h / (12 * nu);
-  std::int64_t fluid_cells = 0;
+  double fluid_cells = 0;
   for (const auto f : solid) fluid_cells += f == 0;
-  out.h_cells = double(fluid_cells) / (length * ly);
+  for (const double f : wall_fraction) fluid_cells -= f;
+  out.h_cells = fluid_cells / (length * ly);
   auto flux = [&] {
     const std::vector<double> u = solver->fields().velocity;
     double sum = 0;
@@ -179,5 +193,26 @@ INSTANTIATE_TEST_SUITE_P(Staircase, SlotFlux,
                          [](const auto& info) {
                            return std::string(info.param.name) + "_h" + std::to_string(int(info.param.h));
                          });
+
+// Smooth walls: the cut cells carry the solid share of their volume (8^3 sample points) through
+// the IMB collision (FluidSetup::wall_cells, Noble & Torczynski 1998) instead of the staircase.
+// The bound: the flux within 2 % of exact at 20 cells across, here at three positions on
+// the lattice and at the staircase's tau and the paper's 0.65. At 10 cells the figures are printed.
+TEST(SmoothSlotFlux, InclinedSlotsCarryTheExactFluxToTwoPercentAtTwentyCells) {
+  for (const double tau : {0.5 + std::sqrt(2.0) / 4, 0.65})
+    for (const SlotCase c : {SlotCase{"30deg", 71, 41, false, 10}, SlotCase{"30deg", 71, 41, false, 20},
+                             SlotCase{"45deg", 40, 40, false, 10}, SlotCase{"45deg", 40, 40, false, 20}}) {
+      Range error;
+      for (const double z0 : {0.3, 0.55, 0.8}) {
+        const SlotFlow f = run_slot(c, z0, true, tau);
+        error.add(f.q / f.q_exact - 1);
+        if (c.h == 20) {
+          EXPECT_LT(std::abs(f.q / f.q_exact - 1), 0.02) << c.name << " tau " << tau << " z0 " << z0;
+        }
+      }
+      std::printf("smooth walls, tau %.3f, slot %-5s h = %2.0f dx: flux error mean %+.3f %% (%+.3f .. %+.3f)\n", tau,
+                  c.name, c.h, 100 * error.mean(), 100 * error.lo, 100 * error.hi);
+    }
+}
 
 }  // namespace

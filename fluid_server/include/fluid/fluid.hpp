@@ -50,6 +50,12 @@ struct FluidSetup {
   int threads = 0;  // OpenMP threads; 0 = runtime default (lattices under 16384 fluid cells use 1)
   SolidFractionMethod solid_fraction_method = SolidFractionMethod::kLinear;  // IMB coverage rule
   int sampling_points = 8;  // kSampling: points per axis (n^3 per cell), 1..64
+  // Static partially solid cells (smooth walls, Noble & Torczynski 1998): cell index (C order) and
+  // the solid fraction in (0, 1] of each, ascending and distinct. They go through the IMB
+  // collision with a solid at rest, with any particle's share; no load goes anywhere. The cells
+  // must not be `solid`.
+  std::vector<std::int64_t> wall_cells;
+  std::vector<double> wall_fraction;
 };
 
 // One rigid sphere handed to the IMB coupling, lattice units (cell units, time steps).
@@ -236,6 +242,7 @@ enum class SetupField {
   kThreads,
   kSolidFractionMethod,
   kSamplingPoints,
+  kWallFraction,
   kMemory,
 };
 

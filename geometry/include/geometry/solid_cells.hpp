@@ -63,4 +63,20 @@ namespace geom {
 void mark_solid_surfaces(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const Vec3& origin, double dx,
                          const std::vector<Surface>& surfaces, std::array<bool, 3> periodic);
 
+// A cell the surfaces may cut, with the share of its volume on their solid side.
+struct CellFraction {
+  std::int64_t cell;  // index in the mask's order
+  double solid;       // in [0, 1]
+};
+
+// The cells whose centre lies within half a cell diagonal (sqrt(3)/2 dx) of a surface, ascending,
+// each with the fraction of its points^3 sub-cell points (centres of a regular points^3
+// subdivision) on the solid side, by the side rule above over the triangles within
+// 3 sqrt(3)/2 dx of the centre (which hold the nearest triangle of every point of a cell the
+// surface cuts). Cells farther from every surface lie wholly on one side (mark_solid_surfaces).
+// The arguments as mark_solid_surfaces'; points in [1, 32].
+std::vector<CellFraction> cut_cell_fractions(int nx, int ny, int nz, const Vec3& origin, double dx,
+                                             const std::vector<Surface>& surfaces, std::array<bool, 3> periodic,
+                                             int points);
+
 }  // namespace geom
