@@ -59,6 +59,7 @@ void SurfaceContacts::configure(const DemSetup& setup, double /*max_radius*/, do
     }
   }
   build_adjacency(setup);
+  find_patches();
   bin_triangles(setup, reach);
   hold_cache_.assign(setup.surfaces.size(), HoldCache{});
 }
@@ -107,6 +108,39 @@ void SurfaceContacts::build_adjacency(const DemSetup& setup) {
   std::vector<std::uint32_t> fill(vertex_start_.begin(), vertex_start_.end() - 1);
   for (std::uint32_t i = 0; i < triangles_.size(); ++i)
     for (const std::uint32_t v : triangles_[i].vertex) vertex_tris_[fill[v]++] = i;
+}
+
+// Flat patches: breadth-first over the neighbours across edges that lie in the triangle's plane
+// (normals equal to 1e-12, the neighbour's far corner off the plane by at most 1e-12 of the
+// shared edge's length; measured in the neighbour's own corners, so across a periodic seam too).
+void SurfaceContacts::find_patches() {
+  constexpr std::uint32_t kUnset = 0xffffffffu;
+  for (Tri& t : triangles_) t.patch = kUnset;
+  std::uint32_t next = 0;
+  std::vector<std::uint32_t> queue;
+  for (std::uint32_t seed = 0; seed < triangles_.size(); ++seed) {
+    if (triangles_[seed].patch != kUnset) continue;
+    triangles_[seed].patch = next;
+    queue.assign(1, seed);
+    for (std::size_t head = 0; head < queue.size(); ++head) {
+      const Tri& t = triangles_[queue[head]];
+      for (int k = 0; k < 3; ++k) {
+        const std::int32_t nb = t.neighbour[k];
+        if (nb < 0 || triangles_[nb].patch != kUnset) continue;
+        Tri& o = triangles_[nb];
+        if (!(o.normal.dot(t.normal) > 1 - 1e-12)) continue;
+        double off = 0, edge = 0;
+        for (int j = 0; j < 3; ++j) {
+          off = std::max(off, std::abs((o.corner[(j + 1) % 3] - o.corner[j]).dot(t.normal)));
+          edge = std::max(edge, (o.corner[(j + 1) % 3] - o.corner[j]).norm());
+        }
+        if (off > 1e-12 * edge) continue;
+        o.patch = next;
+        queue.push_back(static_cast<std::uint32_t>(nb));
+      }
+    }
+    ++next;
+  }
 }
 
 // Each (triangle, image) goes into every cell that its bounding box, grown by `reach`, overlaps
@@ -264,31 +298,55 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
       if (mine[k].surface == surface) return true;
     return false;
   };
-  touches_.clear();
   const double reach = r + hold_margin_ + (x - build_x_[i]).norm();
-  for (std::uint32_t e = candidate_start_[i]; e < candidate_start_[i + 1]; ++e) {
-    const Candidate& cand = candidates_[e];
-    if (cand.near > reach) continue;  // cannot touch yet (see Candidate)
-    const std::uint32_t t = cand.tri, img = cand.image;
-    const Tri& tri = triangles_[t];
-    const Vec3 xs = x - image_shift_[img];
-    const geom::ClosestPoint cp = geom::closest_point_on_triangle(xs, tri.corner[0], tri.corner[1], tri.corner[2]);
-    Touch touch{t, cp.feature, tri.normal, 0.0};
-    if (cp.feature == geom::Feature::kFace) {
-      touch.distance = (xs - tri.corner[0]).dot(tri.normal);  // signed: as for a plane wall
-    } else {
-      const Vec3 d = xs - cp.point;
-      touch.distance = d.norm();
-      if (touch.distance > 0) touch.normal = d / touch.distance;
+  // The last evaluation's face triangles and their flat patches. While such a triangle gives a
+  // face touch again (most often), the other triangles of its patch are not evaluated
+  // (Tri::patch); when one does not, the search is made again without skipping.
+  std::array<std::uint32_t, kMaxPerParticle> face_tri, face_patch;
+  std::size_t faces = 0;
+  for (std::size_t k = 0; k < had; ++k)
+    if (mine[k].face != kNone) {
+      face_tri[faces] = mine[k].face;
+      face_patch[faces++] = triangles_[mine[k].face].patch;
     }
-    const double gap = touch.distance - r;
-    if (gap < 0) {
+  const std::uint32_t begin = candidate_start_[i], end = candidate_start_[i + 1];
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    touches_.clear();
+    std::size_t faces_again = 0;
+    for (std::uint32_t e = begin; e < end; ++e) {
+      const Candidate& cand = candidates_[e];
+      if (cand.near > reach) continue;  // cannot touch yet (see Candidate)
+      const std::uint32_t t = cand.tri, img = cand.image;
+      const Tri& tri = triangles_[t];
+      bool remembered = false, skip = false;
+      for (std::size_t k = 0; k < faces; ++k) {
+        remembered = remembered || face_tri[k] == t;
+        skip = skip || (face_patch[k] == tri.patch && face_tri[k] != t);
+      }
+      if (skip) continue;
+      const Vec3 xs = x - image_shift_[img];
+      const geom::ClosestPoint cp = geom::closest_point_on_triangle(xs, tri.corner[0], tri.corner[1], tri.corner[2]);
+      Touch touch{t, cp.feature, tri.normal, 0.0};
+      if (cp.feature == geom::Feature::kFace) {
+        touch.distance = (xs - tri.corner[0]).dot(tri.normal);  // signed: as for a plane wall
+      } else {
+        const Vec3 d = xs - cp.point;
+        touch.distance = d.norm();
+        if (touch.distance > 0) touch.normal = d / touch.distance;
+      }
+      const double gap = touch.distance - r;
+      bool touching = gap < 0;
+      if (!touching && gap <= hold_margin_ && held_on(tri.surface)) {  // a formed contact holds up to
+        HoldCache& h = hold_cache_[tri.surface];                       // the model's break separation
+        if (h.radius != r) h = {r, model.break_separation(r, surface_energy[tri.surface])};
+        touching = h.hold > 0 && gap <= h.hold;
+      }
+      if (!touching) continue;
       touches_.push_back(touch);
-    } else if (gap <= hold_margin_ && held_on(tri.surface)) {  // a formed contact holds up to the
-      HoldCache& h = hold_cache_[tri.surface];                 // model's break separation
-      if (h.radius != r) h = {r, model.break_separation(r, surface_energy[tri.surface])};
-      if (h.hold > 0 && gap <= h.hold) touches_.push_back(touch);
+      if (remembered && cp.feature == geom::Feature::kFace) ++faces_again;
     }
+    if (faces_again == faces) break;
+    faces = 0;  // a remembered face is gone: evaluate every candidate
   }
   kept_.clear();
   for (const Touch& t : touches_) {
@@ -315,6 +373,7 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
     Slot& slot = next_[now++];
     slot.surface = surface;
     slot.normal = t.normal;
+    slot.face = t.feature == geom::Feature::kFace ? t.tri : kNone;
     slot.history = best >= 0 ? mine[best].history : ContactHistory{};
     if (best >= 0) matched_[best] = 1;
     const double gamma = surface_energy[surface];

@@ -53,7 +53,9 @@ class SurfaceContacts {
     std::uint32_t surface = 0;
     Vec3 normal{0, 0, 0};
     ContactHistory history;
+    std::uint32_t face = kNone;  // the triangle of its face touch at the last evaluation, or kNone
   };
+  static constexpr std::uint32_t kNone = 0xffffffffu;
 
   // Flattens the surfaces, builds their adjacency and the triangle grid over the box.
   void configure(const DemSetup& setup, double max_radius, double reach);
@@ -86,6 +88,10 @@ class SurfaceContacts {
     std::array<std::uint32_t, 3> vertex{};              // topological vertex ids
     std::array<std::int32_t, 3> neighbour{-1, -1, -1};  // across edge k (corner k to k + 1)
     std::array<Vec3, 3> into;  // per edge k: in the plane, perpendicular to it, into this triangle
+    // The flat patch it belongs to: the triangles of one surface joined by edges and lying in one
+    // plane (to rounding). Beside a face touch, a touch of another triangle of its patch is never
+    // a local minimum of the distance, so it is not evaluated.
+    std::uint32_t patch = 0;
   };
   struct Touch {
     std::uint32_t tri;
@@ -95,6 +101,7 @@ class SurfaceContacts {
   };
   void bin_triangles(const DemSetup& setup, double reach);
   void build_adjacency(const DemSetup& setup);
+  void find_patches();
   bool keeps(const Touch& t, const std::vector<Touch>& all, const Vec3& x) const;
   template <class Model>
   void particle_forces(const Model& model, const std::vector<double>& surface_energy, const Vec3& predicted,
