@@ -11,6 +11,7 @@
 
 #include "geometry/stl.hpp"
 #include "process_helpers.hpp"
+#include "checkpoint.hpp"
 #include "run.hpp"
 #include "scene.hpp"
 
@@ -124,6 +125,40 @@ TEST(GeometryScenes, SmoothWallsGiveTheCutCellsTheirSolidShare) {
   opt.progress = false;
   std::ostringstream log;
   ASSERT_EQ(coord::run_scene(r, opt, log), 0) << log.str();
+}
+
+// A curved-channel case (shortened to 60 steps) resumed from its checkpoint at step 40 writes
+// the same frames as the run that went through (the geometry is rebuilt from the saved scene).
+TEST(GeometryScenes, AChannelRunResumesBitForBit) {
+  const fs::path file = fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "curved_channel" / "case3.pbtxt";
+  std::string text = it::slurp(file);
+  const auto set = [&](const std::string& from, const std::string& to) {
+    const auto at = text.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    text.replace(at, text.find('\n', at) - at, to);
+  };
+  set("time {", "time { steps: 60 }");
+  set("output {", "output { field_interval: 20 particle_interval: 20 report_interval: 20 }");
+  const coord::ResolvedScene scene = coord::parse_scene(text, file.string());
+  const fs::path dir = out_dir("channel_resume");
+  coord::RunOptions opt;
+  opt.transport = coord::Transport::kInproc;
+  opt.progress = false;
+  opt.checkpoint_every = 40;
+  opt.out_dir = dir / "ref";
+  std::ostringstream log;
+  ASSERT_EQ(coord::run_scene(scene, opt, log), 0) << log.str();
+  fs::copy(dir / "ref", dir / "again", fs::copy_options::recursive);
+  coord::ResolvedScene again;
+  coord::RunOptions ropt;
+  ropt.transport = coord::Transport::kInproc;
+  ropt.progress = false;
+  ropt.resume = coord::read_checkpoint(dir / "again", again, &ropt.checkpoint_every);
+  ropt.out_dir = dir / "again";
+  std::ostringstream rlog;
+  ASSERT_EQ(coord::run_scene(again, ropt, rlog), 0) << rlog.str();
+  EXPECT_NE(rlog.str().find("resumed at step 40 of 60"), std::string::npos) << rlog.str();
+  it::expect_same_frames(dir / "ref" / "run.h5", dir / "again" / "run.h5");
 }
 
 // A DEM-only scene: a sphere dropped onto a floor read from a binary STL (in micrometres) comes
