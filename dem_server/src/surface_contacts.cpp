@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <variant>
 
@@ -202,6 +203,8 @@ void SurfaceContacts::build(const Particles& p, const std::vector<double>& inv_m
   candidates_.clear();
   if (triangles_.empty()) return;
   build_x_ = p.position;
+  home_patch_.assign(n, kNone);
+  other_near_.assign(n, 0.0);
   for (std::size_t i = 0; i < n; ++i) {
     candidate_start_[i + 1] = candidate_start_[i];
     if (inv_mass[i] == 0) continue;  // a fixed particle against a wall has no effect
@@ -222,6 +225,31 @@ void SurfaceContacts::build(const Particles& p, const std::vector<double>& inv_m
         candidates_.push_back({t, img, std::sqrt(d2)});
         ++candidate_start_[i + 1];
       }
+    }
+    home(i);
+  }
+}
+
+// home_patch_ and other_near_ of particle i (its candidates built), and the images of its
+// contacts' face triangles among them (a face triangle no longer a candidate is forgotten).
+void SurfaceContacts::home(std::size_t i) {
+  const std::uint32_t begin = candidate_start_[i], end = candidate_start_[i + 1];
+  double nearest = std::numeric_limits<double>::infinity(), other = nearest;
+  for (std::uint32_t e = begin; e < end; ++e)
+    if (candidates_[e].near < nearest)
+      nearest = candidates_[e].near, home_patch_[i] = triangles_[candidates_[e].tri].patch;
+  for (std::uint32_t e = begin; e < end; ++e)
+    if (triangles_[candidates_[e].tri].patch != home_patch_[i]) other = std::min(other, candidates_[e].near);
+  other_near_[i] = other;
+  for (std::size_t k = 0; k < count_[i]; ++k) {
+    Slot& slot = slots_[i * kMaxPerParticle + k];
+    if (slot.face == kNone) continue;
+    std::uint32_t e = begin;
+    while (e < end && candidates_[e].tri != slot.face) ++e;
+    if (e < end) {
+      slot.face_image = candidates_[e].image;
+    } else {
+      slot.face = kNone;
     }
   }
 }
@@ -298,7 +326,59 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
       if (mine[k].surface == surface) return true;
     return false;
   };
-  const double reach = r + hold_margin_ + (x - build_x_[i]).norm();
+  const double moved2 = (x - build_x_[i]).squaredNorm();
+  // The load of contact `t` with springs `history`, added to the particle's.
+  auto apply = [&](const Touch& t, ContactHistory& history) __attribute__((always_inline)) {
+    ContactKinematics c;
+    c.normal = t.normal;
+    c.overlap = r - t.distance;
+    c.relative_velocity = p.velocity[i] - r * p.angular_velocity[i].cross(t.normal);
+    c.normal_velocity = predicted.dot(t.normal);
+    c.reduced_mass = p.mass[i];
+    c.twist_rate = 0.5 * p.angular_velocity[i].dot(t.normal);
+    c.effective_radius = r;
+    c.relative_angular_velocity = p.angular_velocity[i];
+    c.surface_energy = surface_energy[triangles_[t.tri].surface];
+    const ContactLoad load = model(c, history_dt, history);
+    p.contact_force[i] += load.normal_force + load.tangential_force;
+    p.contact_torque[i] -= r * t.normal.cross(load.tangential_force);
+    if constexpr (Model::kResistsRollingAndTwisting) p.contact_torque[i] += load.resistance_torque;
+    ++contacts;
+    elastic_energy += load.elastic_energy;
+    max_overlap_ratio = std::max(max_overlap_ratio, c.overlap / r);
+  };
+  // One contact, at the projection onto a triangle of the home patch at the last evaluation,
+  // every other patch out of reach: if the projection still falls on that triangle, its plane's
+  // contact is the only one (the rest of the patch is farther, home_patch_); if that is no
+  // touch, there is none.
+  const double margin = other_near_[i] - r - hold_margin_;  // how far it may move from the build
+  if (had == 1 && mine[0].face != kNone && margin > 0 && margin * margin > moved2 &&
+      triangles_[mine[0].face].patch == home_patch_[i]) {
+    const Tri& tri = triangles_[mine[0].face];
+    const Vec3 xs = x - image_shift_[mine[0].face_image];
+    // The projection onto the plane lies in the triangle (to 1e-12 of the radius: on its rim,
+    // the neighbour's plane is the same): the patch's contact is the plane's.
+    const double slack = -1e-12 * r;
+    if ((xs - tri.corner[0]).dot(tri.into[0]) >= slack && (xs - tri.corner[1]).dot(tri.into[1]) >= slack &&
+        (xs - tri.corner[2]).dot(tri.into[2]) >= slack) {
+      const double h = (xs - tri.corner[0]).dot(tri.normal);
+      const Touch t{mine[0].face, geom::Feature::kFace, tri.normal, h, mine[0].face_image};
+      const double gap = t.distance - r;
+      bool touching = gap < 0;
+      if (!touching && gap <= hold_margin_) {  // held up to the model's break separation
+        HoldCache& hc = hold_cache_[tri.surface];
+        if (hc.radius != r) hc = {r, model.break_separation(r, surface_energy[tri.surface])};
+        touching = hc.hold > 0 && gap <= hc.hold;
+      }
+      if (!touching) {
+        count_[i] = 0;  // the contact ends: its springs are dropped
+        return;
+      }
+      mine[0].normal = t.normal;
+      apply(t, mine[0].history);
+      return;
+    }
+  }
   // The last evaluation's face triangles and their flat patches. While such a triangle gives a
   // face touch again (most often), the other triangles of its patch are not evaluated
   // (Tri::patch); when one does not, the search is made again without skipping.
@@ -309,6 +389,7 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
       face_tri[faces] = mine[k].face;
       face_patch[faces++] = triangles_[mine[k].face].patch;
     }
+  const double reach = r + hold_margin_ + std::sqrt(moved2);
   const std::uint32_t begin = candidate_start_[i], end = candidate_start_[i + 1];
   for (int attempt = 0; attempt < 2; ++attempt) {
     touches_.clear();
@@ -326,7 +407,7 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
       if (skip) continue;
       const Vec3 xs = x - image_shift_[img];
       const geom::ClosestPoint cp = geom::closest_point_on_triangle(xs, tri.corner[0], tri.corner[1], tri.corner[2]);
-      Touch touch{t, cp.feature, tri.normal, 0.0};
+      Touch touch{t, cp.feature, tri.normal, 0.0, static_cast<std::uint8_t>(img)};
       if (cp.feature == geom::Feature::kFace) {
         touch.distance = (xs - tri.corner[0]).dot(tri.normal);  // signed: as for a plane wall
       } else {
@@ -373,27 +454,13 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
     Slot& slot = next_[now++];
     slot.surface = surface;
     slot.normal = t.normal;
-    slot.face = t.feature == geom::Feature::kFace ? t.tri : kNone;
+    // A touch at the projection onto its triangle's plane (a face touch, or an edge or vertex one
+    // on the rim, to rounding) can take the first branch next time.
+    slot.face = t.feature == geom::Feature::kFace || t.normal.dot(triangles_[t.tri].normal) > 1 - 1e-12 ? t.tri : kNone;
+    slot.face_image = t.image;
     slot.history = best >= 0 ? mine[best].history : ContactHistory{};
     if (best >= 0) matched_[best] = 1;
-    const double gamma = surface_energy[surface];
-    ContactKinematics c;
-    c.normal = t.normal;
-    c.overlap = r - t.distance;
-    c.relative_velocity = p.velocity[i] - r * p.angular_velocity[i].cross(t.normal);
-    c.normal_velocity = predicted.dot(t.normal);
-    c.reduced_mass = p.mass[i];
-    c.twist_rate = 0.5 * p.angular_velocity[i].dot(t.normal);
-    c.effective_radius = r;
-    c.relative_angular_velocity = p.angular_velocity[i];
-    c.surface_energy = gamma;
-    const ContactLoad load = model(c, history_dt, slot.history);
-    p.contact_force[i] += load.normal_force + load.tangential_force;
-    p.contact_torque[i] -= r * t.normal.cross(load.tangential_force);
-    if constexpr (Model::kResistsRollingAndTwisting) p.contact_torque[i] += load.resistance_torque;
-    ++contacts;
-    elastic_energy += load.elastic_energy;
-    max_overlap_ratio = std::max(max_overlap_ratio, c.overlap / r);
+    apply(t, slot.history);
   }
   for (std::size_t k = 0; k < now; ++k) mine[k] = next_[k];
   count_[i] = static_cast<std::uint8_t>(now);

@@ -53,7 +53,8 @@ class SurfaceContacts {
     std::uint32_t surface = 0;
     Vec3 normal{0, 0, 0};
     ContactHistory history;
-    std::uint32_t face = kNone;  // the triangle of its face touch at the last evaluation, or kNone
+    std::uint32_t face = kNone;   // the triangle of its face touch at the last evaluation, or kNone
+    std::uint8_t face_image = 0;  // and the periodic image of it that the candidates hold
   };
   static constexpr std::uint32_t kNone = 0xffffffffu;
 
@@ -98,10 +99,12 @@ class SurfaceContacts {
     geom::Feature feature;
     Vec3 normal;
     double distance;  // centre to surface (signed for a face)
+    std::uint8_t image;
   };
   void bin_triangles(const DemSetup& setup, double reach);
   void build_adjacency(const DemSetup& setup);
   void find_patches();
+  void home(std::size_t i);
   bool keeps(const Touch& t, const std::vector<Touch>& all, const Vec3& x) const;
   template <class Model>
   void particle_forces(const Model& model, const std::vector<double>& surface_energy, const Vec3& predicted,
@@ -134,6 +137,11 @@ class SurfaceContacts {
   std::vector<std::uint32_t> candidate_start_{0};
   std::vector<Candidate> candidates_;
   double hold_margin_ = 0;
+  // Per particle at the build: the flat patch of its nearest candidate, and the nearest distance
+  // of the candidates outside that patch. A particle with one contact, a face touch on that
+  // patch, while the others are out of reach, needs no search (particle_forces' first branch).
+  std::vector<std::uint32_t> home_patch_;
+  std::vector<double> other_near_;
   // Contacts: slots [i * kMaxPerParticle, + count_[i]).
   std::vector<Slot> slots_;
   std::vector<std::uint8_t> count_;
