@@ -133,13 +133,11 @@ bool axis_range(const Lattice& L, int axis, double lo, double hi, double r, std:
   return true;
 }
 
-// Step 1 for one triangle: the cells within the band radius of it or of its periodic images.
-void scan_triangle(const Lattice& L, const Surface& s, const Normals& nm, std::size_t t, Band& band) {
-  const Triangle& tri = s.triangles[t];
-  std::array<Vec3, 3> c = corners(s, tri);
-  Vec3 lo = c[0].cwiseMin(c[1]).cwiseMin(c[2]), hi = c[0].cwiseMax(c[1]).cwiseMax(c[2]);
-  // On a periodic axis, move the triangle by whole periods so that its lowest corner lies in the
-  // lattice: the unwrapped index range then starts within a band width of 0.
+// On a periodic axis, moves the triangle by whole periods so that its lowest corner lies in the
+// lattice (the unwrapped index range then starts within a band width of 0); its bounds after.
+void into_lattice(const Lattice& L, std::array<Vec3, 3>& c, Vec3& lo, Vec3& hi) {
+  lo = c[0].cwiseMin(c[1]).cwiseMin(c[2]);
+  hi = c[0].cwiseMax(c[1]).cwiseMax(c[2]);
   for (int a = 0; a < 3; ++a) {
     if (!L.periodic[a]) continue;
     const double period = double(L.n[a]) * L.dx;
@@ -148,6 +146,14 @@ void scan_triangle(const Lattice& L, const Surface& s, const Normals& nm, std::s
     lo[a] += shift;
     hi[a] += shift;
   }
+}
+
+// Step 1 for one triangle: the cells within the band radius of it or of its periodic images.
+void scan_triangle(const Lattice& L, const Surface& s, const Normals& nm, std::size_t t, Band& band) {
+  const Triangle& tri = s.triangles[t];
+  std::array<Vec3, 3> c = corners(s, tri);
+  Vec3 lo, hi;
+  into_lattice(L, c, lo, hi);
   const double r = kBandCells * L.dx, r2 = r * r;
   std::array<std::array<std::int64_t, 2>, 3> range;
   for (int a = 0; a < 3; ++a)
@@ -300,15 +306,8 @@ std::vector<std::pair<std::int64_t, Near>> cells_near_triangles(const Lattice& L
   for (std::size_t s = 0; s < surfaces.size(); ++s)
     for (std::size_t t = 0; t < surfaces[s].triangles.size(); ++t) {
       std::array<Vec3, 3> c = corners(surfaces[s], surfaces[s].triangles[t]);
-      Vec3 lo = c[0].cwiseMin(c[1]).cwiseMin(c[2]), hi = c[0].cwiseMax(c[1]).cwiseMax(c[2]);
-      for (int a = 0; a < 3; ++a) {  // as scan_triangle: the lowest corner into the lattice
-        if (!L.periodic[a]) continue;
-        const double period = double(L.n[a]) * L.dx;
-        const double shift = -std::floor((lo[a] - L.origin[a]) / period) * period;
-        for (Vec3& v : c) v[a] += shift;
-        lo[a] += shift;
-        hi[a] += shift;
-      }
+      Vec3 lo, hi;
+      into_lattice(L, c, lo, hi);
       std::array<std::array<std::int64_t, 2>, 3> range;
       bool any = true;
       for (int a = 0; a < 3; ++a) any = any && axis_range(L, a, lo[a], hi[a], reach, range[a]);

@@ -35,6 +35,15 @@ std::vector<double> read_doubles(const fs::path& file, const std::string& datase
   return v;
 }
 
+// Options of a quiet run over inproc into `out`.
+coord::RunOptions inproc(const fs::path& out) {
+  coord::RunOptions opt;
+  opt.transport = coord::Transport::kInproc;
+  opt.out_dir = out;
+  opt.progress = false;
+  return opt;
+}
+
 bool solid_at(const coord::ResolvedScene& r, double x, double y, double z) {
   const auto& f = r.fluid;
   const int i = std::clamp(int(std::floor((x - r.origin[0]) / f.dx)), 0, f.nx - 1);
@@ -54,10 +63,7 @@ TEST(GeometryScenes, EachTable6CaseRunsAsAReducedScene) {
     r.steps = 40;
     r.field_interval = r.particle_interval = 40;
     r.report_interval = 20;
-    coord::RunOptions opt;
-    opt.transport = coord::Transport::kInproc;
-    opt.out_dir = out_dir("channel_case" + std::to_string(c));
-    opt.progress = false;
+    coord::RunOptions opt = inproc(out_dir("channel_case" + std::to_string(c)));
     std::ostringstream log;
     ASSERT_EQ(coord::run_scene(r, opt, log), 0) << file << "\n" << log.str();
     const auto x = read_doubles(opt.out_dir / "run.h5", "/particles/0000000040/position");
@@ -119,10 +125,7 @@ TEST(GeometryScenes, SmoothWallsGiveTheCutCellsTheirSolidShare) {
   EXPECT_NEAR(box - solid_volume, fluid_exact, 5e-4 * fluid_exact);
   r.steps = 20;
   r.field_interval = r.particle_interval = r.report_interval = 20;
-  coord::RunOptions opt;
-  opt.transport = coord::Transport::kInproc;
-  opt.out_dir = out_dir("channel_smooth");
-  opt.progress = false;
+  coord::RunOptions opt = inproc(out_dir("channel_smooth"));
   std::ostringstream log;
   ASSERT_EQ(coord::run_scene(r, opt, log), 0) << log.str();
 }
@@ -141,20 +144,14 @@ TEST(GeometryScenes, AChannelRunResumesBitForBit) {
   set("output {", "output { field_interval: 20 particle_interval: 20 report_interval: 20 }");
   const coord::ResolvedScene scene = coord::parse_scene(text, file.string());
   const fs::path dir = out_dir("channel_resume");
-  coord::RunOptions opt;
-  opt.transport = coord::Transport::kInproc;
-  opt.progress = false;
+  coord::RunOptions opt = inproc(dir / "ref");
   opt.checkpoint_every = 40;
-  opt.out_dir = dir / "ref";
   std::ostringstream log;
   ASSERT_EQ(coord::run_scene(scene, opt, log), 0) << log.str();
   fs::copy(dir / "ref", dir / "again", fs::copy_options::recursive);
   coord::ResolvedScene again;
-  coord::RunOptions ropt;
-  ropt.transport = coord::Transport::kInproc;
-  ropt.progress = false;
+  coord::RunOptions ropt = inproc(dir / "again");
   ropt.resume = coord::read_checkpoint(dir / "again", again, &ropt.checkpoint_every);
-  ropt.out_dir = dir / "again";
   std::ostringstream rlog;
   ASSERT_EQ(coord::run_scene(again, ropt, rlog), 0) << rlog.str();
   EXPECT_NE(rlog.str().find("resumed at step 40 of 60"), std::string::npos) << rlog.str();
@@ -183,10 +180,7 @@ particles {
 output { particle_interval: 4000 report_interval: 1000 }
 )";
   const coord::ResolvedScene r = coord::parse_scene(text, (dir / "scene.pbtxt").string());
-  coord::RunOptions opt;
-  opt.transport = coord::Transport::kInproc;
-  opt.out_dir = out_dir("stl_floor");
-  opt.progress = false;
+  coord::RunOptions opt = inproc(out_dir("stl_floor"));
   std::ostringstream log;
   ASSERT_EQ(coord::run_scene(r, opt, log), 0) << log.str();
   const auto x = read_doubles(opt.out_dir / "run.h5", "/particles/0000004000/position");
