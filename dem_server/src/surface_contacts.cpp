@@ -226,6 +226,11 @@ void SurfaceContacts::build(const Particles& p, const std::vector<double>& inv_m
         ++candidate_start_[i + 1];
       }
     }
+    // In (triangle, image) order: the touches, and so the contacts, come in an order that does
+    // not depend on the cell the particle was in at the build (a resumed run gives the same bits).
+    std::sort(candidates_.begin() + candidate_start_[i], candidates_.end(), [](const Candidate& a, const Candidate& b) {
+      return a.tri != b.tri ? a.tri < b.tri : a.image < b.image;
+    });
     home(i);
   }
 }
@@ -356,11 +361,10 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
       triangles_[mine[0].face].patch == home_patch_[i]) {
     const Tri& tri = triangles_[mine[0].face];
     const Vec3 xs = x - image_shift_[mine[0].face_image];
-    // The projection onto the plane lies in the triangle (to 1e-12 of the radius: on its rim,
-    // the neighbour's plane is the same): the patch's contact is the plane's.
-    const double slack = -1e-12 * r;
-    if ((xs - tri.corner[0]).dot(tri.into[0]) >= slack && (xs - tri.corner[1]).dot(tri.into[1]) >= slack &&
-        (xs - tri.corner[2]).dot(tri.into[2]) >= slack) {
+    // The projection onto the plane lies in the triangle: the patch's contact is the plane's,
+    // with the numbers the general search below gives it (over_face), so that which of the two
+    // runs (it depends on when the Verlet list was built) changes no bit.
+    if (over_face(tri, xs)) {
       const double h = (xs - tri.corner[0]).dot(tri.normal);
       const Touch t{mine[0].face, geom::Feature::kFace, tri.normal, h, mine[0].face_image};
       const double gap = t.distance - r;
@@ -406,14 +410,19 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
       }
       if (skip) continue;
       const Vec3 xs = x - image_shift_[img];
-      const geom::ClosestPoint cp = geom::closest_point_on_triangle(xs, tri.corner[0], tri.corner[1], tri.corner[2]);
-      Touch touch{t, cp.feature, tri.normal, 0.0, static_cast<std::uint8_t>(img)};
-      if (cp.feature == geom::Feature::kFace) {
+      Touch touch{t, geom::Feature::kFace, tri.normal, 0.0, static_cast<std::uint8_t>(img)};
+      if (over_face(tri, xs)) {
         touch.distance = (xs - tri.corner[0]).dot(tri.normal);  // signed: as for a plane wall
       } else {
-        const Vec3 d = xs - cp.point;
-        touch.distance = d.norm();
-        if (touch.distance > 0) touch.normal = d / touch.distance;
+        const geom::ClosestPoint cp = geom::closest_point_on_triangle(xs, tri.corner[0], tri.corner[1], tri.corner[2]);
+        touch.feature = cp.feature;
+        if (cp.feature == geom::Feature::kFace) {
+          touch.distance = (xs - tri.corner[0]).dot(tri.normal);
+        } else {
+          const Vec3 d = xs - cp.point;
+          touch.distance = d.norm();
+          if (touch.distance > 0) touch.normal = d / touch.distance;
+        }
       }
       const double gap = touch.distance - r;
       bool touching = gap < 0;
@@ -424,7 +433,7 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
       }
       if (!touching) continue;
       touches_.push_back(touch);
-      if (remembered && cp.feature == geom::Feature::kFace) ++faces_again;
+      if (remembered && touch.feature == geom::Feature::kFace) ++faces_again;
     }
     if (faces_again == faces) break;
     faces = 0;  // a remembered face is gone: evaluate every candidate

@@ -106,6 +106,12 @@ class SurfaceContacts {
   void find_patches();
   void home(std::size_t i);
   bool keeps(const Touch& t, const std::vector<Touch>& all, const Vec3& x) const;
+  // The projection of xs onto the triangle's plane lies in the triangle (its rim included): a
+  // face touch, by the one test both of particle_forces' paths use.
+  static bool over_face(const Tri& t, const Vec3& xs) {
+    return (xs - t.corner[0]).dot(t.into[0]) >= 0 && (xs - t.corner[1]).dot(t.into[1]) >= 0 &&
+           (xs - t.corner[2]).dot(t.into[2]) >= 0;
+  }
   template <class Model>
   void particle_forces(const Model& model, const std::vector<double>& surface_energy, const Vec3& predicted,
                        Particles& p, std::size_t i, double history_dt, double& elastic_energy,

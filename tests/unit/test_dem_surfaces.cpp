@@ -239,21 +239,31 @@ TEST(DemSurfaces, ASphereRollsDownAMeshInclineAtFiveSeventhsOfGSinTheta) {
 TEST(DemSurfaces, ACheckpointCarriesTheSurfaceContacts) {
   DemSetup s = model_setup("jkr");
   s.surfaces.push_back(flat_mesh(0, kL, 0, kL, kFloor, 8));
-  DemSystem a(s);
   dem::ParticleInit p = make_particle(7, kR, kRho, Vec3(49.5e-6, 41e-6, kFloor + kR + 0.2e-6), Vec3(0.05, 0.03, -0.05));
   p.angular_velocity = Vec3(3e3, -2e3, 1e3);
-  a.add_particle(p);
-  a.advance(3000);
-  const dem::DemState state = a.state();
-  ASSERT_EQ(state.surface_contacts.size(), 1u);
+  DemSystem reference(s);
+  reference.add_particle(p);
+  reference.advance(6000);
+  // Restored at four points along the slide across the mesh's edges, each continues bit for bit
+  // (its Verlet list and candidates are built anew at the restore, the reference's were not).
+  for (const int at : {1000, 2500, 3700, 5200}) {
+    DemSystem a(s);
+    a.add_particle(p);
+    a.advance(at);
+    const dem::DemState state = a.state();
+    ASSERT_EQ(state.surface_contacts.size(), 1u) << at;
+    DemSystem b(s);
+    b.add_particle(p);
+    b.restore(state);
+    b.advance(6000 - at);
+    EXPECT_EQ(b.particles().position[0], reference.particles().position[0]) << at;
+    EXPECT_EQ(b.particles().angular_velocity[0], reference.particles().angular_velocity[0]) << at;
+    EXPECT_EQ(b.particles().contact_force[0], reference.particles().contact_force[0]) << at;
+  }
   DemSystem b(s);
   b.add_particle(p);
-  b.restore(state);
-  a.advance(2000);
-  b.advance(2000);
-  EXPECT_EQ(a.particles().position[0], b.particles().position[0]);  // bit for bit
-  EXPECT_EQ(a.particles().angular_velocity[0], b.particles().angular_velocity[0]);
-  dem::DemState bad = state;
+  dem::DemState bad = reference.state();
+  ASSERT_EQ(bad.surface_contacts.size(), 1u);
   bad.surface_contacts[0].surface = 3;
   dem_test::expect_invalid([&] { b.restore(bad); }, "names surface 3 of 1");
 }
