@@ -14,10 +14,15 @@ Client::Client(zmq::context_t& ctx, std::string server_name, const std::string& 
                std::chrono::milliseconds timeout, std::function<void()> alive)
     : name_(std::move(server_name)), socket_(ctx, zmq::socket_type::req), timeout_(timeout), alive_(std::move(alive)) {
   socket_.set(zmq::sockopt::linger, 0);
-  try {
-    socket_.connect(endpoint);
-  } catch (const zmq::error_t& e) {
-    throw PeerError(name_, 0, "cannot connect to " + endpoint + ": " + e.what());
+  // A signal that arrives during the call interrupts it (EINTR): the connect is tried again.
+  for (int attempt = 0;; ++attempt) {
+    try {
+      socket_.connect(endpoint);
+      break;
+    } catch (const zmq::error_t& e) {
+      if (e.num() == EINTR && attempt < 100) continue;
+      throw PeerError(name_, 0, "cannot connect to " + endpoint + ": " + e.what());
+    }
   }
 }
 
@@ -36,8 +41,16 @@ void Client::send(pb::Envelope request) {
   try {
     // REQ socket: send never blocks long (messages queue until connected), but bound it anyway.
     zmq::pollitem_t out{socket_.handle(), 0, ZMQ_POLLOUT, 0};
-    if (zmq::poll(&out, 1, timeout_) <= 0)
-      throw PeerError(name_, step, "could not send within " + std::to_string(timeout_.count()) + " ms");
+    int ready = 0;
+    for (int attempt = 0;; ++attempt) {  // a signal during the wait (EINTR): wait again
+      try {
+        ready = zmq::poll(&out, 1, timeout_);
+        break;
+      } catch (const zmq::error_t& e) {
+        if (e.num() != EINTR || attempt >= 100) throw;
+      }
+    }
+    if (ready <= 0) throw PeerError(name_, step, "could not send within " + std::to_string(timeout_.count()) + " ms");
     socket_.send(zmq::buffer(bytes), zmq::send_flags::none);
     deadline_ = std::chrono::steady_clock::now() + timeout_;
   } catch (const zmq::error_t& e) {

@@ -4,6 +4,7 @@
 // the real function over an in-process ZeroMQ pair: a responder thread answers every request with
 // the fuzz input's bytes. Contract: a reply is either returned (then it is OK, version CURRENT,
 // sequence echoed) or refused with PeerError; nothing else escapes, nothing crashes.
+#include <cerrno>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
@@ -34,8 +35,8 @@ void start_responder() {
       rep.set(zmq::sockopt::linger, 0);
       rep.bind(kEndpoint);
       bound->store(true);
-      try {
-        for (;;) {
+      for (;;) {
+        try {
           zmq::message_t request;
           if (!rep.recv(request, zmq::recv_flags::none)) continue;
           std::string bytes;
@@ -44,9 +45,10 @@ void start_responder() {
             bytes = g_reply;
           }
           rep.send(zmq::buffer(bytes), zmq::send_flags::none);
+        } catch (const zmq::error_t& e) {
+          if (e.num() == EINTR) continue;  // a signal (libFuzzer's): wait again
+          break;                           // the context is terminated at process exit: close the socket and end
         }
-      } catch (const zmq::error_t&) {
-        // the context is terminated at process exit: close the socket and end
       }
     }).detach();
     while (!bound->load()) std::this_thread::yield();
