@@ -27,13 +27,9 @@ struct Row {
   double contacts_per_particle = 0;
 };
 
-Row measure(const std::string& model, int n, double phi, bool quick, bool cell_order) {
-  const double r = 2.5e-6, rho = 1400;  // 5 um coal particles (the paper's Table 4)
-  const double box = std::cbrt(n * (4.0 / 3.0) * std::numbers::pi * r * r * r / phi);
-  dem::DemSetup s;
-  s.domain_lo = {0, 0, 0};
-  s.domain_hi = {box, box, box};
-  s.periodic = {true, true, true};
+// The contact model with the paper's Table 4 material (linear: k_N = 1 N/m; the others E, nu
+// and, for JKR, 3 mJ/m^2) and a step of 1/25 of sqrt(m / k_N), k_N = (4/3) E* a0 for those.
+void set_material(dem::DemSetup& s, const std::string& model, double r, double rho) {
   const double m = rho * 4.0 / 3.0 * std::numbers::pi * r * r * r;
   s.contact_model = model;
   s.contact.restitution = 0.6;
@@ -41,7 +37,7 @@ Row measure(const std::string& model, int n, double phi, bool quick, bool cell_o
   double k_n = 1.0;  // N/m (linear)
   if (model == "linear") {
     s.contact.normal_stiffness = k_n;
-  } else {  // the paper's Table 4 material, 3 mJ/m^2; k_N = (4/3) E* a0 for the step
+  } else {
     s.contact.youngs_modulus = 0.99e9;
     s.contact.poisson_ratio = 0.31;
     s.contact.surface_energy = model == "jkr" ? 3e-3 : 0.0;
@@ -50,6 +46,16 @@ Row measure(const std::string& model, int n, double phi, bool quick, bool cell_o
     k_n = 4.0 / 3.0 * e_star * a0;
   }
   s.substep = std::sqrt(m / k_n) / 25;
+}
+
+Row measure(const std::string& model, int n, double phi, bool quick, bool cell_order) {
+  const double r = 2.5e-6, rho = 1400;  // 5 um coal particles (the paper's Table 4)
+  const double box = std::cbrt(n * (4.0 / 3.0) * std::numbers::pi * r * r * r / phi);
+  dem::DemSetup s;
+  s.domain_lo = {0, 0, 0};
+  s.domain_hi = {box, box, box};
+  s.periodic = {true, true, true};
+  set_material(s, model, r, rho);
   dem::DemSystem sys(s);
   std::mt19937_64 rng(42);
   std::uniform_real_distribution<double> u(0, box), uv(-1, 1);
@@ -111,21 +117,7 @@ double slot_rate(const std::string& model, bool mesh, bool quick) {
   s.domain_hi = {lx, ly, lz};
   s.periodic = {true, true, false};
   s.gravity = {0, 0, -9.81e3};  // settles the bed onto the floor within the warm-up
-  s.contact_model = model;
-  s.contact.restitution = 0.6;
-  s.contact.friction = 0.3;
-  double k_n = 1.0;
-  if (model == "linear") {
-    s.contact.normal_stiffness = k_n;
-  } else {
-    s.contact.youngs_modulus = 0.99e9;
-    s.contact.poisson_ratio = 0.31;
-    s.contact.surface_energy = model == "jkr" ? 3e-3 : 0.0;
-    const double e_star = 0.99e9 / (2 * (1 - 0.31 * 0.31)), r_star = r / 2;
-    k_n = 4.0 / 3.0 * e_star * std::cbrt(9 * std::numbers::pi * 3e-3 * r_star * r_star / e_star);
-  }
-  const double m = rho * 4.0 / 3.0 * std::numbers::pi * r * r * r;
-  s.substep = std::sqrt(m / k_n) / 25;
+  set_material(s, model, r, rho);
   if (mesh) {  // 2 x 5000 triangles
     s.surfaces.push_back(wall_mesh(lx, ly, 0, 50, false));
     s.surfaces.push_back(wall_mesh(lx, ly, lz, 50, true));

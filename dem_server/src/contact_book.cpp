@@ -50,7 +50,7 @@ void ContactBook::configure(const DemSetup& setup, const std::vector<PlaneWall>&
   // The triangles are binned once for a reach (they do not move); again only when it grows.
   const double reach = max_radius + wall_hold_margin_ + skin_;
   if (!setup.surfaces.empty() && reach > surface_reach_) {
-    surfaces_.configure(setup, max_radius, reach);
+    surfaces_.configure(setup, reach);
     surface_reach_ = reach;
   }
   surfaces_.resize(n_particles);

@@ -31,7 +31,7 @@ int vertex_of(geom::Feature f) { return static_cast<int>(f) - static_cast<int>(g
 
 }  // namespace
 
-void SurfaceContacts::configure(const DemSetup& setup, double /*max_radius*/, double reach) {
+void SurfaceContacts::configure(const DemSetup& setup, double reach) {
   triangles_.clear();
   for (std::size_t s = 0; s < setup.surfaces.size(); ++s) {
     const geom::Surface& surface = setup.surfaces[s];
@@ -261,7 +261,7 @@ void SurfaceContacts::home(std::size_t i) {
 
 // The touch is a local minimum of the distance over its surface (not over a nearer
 // neighbouring feature) and the first report of its feature.
-bool SurfaceContacts::keeps(const Touch& t, const std::vector<Touch>& all, const Vec3& /*x*/) const {
+bool SurfaceContacts::keeps(const Touch& t, const std::vector<Touch>& all) const {
   const Tri& tri = triangles_[t.tri];
   if (t.feature == geom::Feature::kFace) return true;
   if (geom::is_edge(t.feature)) {
@@ -440,7 +440,7 @@ void SurfaceContacts::particle_forces(const Model& model, const std::vector<doub
   }
   kept_.clear();
   for (const Touch& t : touches_) {
-    if (!keeps(t, touches_, x)) continue;
+    if (!keeps(t, touches_)) continue;
     bool same = false;  // one contact reported through two features (to rounding)
     for (const Touch& k : kept_)
       same = same || (triangles_[k.tri].surface == triangles_[t.tri].surface &&

@@ -59,7 +59,7 @@ class SurfaceContacts {
   static constexpr std::uint32_t kNone = 0xffffffffu;
 
   // Flattens the surfaces, builds their adjacency and the triangle grid over the box.
-  void configure(const DemSetup& setup, double max_radius, double reach);
+  void configure(const DemSetup& setup, double reach);
   bool empty() const { return triangles_.empty(); }
   std::size_t triangle_count() const { return triangles_.size(); }
 
@@ -105,7 +105,7 @@ class SurfaceContacts {
   void build_adjacency(const DemSetup& setup);
   void find_patches();
   void home(std::size_t i);
-  bool keeps(const Touch& t, const std::vector<Touch>& all, const Vec3& x) const;
+  bool keeps(const Touch& t, const std::vector<Touch>& all) const;
   // The projection of xs onto the triangle's plane lies in the triangle (its rim included): a
   // face touch, by the one test both of particle_forces' paths use.
   static bool over_face(const Tri& t, const Vec3& xs) {

@@ -258,15 +258,17 @@ void flood_outside_band(const Lattice& L, Band& band, const std::vector<Surface>
   }
 }
 
-void check_arguments(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const Vec3& origin, double dx,
+// The lattice and the surfaces (`solid`: the mask, resized when empty; null: no mask).
+void check_arguments(std::vector<std::uint8_t>* solid, int nx, int ny, int nz, const Vec3& origin, double dx,
                      const std::vector<Surface>& surfaces) {
   if (nx <= 0 || ny <= 0 || nz <= 0) throw std::invalid_argument("mark_solid_surfaces: nx, ny, nz must be positive");
   if (!(dx > 0) || !std::isfinite(dx))
     throw std::invalid_argument("mark_solid_surfaces: dx must be positive and finite");
   if (!origin.allFinite()) throw std::invalid_argument("mark_solid_surfaces: the origin must be finite");
   const std::size_t cells = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny) * static_cast<std::size_t>(nz);
-  if (solid.empty()) solid.assign(cells, 0);
-  if (solid.size() != cells) throw std::invalid_argument("mark_solid_surfaces: the mask must hold nx*ny*nz flags");
+  if (solid && solid->empty()) solid->assign(cells, 0);
+  if (solid && solid->size() != cells)
+    throw std::invalid_argument("mark_solid_surfaces: the mask must hold nx*ny*nz flags");
   for (const Surface& s : surfaces)
     if (const auto problem = surface_problem(s))
       throw std::invalid_argument("mark_solid_surfaces: surface \"" + s.name + "\": " + *problem);
@@ -276,7 +278,7 @@ void check_arguments(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, c
 
 void mark_solid_surfaces(std::vector<std::uint8_t>& solid, int nx, int ny, int nz, const Vec3& origin, double dx,
                          const std::vector<Surface>& surfaces, std::array<bool, 3> periodic) {
-  check_arguments(solid, nx, ny, nz, origin, dx, surfaces);
+  check_arguments(&solid, nx, ny, nz, origin, dx, surfaces);
   const Lattice L{{nx, ny, nz}, origin, dx, periodic};
   std::vector<Normals> normals;
   normals.reserve(surfaces.size());
@@ -334,8 +336,7 @@ std::vector<std::pair<std::int64_t, Near>> cells_near_triangles(const Lattice& L
 std::vector<CellFraction> cut_cell_fractions(int nx, int ny, int nz, const Vec3& origin, double dx,
                                              const std::vector<Surface>& surfaces, std::array<bool, 3> periodic,
                                              int points) {
-  std::vector<std::uint8_t> unused;
-  check_arguments(unused, nx, ny, nz, origin, dx, surfaces);
+  check_arguments(nullptr, nx, ny, nz, origin, dx, surfaces);
   if (points < 1 || points > 32) throw std::invalid_argument("cut_cell_fractions: points must be in [1, 32]");
   const Lattice L{{nx, ny, nz}, origin, dx, periodic};
   std::vector<Normals> normals;

@@ -9,6 +9,17 @@
 
 namespace test_helpers {
 
+// Two particles in a closed box, linear contacts (line numbers: the particles are on lines 6, 7).
+inline constexpr const char* kDem = R"(domain { size { x: 1e-3 y: 1e-3 z: 1e-3 } }
+gravity { z: -9.81 }
+time { steps: 10 dt: 1e-4 }
+particles {
+  normal_stiffness: 10
+  particle { radius: 1e-4 density: 2500 position { x: 5e-4 y: 5e-4 z: 5e-4 } }
+  particle { radius: 1e-4 density: 2500 position { x: 2e-4 y: 5e-4 z: 5e-4 } }
+}
+)";
+
 // What parse_scene says of `text` (labelled s.pbtxt), or "accepted".
 inline std::string refusal(const std::string& text) {
   try {

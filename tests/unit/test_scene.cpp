@@ -13,6 +13,7 @@
 
 namespace {
 
+using test_helpers::kDem;
 using test_helpers::refusal;
 using test_helpers::replace;
 
@@ -29,16 +30,6 @@ fluid {
   pressure_gradient { x: 1e7 }
 }
 time { steps: 10 }
-)";
-
-const char* kDem = R"(domain { size { x: 1e-3 y: 1e-3 z: 1e-3 } }
-gravity { z: -9.81 }
-time { steps: 10 dt: 1e-4 }
-particles {
-  normal_stiffness: 10
-  particle { radius: 1e-4 density: 2500 position { x: 5e-4 y: 5e-4 z: 5e-4 } }
-  particle { radius: 1e-4 density: 2500 position { x: 2e-4 y: 5e-4 z: 5e-4 } }
-}
 )";
 
 TEST(Scene, DerivesLatticeParametersOfTable4) {

@@ -16,6 +16,7 @@
 
 namespace {
 
+using test_helpers::kDem;
 using test_helpers::refusal;
 using test_helpers::replace;
 
@@ -118,17 +119,6 @@ TEST(SceneParticles, OverlapCheckReportsTheFirstPairOfABruteForceSearch) {
 }
 
 // ---- class 1: every derived particle quantity finite and in range, before any server ----------------
-
-// Two particles in a closed box, linear contacts (line numbers: the particles are on lines 6, 7).
-const char* kDem = R"(domain { size { x: 1e-3 y: 1e-3 z: 1e-3 } }
-gravity { z: -9.81 }
-time { steps: 10 dt: 1e-4 }
-particles {
-  normal_stiffness: 10
-  particle { radius: 1e-4 density: 2500 position { x: 5e-4 y: 5e-4 z: 5e-4 } }
-  particle { radius: 1e-4 density: 2500 position { x: 2e-4 y: 5e-4 z: 5e-4 } }
-}
-)";
 
 // A box of 1 m with three particles of about 1 kg (r = 5 cm, 2000 kg/m^3) on lines 6-8.
 const char* kHeavy = R"(domain { size { x: 1 y: 1 z: 1 } }
