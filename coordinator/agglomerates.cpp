@@ -45,6 +45,7 @@ std::vector<Agglomerate> find_agglomerates(const std::vector<std::int64_t>& ids,
     for (std::size_t q = 0; q < queue.size(); ++q) {
       const std::size_t i = queue[q];
       g.ids.push_back(ids[i]);
+      g.positions.push_back(unwrapped[i]);
       for (int a = 0; a < 3; ++a) g.centre[a] += unwrapped[i][a];
       for (std::size_t k = degree[i]; k < degree[i + 1]; ++k) {
         const std::size_t j = adj[k];
@@ -63,6 +64,45 @@ std::vector<Agglomerate> find_agglomerates(const std::vector<std::int64_t>& ids,
   }
   std::stable_sort(out.begin(), out.end(),
                    [](const Agglomerate& a, const Agglomerate& b) { return a.ids.size() > b.ids.size(); });
+  return out;
+}
+
+double distance_from_centreline(const std::array<double, 3>& x, const Centreline& line,
+                                const std::array<double, 3>& box_size, const std::array<bool, 3>& periodic) {
+  double d2 = 0;
+  for (int a = 0; a < 3; ++a) {
+    if (a == line.axis) continue;
+    double d = x[a] - line.point[a];
+    if (periodic[a]) d -= box_size[a] * std::round(d / box_size[a]);
+    d2 += d * d;
+  }
+  return std::sqrt(d2);
+}
+
+AgglomerateReading read_agglomerate(const Agglomerate& g, const std::function<double(std::int64_t)>& radius_of,
+                                    const std::function<bool(std::int64_t)>& touches_wall, const Centreline& line,
+                                    const std::array<double, 3>& origin, const std::array<double, 3>& box_size,
+                                    const std::array<bool, 3>& periodic) {
+  AgglomerateReading out;
+  std::array<double, 3> lo{}, hi{};
+  for (std::size_t k = 0; k < g.ids.size(); ++k) {
+    const double r = radius_of(g.ids[k]);
+    const auto& x = g.positions[k];
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = k == 0 ? x[a] - r : std::min(lo[a], x[a] - r);
+      hi[a] = k == 0 ? x[a] + r : std::max(hi[a], x[a] + r);
+    }
+    const double d = distance_from_centreline(x, line, box_size, periodic);
+    if (out.far_id < 0 || d > out.far_distance) out.far_id = g.ids[k], out.far_distance = d;
+    if (out.near_id < 0 || d < out.near_distance) out.near_id = g.ids[k], out.near_distance = d;
+    out.wall_members += touches_wall(g.ids[k]) ? 1 : 0;
+  }
+  for (int a = 0; a < 3; ++a) {
+    double c = 0.5 * (lo[a] + hi[a]);
+    if (periodic[a]) c -= box_size[a] * std::floor((c - origin[a]) / box_size[a]);
+    out.box_centre[a] = c;
+  }
+  out.box_distance = distance_from_centreline(out.box_centre, line, box_size, periodic);
   return out;
 }
 

@@ -91,6 +91,7 @@ void write_checkpoint(const ResolvedScene& s_, const RunOptions& opt_, const Run
   *co->mutable_states() = st.states;
   *co->mutable_loads() = st.loads;
   co->mutable_contact_pairs()->Assign(st.contact_pairs.begin(), st.contact_pairs.end());
+  co->mutable_wall_contacts()->Assign(st.wall_contacts.begin(), st.wall_contacts.end());
   co->set_checkpoint_every(opt_.checkpoint_every);
   co->set_max_mach(st.max_mach);
   co->set_max_overlap(st.max_overlap);
@@ -140,6 +141,7 @@ void restore_checkpoint(const ck::Checkpoint& c, const ResolvedScene& s_, RunSta
   st.states = co.states();
   st.loads = co.loads();
   st.contact_pairs.assign(co.contact_pairs().begin(), co.contact_pairs().end());
+  st.wall_contacts.assign(co.wall_contacts().begin(), co.wall_contacts().end());
   st.max_mach = co.max_mach();
   st.max_overlap = co.max_overlap();
   st.max_particle_speed = co.max_particle_speed();

@@ -125,7 +125,10 @@ void CouplingLoop::hub_step() {
   ledger_.dem_seconds += a.compute_seconds();
   if (fluid_split_) split_dem_seconds_ = a.compute_seconds();
   st_.states = a.particles();
-  if (event) st_.contact_pairs.assign(a.contact_pairs().begin(), a.contact_pairs().end());
+  if (event) {
+    st_.contact_pairs.assign(a.contact_pairs().begin(), a.contact_pairs().end());
+    st_.wall_contacts.assign(a.wall_contacts().begin(), a.wall_contacts().end());
+  }
   st_.max_particle_speed = std::max(st_.max_particle_speed, lbmdem::max_particle_speed(st_.states));
   st_.step = target;
 }
@@ -221,7 +224,10 @@ void CouplingLoop::direct_to_next_event() {
   st_.step = reached - 1;  // until step `reached` passes the hub's checks
   if (reached == target) checks_.fluid_health(a.health(), target);
   take_dem(reached);
-  if (reached == target) st_.contact_pairs.assign(c.dem().contact_pairs().begin(), c.dem().contact_pairs().end());
+  if (reached == target) {
+    st_.contact_pairs.assign(c.dem().contact_pairs().begin(), c.dem().contact_pairs().end());
+    st_.wall_contacts.assign(c.dem().wall_contacts().begin(), c.dem().wall_contacts().end());
+  }
   st_.step = reached;
 }
 

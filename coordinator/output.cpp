@@ -115,6 +115,7 @@ struct FrameRecord {
   std::int64_t step = 0;
   double time = 0;
   std::uint64_t n = 0;  // particle count (particle frames)
+  bool readings = false;  // the particle frame has agglomerate and wall_contact
 };
 
 }  // namespace
@@ -164,13 +165,14 @@ struct RunWriter::Impl {
     write_int64_attr(root, "nx", attributes.nx, where);
     write_int64_attr(root, "ny", attributes.ny, where);
     write_int64_attr(root, "nz", attributes.nz, where);
-    {
-      const std::string what = "writing attribute origin on /";
+    write_int64_attr(root, "centreline_axis", attributes.centreline_axis, where);
+    for (const auto& [name, v] : {std::pair{"origin", &attributes.origin}, std::pair{"centreline_point", &attributes.centreline_point}}) {
+      const std::string what = std::string("writing attribute ") + name + " on /";
       const hsize_t dims[1] = {3};
       Handle space = checked(H5Screate_simple(1, dims, nullptr), H5Sclose, what);
       Handle attr =
-          checked(H5Acreate2(root, "origin", H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose, what);
-      check(H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, attributes.origin.data()), what);
+          checked(H5Acreate2(root, name, H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose, what);
+      check(H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, v->data()), what);
     }
     {
       // Fixed-length, null-padded UTF-8 string (h5py reads it as bytes; size >= 1 is required).
@@ -268,10 +270,11 @@ struct RunWriter::Impl {
       << "          <DataItem Dimensions=\"" << n3 << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << h5
       << "position</DataItem>\n"
       << "        </Geometry>\n";
-    auto attr = [&](const char* aname, const char* type, const std::string& dims, const char* number_type) {
+    auto attr = [&](const char* aname, const char* type, const std::string& dims, const char* number_type,
+                    int precision = 8) {
       s << "        <Attribute Name=\"" << aname << "\" AttributeType=\"" << type << "\" Center=\"Node\">\n"
         << "          <DataItem Dimensions=\"" << dims << "\" NumberType=\"" << number_type
-        << "\" Precision=\"8\" Format=\"HDF\">" << h5 << aname << "</DataItem>\n"
+        << "\" Precision=\"" << precision << "\" Format=\"HDF\">" << h5 << aname << "</DataItem>\n"
         << "        </Attribute>\n";
     };
     attr("id", "Scalar", n, "Int");
@@ -281,6 +284,10 @@ struct RunWriter::Impl {
     attr("hydro_force", "Vector", n3, "Float");
     attr("hydro_torque", "Vector", n3, "Float");
     attr("contact_force", "Vector", n3, "Float");
+    if (rec.readings) {
+      attr("agglomerate", "Scalar", n, "Int");
+      attr("wall_contact", "Scalar", n, "UChar", 1);
+    }
     s << "      </Grid>\n";
     return s.str();
   }
@@ -456,7 +463,8 @@ RunWriter::RunWriter(const fs::path& dir, const RunAttributes& attributes, std::
       m.check(H5Ocopy(src.get(), path.c_str(), m.file.get(), path.c_str(), H5P_DEFAULT, H5P_DEFAULT),
               "copying " + path + " from " + old.string());
       Handle g = m.checked(H5Gopen2(m.file.get(), path.c_str(), H5P_DEFAULT), H5Gclose, "opening " + path);
-      FrameRecord rec{step, read_time_attr(g.get()), fields ? 0 : dataset_rows(g.get(), "id")};
+      FrameRecord rec{step, read_time_attr(g.get()), fields ? 0 : dataset_rows(g.get(), "id"),
+                      !fields && H5Lexists(g.get(), "agglomerate", H5P_DEFAULT) > 0};
       if (fields) {
         m.field_steps.insert(step);
         m.field_frames.push_back(rec);
@@ -540,10 +548,15 @@ void RunWriter::write_particles(const ParticleFrame& frame) {
   require(frame.hydro_force, "hydro_force", 3);
   require(frame.hydro_torque, "hydro_torque", 3);
   require(frame.contact_force, "contact_force", 3);
+  const bool readings = !frame.agglomerate.empty() || !frame.wall_contact.empty();
+  if (readings && (frame.agglomerate.size() != n || frame.wall_contact.size() != n || frame.contact_pairs.size() % 2))
+    throw std::invalid_argument(where +
+                                "agglomerate and wall_contact must both have id.size() values, or neither; "
+                                "contact_pairs [M][2]");
   if (m.particle_steps.count(frame.step))
     throw std::invalid_argument(where + "a particle frame for this step was already written");
 
-  const FrameRecord rec{frame.step, frame.time, static_cast<std::uint64_t>(n)};
+  const FrameRecord rec{frame.step, frame.time, static_cast<std::uint64_t>(n), readings};
   const std::string path = "/particles/" + step_name(frame.step);
   const auto N = static_cast<hsize_t>(n);
   {
@@ -558,6 +571,12 @@ void RunWriter::write_particles(const ParticleFrame& frame) {
                                                                           {"contact_force", &frame.contact_force}};
     for (const auto& [name, v] : vectors)
       m.write_dataset(g.get(), path, name, {N, 3}, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, v->data());
+    if (readings) {
+      m.write_dataset(g.get(), path, "agglomerate", {N}, H5T_STD_I64LE, H5T_NATIVE_INT64, frame.agglomerate.data());
+      m.write_dataset(g.get(), path, "wall_contact", {N}, H5T_STD_U8LE, H5T_NATIVE_UINT8, frame.wall_contact.data());
+      m.write_dataset(g.get(), path, "contact_pairs", {hsize_t(frame.contact_pairs.size() / 2), 2}, H5T_STD_I64LE,
+                      H5T_NATIVE_INT64, frame.contact_pairs.data());
+    }
   }
   m.flush();
   m.particle_steps.insert(frame.step);

@@ -1,10 +1,13 @@
 // Run output of the coordinator (DESIGN.md section 7, contract): DIR/run.h5 and DIR/run.xdmf.
 //
-// run.h5 root attributes: dx, dt, dem_substeps, rho0, nx, ny, nz, origin (SI), scene (text).
+// run.h5 root attributes: dx, dt, dem_substeps, rho0, nx, ny, nz, origin (SI), scene (text),
+//     centreline_point [3], centreline_axis (the line agglomerate distances are measured from).
 // /fields/<step as 10 digits>/{density, velocity, solid_fraction}: SI, C order [z][y][x]
 //     (velocity [z][y][x][3]), attributes step, time.
 // /particles/<step as 10 digits>/{id, radius, position, velocity, angular_velocity, hydro_force,
-//     hydro_torque, contact_force}: SI, [N] or [N][3], attributes step, time.
+//     hydro_torque, contact_force}: SI, [N] or [N][3], attributes step, time; when the frame has
+//     them, agglomerate [N] (int64, the particle's agglomerate at the frame, 0 the largest),
+//     wall_contact [N] (uint8, 1: touches a wall or surface) and contact_pairs [M][2] (int64 ids).
 // The file is flushed after every frame, so a run that stops early leaves a readable file with
 // every completed frame; run.xdmf is rewritten after every frame for the same reason.
 #pragma once
@@ -25,6 +28,8 @@ struct RunAttributes {
   int nx = 0, ny = 0, nz = 0;  // 0 when the scene has no fluid
   std::array<double, 3> origin{};
   std::string scene_text;
+  std::array<double, 3> centreline_point{};
+  int centreline_axis = 0;
 };
 
 struct FieldFrame {  // SI units
@@ -42,6 +47,9 @@ struct ParticleFrame {  // SI units, [N] or [N][3] flattened row-major
   std::vector<double> radius;
   std::vector<double> position, velocity, angular_velocity;
   std::vector<double> hydro_force, hydro_torque, contact_force;
+  std::vector<std::int64_t> agglomerate;   // [N] or empty (not written)
+  std::vector<std::uint8_t> wall_contact;  // [N] or empty (not written)
+  std::vector<std::int64_t> contact_pairs;  // [M][2], written with the two above
 };
 
 // Throws OutputError (a std::runtime_error) naming the file when it cannot be created or written.

@@ -13,6 +13,8 @@
 #include <iomanip>
 #include <iostream>
 #include <sstream>
+#include <unordered_map>
+#include <unordered_set>
 
 namespace coord {
 
@@ -78,10 +80,10 @@ void check_output_space(const std::filesystem::path& dir, const ResolvedScene& s
 std::vector<Agglomerate> run_agglomerates(const ResolvedScene& s_, const RunState& st) {
   std::vector<std::int64_t> ids(st.states.id().begin(), st.states.id().end());
   std::vector<double> pos(st.states.position().begin(), st.states.position().end());
-  auto groups = find_agglomerates(ids, pos, st.contact_pairs, s_.size, s_.periodic);
+  auto groups = find_agglomerates(ids, pos, st.contact_pairs, s_.size, s_.particle_periodic);
   for (auto& g : groups)  // back into the box
     for (int a = 0; a < 3; ++a)
-      if (s_.periodic[a]) g.centre[a] -= s_.size[a] * std::floor((g.centre[a] - s_.origin[a]) / s_.size[a]);
+      if (s_.particle_periodic[a]) g.centre[a] -= s_.size[a] * std::floor((g.centre[a] - s_.origin[a]) / s_.size[a]);
   return groups;
 }
 
@@ -110,9 +112,25 @@ void RunRecord::lock_directory() {
   }
 }
 
+Centreline run_centreline(const ResolvedScene& s) {
+  Centreline line;
+  for (int a = 0; a < 3; ++a) line.point[a] = s.origin[a] + 0.5 * s.size[a];
+  if (s.has_fluid)
+    for (int a = 1; a < 3; ++a)
+      if (std::abs(s.fluid.pressure_gradient[a]) > std::abs(s.fluid.pressure_gradient[line.axis])) line.axis = a;
+  return line;
+}
+
 RunRecord::RunRecord(const ResolvedScene& scene, const RunOptions& options, std::ostream& log, const RunState& state,
                      TimeLedger& ledger, ServerSet& servers)
-    : s_(scene), opt_(options), log_(log), st_(state), ledger_(ledger), servers_(servers), tty_(isatty(2)) {}
+    : s_(scene),
+      opt_(options),
+      log_(log),
+      st_(state),
+      ledger_(ledger),
+      servers_(servers),
+      tty_(isatty(2)),
+      centreline_(run_centreline(scene)) {}
 
 void RunRecord::begin(std::int64_t resume_step) {
   RunAttributes attr;
@@ -120,6 +138,8 @@ void RunRecord::begin(std::int64_t resume_step) {
   attr.dem_substeps = s_.dem_substeps;
   attr.origin = s_.origin;
   attr.scene_text = s_.text;
+  attr.centreline_point = centreline_.point;
+  attr.centreline_axis = centreline_.axis;
   if (s_.has_fluid) {
     attr.dx = s_.fluid.dx;
     attr.rho0 = s_.fluid.rho0;
@@ -141,7 +161,15 @@ void RunRecord::begin(std::int64_t resume_step) {
     std::error_code ec;
     std::filesystem::remove(opt_.out_dir / "summary.json", ec);
   }
-  open_series(resume_step);
+  open_csv("series.csv",
+           "step,time,mean_ux,mean_uy,mean_uz,max_fluid_speed,particles,mean_x,mean_y,mean_z,mean_vx,mean_vy,mean_vz,"
+           "kinetic_energy,max_overlap_ratio,agglomerates,largest_agglomerate,wall_seconds,mlups\n",
+           resume_step, series_);
+  if (s_.has_particles)
+    open_csv("agglomerates.csv",
+             "step,time,agglomerate,size,centre_x,centre_y,centre_z,box_x,box_y,box_z,box_distance,far_id,far_distance,"
+             "near_id,near_distance,wall_members\n",
+             resume_step, agglomerates_);
 }
 
 void RunRecord::write_fields(std::int64_t step) {
@@ -203,6 +231,20 @@ void RunRecord::write_particles(std::int64_t step) {
   frame.hydro_force.resize(3 * std::size_t(n), 0.0);
   frame.hydro_torque.assign(st_.loads.torque().begin(), st_.loads.torque().end());
   frame.hydro_torque.resize(3 * std::size_t(n), 0.0);
+  // The agglomerates and wall contacts of the frame's step (the DEM reports them at every
+  // output and report step).
+  frame.agglomerate.assign(std::size_t(n), 0);
+  frame.wall_contact.assign(std::size_t(n), 0);
+  {
+    std::unordered_map<std::int64_t, std::size_t> index;
+    for (int i = 0; i < n; ++i) index[frame.id[std::size_t(i)]] = std::size_t(i);
+    const auto groups = run_agglomerates(s_, st_);
+    for (std::size_t k = 0; k < groups.size(); ++k)
+      for (std::int64_t id : groups[k].ids) frame.agglomerate[index.at(id)] = std::int64_t(k);
+    for (std::int64_t id : st_.wall_contacts)
+      if (const auto it = index.find(id); it != index.end()) frame.wall_contact[it->second] = 1;
+    frame.contact_pairs = st_.contact_pairs;
+  }
   for (const std::vector<double>* v : {&frame.radius, &frame.position, &frame.velocity, &frame.angular_velocity,
                                        &frame.contact_force, &frame.hydro_force, &frame.hydro_torque})
     for (double x : *v)
@@ -227,6 +269,7 @@ void RunRecord::report(std::int64_t step) {
     const auto groups = run_agglomerates(s_, st_);
     for (const auto& g : groups) agglomerate_count += g.ids.size() > 1;
     if (!groups.empty()) largest = std::int64_t(groups.front().ids.size());
+    write_agglomerate_rows(step, groups);
   }
   double pvx = 0, pvy = 0, pvz = 0, px = 0, py = 0, pz = 0;
   for (int i = 0; i < n; ++i) {
@@ -274,6 +317,26 @@ void RunRecord::report(std::int64_t step) {
     std::cerr << line.str() << "\n";
 }
 
+// agglomerates.csv: a row per agglomerate (singles too) of the report step.
+void RunRecord::write_agglomerate_rows(std::int64_t step, const std::vector<Agglomerate>& groups) {
+  std::unordered_map<std::int64_t, double> radius;
+  for (int i = 0; i < st_.states.id_size(); ++i) radius[st_.states.id(i)] = st_.states.radius(i);
+  std::unordered_set<std::int64_t> wall(st_.wall_contacts.begin(), st_.wall_contacts.end());
+  for (std::size_t k = 0; k < groups.size(); ++k) {
+    const Agglomerate& g = groups[k];
+    const AgglomerateReading a = read_agglomerate(
+        g, [&](std::int64_t id) { return radius.at(id); }, [&](std::int64_t id) { return wall.count(id) > 0; },
+        centreline_, s_.origin, s_.size, s_.particle_periodic);
+    agglomerates_ << step << ',' << step * s_.dt << ',' << k << ',' << g.ids.size();
+    for (double c : g.centre) agglomerates_ << ',' << c;
+    for (double c : a.box_centre) agglomerates_ << ',' << c;
+    agglomerates_ << ',' << a.box_distance << ',' << a.far_id << ',' << a.far_distance << ',' << a.near_id << ','
+                  << a.near_distance << ',' << a.wall_members << '\n';
+  }
+  agglomerates_.flush();
+  if (!agglomerates_) throw OutputError((opt_.out_dir / "agglomerates.csv").string() + ": write failed");
+}
+
 void RunRecord::end_progress_line() {
   if (tty_ && opt_.progress) std::cerr << "\n";
 }
@@ -285,20 +348,18 @@ std::vector<std::string> RunRecord::close() {
   } catch (const std::exception& e) {
     failed.push_back(std::string("could not close run.h5: ") + e.what());
   }
-  if (series_.is_open()) {
-    series_.close();
-    if (series_.fail()) failed.push_back((opt_.out_dir / "series.csv").string() + ": could not be closed");
+  for (auto& [file, name] : {std::pair{&series_, "series.csv"}, std::pair{&agglomerates_, "agglomerates.csv"}}) {
+    if (!file->is_open()) continue;
+    file->close();
+    if (file->fail()) failed.push_back((opt_.out_dir / name).string() + ": could not be closed");
   }
   return failed;
 }
 
-// series.csv: new, or on resume the rows up to the checkpoint's step kept and the later ones
-// (which the resumed run writes again) dropped.
-void RunRecord::open_series(std::int64_t keep_through_step) {
-  const auto path = opt_.out_dir / "series.csv";
-  const char* header =
-      "step,time,mean_ux,mean_uy,mean_uz,max_fluid_speed,particles,mean_x,mean_y,mean_z,mean_vx,mean_vy,mean_vz,"
-      "kinetic_energy,max_overlap_ratio,agglomerates,largest_agglomerate,wall_seconds,mlups\n";
+// A CSV file of rows by step (series.csv, agglomerates.csv): new, or on resume the rows up to the
+// checkpoint's step kept and the later ones (which the resumed run writes again) dropped.
+void RunRecord::open_csv(const char* name, const char* header, std::int64_t keep_through_step, std::ofstream& out) {
+  const auto path = opt_.out_dir / name;
   std::string kept = header;
   if (keep_through_step >= 0) {
     std::ifstream in(path);
@@ -314,10 +375,10 @@ void RunRecord::open_series(std::int64_t keep_through_step) {
       if (end && *end == ',' && step <= keep_through_step) kept += line + "\n";
     }
   }
-  series_.open(path, std::ios::trunc);
-  if (!series_) throw OutputError(path.string() + ": cannot write");
-  series_ << kept;
-  series_ << std::setprecision(10);
+  out.open(path, std::ios::trunc);
+  if (!out) throw OutputError(path.string() + ": cannot write");
+  out << kept;
+  out << std::setprecision(10);
 }
 
 }  // namespace coord

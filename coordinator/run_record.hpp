@@ -28,6 +28,10 @@ void check_output_dir(const std::filesystem::path& dir);
 // of the --out file system, before any server starts. Throws InputError naming the scene.
 void check_output_space(const std::filesystem::path& dir, const ResolvedScene& scene);
 
+// The line through the box centre along the largest component of the pressure gradient (x
+// without one): a duct's centreline.
+Centreline run_centreline(const ResolvedScene& scene);
+
 // The agglomerates of the run's latest states and contact pairs, centres back in the box.
 std::vector<Agglomerate> run_agglomerates(const ResolvedScene& scene, const RunState& state);
 
@@ -58,7 +62,8 @@ class RunRecord {
   void write_summary(const std::string& status, const std::string& message) const;
 
  private:
-  void open_series(std::int64_t keep_through_step);
+  void open_csv(const char* name, const char* header, std::int64_t keep_through_step, std::ofstream& out);
+  void write_agglomerate_rows(std::int64_t step, const std::vector<Agglomerate>& groups);
   void lock_directory();
 
   const ResolvedScene& s_;
@@ -68,11 +73,12 @@ class RunRecord {
   TimeLedger& ledger_;
   ServerSet& servers_;
   std::unique_ptr<RunWriter> writer_;
-  std::ofstream series_;
+  std::ofstream series_, agglomerates_;  // series.csv; agglomerates.csv (scenes with particles)
   int lock_fd_ = -1;                   // DIR/run.lock, held from begin() to the end of the run
   bool began_ = false;                 // the servers accepted the scene and the output was started
   bool tty_ = false;                   // the progress line rewrites itself on a terminal
   std::vector<double> last_ux_plane_;  // u_x on the duct error plane at the last field frame
+  Centreline centreline_;              // agglomerate distances are measured from it
 };
 
 }  // namespace coord

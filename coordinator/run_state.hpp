@@ -19,6 +19,7 @@ struct RunState {
   lbmdem::coupling::Health fluid_health, dem_health;
   bool have_fluid_health = false;
   std::vector<std::int64_t> contact_pairs;  // id pairs at the last event step
+  std::vector<std::int64_t> wall_contacts;  // ids of the particles touching a wall then
   double max_mach = 0, max_overlap = 0, max_particle_speed = 0;
   std::int64_t coupled_requests = 0;  // requests to the fluid server that carried particles
 };

@@ -82,6 +82,12 @@ struct ResolvedScene {
   std::optional<int> duct_error_plane;
 
   lbmdem::coupling::DemSetup dem;  // SI, ready to send
+  // particles.fill: the particles placed are appended to scene.particles after the
+  // `listed_particles` given one by one; filled_by[i] is the fill of placed particle i; one line
+  // per fill for `check`.
+  int listed_particles = 0;
+  std::vector<int> filled_by;
+  std::vector<std::string> fill_notes;
   // The duration of the shortest collision the particles can have at the scene's impact speed [s]
   // (scene_particles.cpp, dem::ContactLaw), and how it was found.
   double dem_contact_time = 0;

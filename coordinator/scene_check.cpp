@@ -43,6 +43,7 @@ void print_check(const ResolvedScene& r, std::ostream& out) {
     out << "particles: " << n << ", diameter " << dmin << " .. " << dmax << " m";
     if (r.has_fluid) out << " (" << dmin / r.fluid.dx << " .. " << dmax / r.fluid.dx << " cells)";
     out << ", contact model " << r.dem.contact_model() << "\n";
+    for (const auto& note : r.fill_notes) out << "  " << note << "\n";
     const double sub = r.dt / r.dem_substeps;
     out << "  DEM step = dt/" << r.dem_substeps << " = " << sub << " s; contact time " << r.dem_contact_time << " s ("
         << r.dem_contact_estimate << "); ratio " << sub / r.dem_contact_time << " (limit 0.2)\n";

@@ -24,7 +24,7 @@ namespace sc = lbmdem::scene;
 
 namespace {
 
-using Plane = std::pair<std::array<double, 3>, std::array<double, 3>>;  // point, unit normal
+using Plane = PlaneList::value_type;  // point, unit normal
 
 // What the later checks use of each particle: its mass as the DEM computes it [kg].
 struct ParticleList {
@@ -250,7 +250,8 @@ ParticleList resolve_particle_list(const Where& root, const Where& wp, const sc:
   if (!r.surfaces.empty() || !r.obstacle_surfaces.empty()) clearance.emplace(r, max_radius);
   for (int i = 0; i < P.particle_size(); ++i) {
     const auto& p = P.particle(i);
-    const Where w = wp.child("particle", i);
+    const Where w = i < r.listed_particles ? wp.child("particle", i)
+                                           : wp.child("fill", r.filled_by[std::size_t(i - r.listed_particles)]);
     const std::int64_t id = p.has_id() ? p.id() : i;
     if (id < 0) w.fail("id", "must be >= 0");
     require_positive(w, "radius", p.has_radius(), p.radius(), "m");
@@ -749,7 +750,7 @@ void check_dem_step(const Where& root, const Where& wp, const sc::Particles& P, 
 
 void resolve_particles(const Where& root, ResolvedScene& r) {
   const sc::Scene& s = r.scene;
-  const int np = s.has_particles() ? s.particles().particle_size() : 0;
+  const int np = s.has_particles() ? s.particles().particle_size() + s.particles().fill_size() : 0;
   r.has_particles = np > 0;
   if (s.has_particles() && np == 0 && s.particles().wall_size() > 0)
     r.warnings.push_back("particles.wall given but no particles: walls ignored");
@@ -758,6 +759,7 @@ void resolve_particles(const Where& root, ResolvedScene& r) {
   const sc::Particles& P = s.particles();
   resolve_contact(wp, P, r.dem);
   const std::vector<Plane> planes = resolve_walls(root, wp, P, r);
+  resolve_fills(wp, planes, r);
   const ParticleList list = resolve_particle_list(root, wp, P, planes, r);
   refuse_overlaps(wp, r);
   check_dem_step(root, wp, P, list, r);

@@ -45,6 +45,13 @@ std::vector<Factor> dt_factors(const Where& root, const ResolvedScene& r);
 // expected flow; sets r.dt.
 void resolve_fluid(const Where& root, ResolvedScene& r);
 
+// Planes as the particles meet them: (a point, the unit normal into the free side).
+using PlaneList = std::vector<std::pair<std::array<double, 3>, std::array<double, 3>>>;
+
+// scene_fill.cpp: the particles of particles.fill placed and appended to r.scene's particle list
+// (r.listed_particles: those listed before them; r.filled_by: the fill of each placed one).
+void resolve_fills(const Where& wp, const PlaneList& planes, ResolvedScene& r);
+
 // scene_particles.cpp: the contact model and its parameters, the walls, the particles and the
 // DEM step against the contact time; fills r.dem.
 void resolve_particles(const Where& root, ResolvedScene& r);

@@ -375,11 +375,13 @@ pb::Envelope DemService::on_advance(const pb::Envelope& request) {
   health->set_max_speed(vmax);
   health->set_max_overlap_ratio(system_->max_overlap_ratio());
   health->set_kinetic_energy(system_->kinetic_energy());
-  if (adv.contacts())
+  if (adv.contacts()) {
     for (const auto& [a, b] : system_->contact_pairs()) {
       out->add_contact_pairs(a);
       out->add_contact_pairs(b);
     }
+    for (std::int64_t id : system_->wall_contact_ids()) out->add_wall_contacts(id);
+  }
   out->set_compute_seconds(seconds);
   return reply;
 }

@@ -243,4 +243,17 @@ std::vector<std::pair<std::int64_t, std::int64_t>> ContactBook::contact_pairs() 
   return pairs;
 }
 
+std::vector<std::int64_t> ContactBook::wall_contact_ids() const {
+  const std::size_t n = history_ids_.size();
+  const std::size_t nw = n > 0 ? wall_in_contact_.size() / n : 0;
+  std::vector<std::int64_t> ids;
+  for (std::size_t i = 0; i < n; ++i) {
+    bool touching = surfaces_.touching(i);
+    for (std::size_t w = 0; w < nw && !touching; ++w) touching = wall_in_contact_[i * nw + w] != 0;
+    if (touching) ids.push_back(history_ids_[i]);
+  }
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
 }  // namespace dem

@@ -129,6 +129,8 @@ class ContactBook {
                const std::vector<std::uint32_t>& surface_particle, const Particles& p, std::size_t n_walls);
 
   std::vector<std::pair<std::int64_t, std::int64_t>> contact_pairs() const;
+  // Ids of the particles (ascending) in contact with a wall or surface.
+  std::vector<std::int64_t> wall_contact_ids() const;
   std::size_t list_builds() const { return list_builds_; }
 
  private:

@@ -526,4 +526,6 @@ std::vector<std::pair<std::int64_t, std::int64_t>> DemSystem::contact_pairs() co
   return impl_->book.contact_pairs();
 }
 
+std::vector<std::int64_t> DemSystem::wall_contact_ids() const { return impl_->book.wall_contact_ids(); }
+
 }  // namespace dem

@@ -61,6 +61,8 @@ class SurfaceContacts {
   // Flattens the surfaces, builds their adjacency and the triangle grid over the box.
   void configure(const DemSetup& setup, double reach);
   bool empty() const { return triangles_.empty(); }
+  // Particle i holds a contact with some surface (JKR: including one held in tension).
+  bool touching(std::size_t i) const { return i < count_.size() && count_[i] > 0; }
   std::size_t triangle_count() const { return triangles_.size(); }
 
   // The candidates of every free particle (inv_mass != 0) within `reach_extra` beyond touching;

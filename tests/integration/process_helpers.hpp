@@ -37,6 +37,22 @@ particles {
 }
 )";
 
+// A dataset of run.h5 read whole as T (mem_type: H5T_NATIVE_DOUBLE, H5T_NATIVE_INT64, ...).
+template <class T>
+std::vector<T> read_dataset(const fs::path& file, const std::string& dataset, hid_t mem_type) {
+  hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  EXPECT_GE(f, 0) << file;
+  hid_t d = H5Dopen2(f, dataset.c_str(), H5P_DEFAULT);
+  EXPECT_GE(d, 0) << dataset;
+  hid_t space = H5Dget_space(d);
+  std::vector<T> v(std::size_t(H5Sget_simple_extent_npoints(space)));
+  if (!v.empty()) H5Dread(d, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+  H5Sclose(space);
+  H5Dclose(d);
+  H5Fclose(f);
+  return v;
+}
+
 inline fs::path out_dir(const std::string& tag) {
   fs::path p = fs::temp_directory_path() / ("lbmdem_it_" + tag + "_" + std::to_string(getpid()));
   fs::remove_all(p);

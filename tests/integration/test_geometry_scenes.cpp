@@ -22,17 +22,7 @@ using it::h5_groups;
 using it::out_dir;
 
 std::vector<double> read_doubles(const fs::path& file, const std::string& dataset) {
-  hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  EXPECT_GE(f, 0);
-  hid_t d = H5Dopen2(f, dataset.c_str(), H5P_DEFAULT);
-  EXPECT_GE(d, 0) << dataset;
-  hid_t space = H5Dget_space(d);
-  std::vector<double> v(std::size_t(H5Sget_simple_extent_npoints(space)));
-  H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
-  H5Sclose(space);
-  H5Dclose(d);
-  H5Fclose(f);
-  return v;
+  return it::read_dataset<double>(file, dataset, H5T_NATIVE_DOUBLE);
 }
 
 // Options of a quiet run over inproc into `out`.
@@ -52,12 +42,12 @@ bool solid_at(const coord::ResolvedScene& r, double x, double y, double z) {
   return f.solid[(std::size_t(k) * f.ny + j) * f.nx + i] != 0;
 }
 
-// Each case of Table 6 (tools/make_channel_scenes.py) runs 40 coupling steps: the scene is
+// Each case of Table 6 (tools/make_paper_scenes.py) runs 40 coupling steps: the scene is
 // accepted, the channel is where the particles are, and none of them ends inside the solid.
 TEST(GeometryScenes, EachTable6CaseRunsAsAReducedScene) {
   for (int c = 1; c <= 7; ++c) {
     const fs::path file =
-        fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "curved_channel" / ("case" + std::to_string(c) + ".pbtxt");
+        fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "paper" / ("curved_case" + std::to_string(c) + ".pbtxt");
     coord::ResolvedScene r = coord::load_scene_file(file.string());
     ASSERT_FALSE(r.fluid.solid.empty()) << file;
     r.steps = 40;
@@ -96,7 +86,7 @@ TEST(GeometryScenes, TheStraightChannelIsTheSlot) {
 // fluid.smooth_walls: the cells the 60 degree channel's walls cut become fluid cells with their
 // solid share, and a reduced run of case 1 with them goes through.
 TEST(GeometryScenes, SmoothWallsGiveTheCutCellsTheirSolidShare) {
-  const fs::path file = fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "curved_channel" / "case1.pbtxt";
+  const fs::path file = fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "paper" / "curved_case1.pbtxt";
   std::string text = it::slurp(file);
   const std::string tau = "tau: 0.65";
   text.replace(text.find(tau), tau.size(), "tau: 0.65 smooth_walls: true");
@@ -133,7 +123,7 @@ TEST(GeometryScenes, SmoothWallsGiveTheCutCellsTheirSolidShare) {
 // A curved-channel case (shortened to 60 steps) resumed from its checkpoint at step 40 writes
 // the same frames as the run that went through (the geometry is rebuilt from the saved scene).
 TEST(GeometryScenes, AChannelRunResumesBitForBit) {
-  const fs::path file = fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "curved_channel" / "case3.pbtxt";
+  const fs::path file = fs::path(LBMDEM_SOURCE_DIR) / "scenes" / "paper" / "curved_case3.pbtxt";
   std::string text = it::slurp(file);
   const auto set = [&](const std::string& from, const std::string& to) {
     const auto at = text.find(from);

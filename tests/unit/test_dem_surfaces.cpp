@@ -66,6 +66,7 @@ PlaneWall floor_plane(double height) {
 struct Trace {
   std::vector<Vec3> force, torque;
   std::vector<std::size_t> contacts;
+  std::vector<std::size_t> wall_contact_ids;  // how many ids wall_contact_ids() lists (0 or 1)
 };
 
 // A sphere dropped onto the walls from `start`; `push` acts from the start, `pull` replaces it
@@ -87,6 +88,7 @@ Trace run(const DemSetup& setup, const Drop& d) {
     t.force.push_back(sys.particles().contact_force[0]);
     t.torque.push_back(sys.particles().contact_torque[0]);
     t.contacts.push_back(sys.contact_count());
+    t.wall_contact_ids.push_back(sys.wall_contact_ids().size());
   }
   return t;
 }
@@ -104,6 +106,9 @@ void expect_same_trace(const Trace& mesh, const Trace& plane, const std::string&
     ASSERT_LE((mesh.force[k] - plane.force[k]).norm(), 1e-9 * scale) << what << " at record " << k;
     ASSERT_LE((mesh.torque[k] - plane.torque[k]).norm(), 1e-9 * torque_scale + 1e-300) << what << " at record " << k;
     ASSERT_EQ(mesh.contacts[k], plane.contacts[k]) << what << " at record " << k;
+    // One particle: it is listed as touching a wall exactly while it has a contact.
+    ASSERT_EQ(mesh.wall_contact_ids[k], mesh.contacts[k] > 0 ? 1u : 0u) << what << " at record " << k;
+    ASSERT_EQ(plane.wall_contact_ids[k], plane.contacts[k] > 0 ? 1u : 0u) << what << " at record " << k;
   }
 }
 

@@ -195,6 +195,8 @@ RunAttributes grid_attributes() {
   a.ny = 3;
   a.nz = 2;
   a.origin = {1.5e-6, -2.0e-6, 3.25e-6};
+  a.centreline_point = {6.5e-6, 1.75e-6, 5.75e-6};
+  a.centreline_axis = 2;
   a.scene_text = "# test scene\nname: \"duct\"\nfluid { nx: 4 ny: 3 nz: 2 }\n";
   return a;
 }
@@ -302,7 +304,8 @@ void expect_root_attributes(hid_t file, const RunAttributes& a) {
   H root(H5Gopen2(file, "/", H5P_DEFAULT), H5Gclose);
   ASSERT_GE(root.id, 0);
   EXPECT_EQ(attribute_names(root),
-            (std::set<std::string>{"dem_substeps", "dt", "dx", "nx", "ny", "nz", "origin", "rho0", "scene"}));
+            (std::set<std::string>{"centreline_axis", "centreline_point", "dem_substeps", "dt", "dx", "nx", "ny", "nz",
+                                   "origin", "rho0", "scene"}));
   EXPECT_EQ(attr_double(root, "dx"), a.dx);
   EXPECT_EQ(attr_double(root, "dt"), a.dt);
   EXPECT_EQ(attr_double(root, "rho0"), a.rho0);
@@ -311,17 +314,18 @@ void expect_root_attributes(hid_t file, const RunAttributes& a) {
   EXPECT_EQ(attr_int(root, "ny"), a.ny);
   EXPECT_EQ(attr_int(root, "nz"), a.nz);
   EXPECT_EQ(attr_string(root, "scene"), a.scene_text);
-  {
-    H at(H5Aopen(root, "origin", H5P_DEFAULT), H5Aclose);
+  EXPECT_EQ(attr_int(root, "centreline_axis"), a.centreline_axis);
+  for (const auto& [name, expected] : {std::pair{"origin", a.origin}, std::pair{"centreline_point", a.centreline_point}}) {
+    H at(H5Aopen(root, name, H5P_DEFAULT), H5Aclose);
     ASSERT_GE(at.id, 0);
     H space(H5Aget_space(at), H5Sclose);
     ASSERT_EQ(H5Sget_simple_extent_ndims(space), 1);
     hsize_t dims[1] = {0};
     H5Sget_simple_extent_dims(space, dims, nullptr);
     EXPECT_EQ(dims[0], 3u);
-    std::array<double, 3> origin{};
-    ASSERT_GE(H5Aread(at, H5T_NATIVE_DOUBLE, origin.data()), 0);
-    EXPECT_EQ(origin, a.origin);
+    std::array<double, 3> value{};
+    ASSERT_GE(H5Aread(at, H5T_NATIVE_DOUBLE, value.data()), 0);
+    EXPECT_EQ(value, expected) << name;
   }
 }
 

@@ -197,6 +197,8 @@ class DemSystem {
   std::size_t contact_count() const;
   // Ids of the particle pairs in contact, each pair once as (smaller id, larger id), sorted.
   std::vector<std::pair<std::int64_t, std::int64_t>> contact_pairs() const;
+  // Ids of the particles in contact with a wall or surface (JKR: also held in tension), sorted.
+  std::vector<std::int64_t> wall_contact_ids() const;
 
   // Checkpoints. restore() replaces the particles, clock and contact history; it throws
   // std::invalid_argument (leaving the system unchanged) for arrays of unequal length, duplicate
