@@ -71,3 +71,29 @@ target_include_directories(test_long_run PRIVATE ${CMAKE_SOURCE_DIR}/tests/integ
 target_link_libraries(test_long_run PRIVATE ${HDF5_C_LIBRARIES})
 add_dependencies(test_long_run fluid_server dem_server coordinator)
 add_subdirectory(conformance)
+
+# The study tools (tools/study.py, paper_duct.py, plot_paper.py) under Debian's Python 3 with
+# protobuf, numpy, h5py and matplotlib; skipped with a message where there is none.
+set(_lbmdem_study_python "")
+foreach(candidate /usr/bin/python3 ${LBMDEM_PYTHON})
+  if(EXISTS "${candidate}" AND NOT _lbmdem_study_python)
+    execute_process(COMMAND "${candidate}" -c "import google.protobuf, numpy, h5py, matplotlib"
+                    RESULT_VARIABLE _rc OUTPUT_QUIET ERROR_QUIET)
+    if(_rc EQUAL 0)
+      set(_lbmdem_study_python "${candidate}")
+    endif()
+  endif()
+endforeach()
+if(_lbmdem_study_python)
+  foreach(name IN ITEMS test_paper_duct test_plot_paper test_study_runner)
+    set(label integration)
+    if(name STREQUAL "test_paper_duct")
+      set(label verify)  # the duct series and Eq. 27 against closed forms and hand computations
+    endif()
+    add_test(NAME study.${name} COMMAND ${_lbmdem_study_python} ${CMAKE_CURRENT_SOURCE_DIR}/study/${name}.py
+                                        --build ${CMAKE_BINARY_DIR})
+    set_tests_properties(study.${name} PROPERTIES LABELS ${label} TIMEOUT 300)
+  endforeach()
+else()
+  message(STATUS "study tools: no python3 with protobuf, numpy, h5py and matplotlib; their tests are skipped")
+endif()
