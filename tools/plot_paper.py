@@ -24,6 +24,8 @@ One PNG per command (default DIR/<subcommand>.png; map: DIR/map_<group>.png):
          (2, 4, 6) (Table 6, from tools/make_paper_scenes.CASES); v = series.csv mean_ux of the
          case, v0 that of its clean companion at the same steps (tools/study.py's
          v_over_v0(study_dir, case) when it exists).
+  settling  the duct cases' fraction of particles at 0.3H-0.7H and mean r/H against time, with
+         the time from which each stays within its sampling noise of the last quarter's value.
   sizes  agglomerate sizes against time (number of agglomerates of size >= 2, their mean size,
          the largest) and the final size histogram, from agglomerates.csv; --cases (default the
          duct cases with adhesion, gamma > 0 in their scene).
@@ -758,8 +760,66 @@ def cmd_sizes(args, study):
     save(fig, args.output)
 
 
+def all_particle_frames(path):
+    """Every particle frame of run.h5 with particles: [(time, positions [N][3])]."""
+    out = []
+    with h5py.File(path, "r") as f:
+        for key in sorted(f.get("particles", {}).keys(), key=int):
+            g = f["particles"][key]
+            if "position" in g and g["position"].shape[0] > 0:
+                out.append((float(g.attrs["time"]), np.asarray(g["position"])))
+    return out
+
+
+def settled_from(t, x, sd, window=5):
+    """The first time from which the running mean of x over `window` frames stays within 2 sd of
+    the mean of the last quarter of the run (nan: not settled)."""
+    if len(x) < 2 * window:
+        return math.nan
+    final = np.mean(x[-max(window, len(x) // 4):])
+    run = np.convolve(x, np.ones(window) / window, mode="valid")
+    outside = np.flatnonzero(np.abs(run - final) > 2 * sd)
+    if outside.size == 0:
+        return t[window - 1]
+    k = outside[-1] + 1 + window - 1
+    return t[k] if k < len(t) - len(x) // 4 else math.nan
+
+
+def cmd_settling(args, study):
+    names = select(study, "settling", args.cases or [duct_name(k) for k in range(1, 11)], ["run.h5"])
+    fig, (a_band, a_mean) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for name in names:
+        s = DuctSetup(study, name)
+        frames = all_particle_frames(study.file(name, "run.h5"))
+        if len(frames) < 2:
+            note(f"settling: {name}: fewer than two particle frames")
+            continue
+        h = 0.5 * s.width_y
+        t = np.array([fr[0] for fr in frames]) * 1e3
+        r = [s.distance(fr[1]) / h for fr in frames]
+        band = np.array([np.mean((x >= 0.3) & (x <= 0.7)) for x in r])
+        mean = np.array([np.mean(x) for x in r])
+        n = len(r[-1])
+        # Sampling noise of one frame: binomial for the band fraction, sd / sqrt(N) for the mean.
+        sd_band = math.sqrt(max(band[-1] * (1 - band[-1]), 1e-12) / n)
+        sd_mean = float(np.std(r[-1])) / math.sqrt(n)
+        line, = a_band.plot(t, band, label=name)
+        a_mean.plot(t, mean, color=line.get_color())
+        tb, tm = settled_from(t, band, sd_band), settled_from(t, mean, sd_mean)
+        print(f"{name}: {len(frames)} frames to t = {t[-1]:.3g} ms; band fraction {band[-1]:.3f} "
+              f"(settled from {tb:.3g} ms), mean r/H {mean[-1]:.3f} (settled from {tm:.3g} ms)")
+    a_band.set_ylabel("fraction of particles at 0.3H-0.7H")
+    a_mean.set_ylabel("mean r / H")
+    for ax in (a_band, a_mean):
+        ax.set_xlabel("time [ms]")
+    legend(a_band, fontsize=8)
+    fig.suptitle("Lateral distribution against time (settled: running mean of 5 frames within 2 sd of the last quarter's)")
+    fig.tight_layout()
+    save(fig, args.output)
+
+
 COMMANDS = {"fig7": cmd_fig7, "fig8": cmd_fig8, "map": cmd_map, "fig10": cmd_fig10, "fig12": cmd_fig12,
-            "sizes": cmd_sizes}
+            "sizes": cmd_sizes, "settling": cmd_settling}
 
 
 def parser():
@@ -789,6 +849,7 @@ def parser():
     p.add_argument("--v0", choices=("same", "last"), default="same",
                    help="v0: the clean companion's mean_ux at the same steps (default) or its last value")
     add("sizes", "agglomerate sizes against time and the final size histogram (agglomerates.csv)")
+    add("settling", "when the lateral distribution stops changing: band fraction and mean r/H against time")
     return ap
 
 
