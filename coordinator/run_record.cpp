@@ -265,11 +265,11 @@ void RunRecord::report(std::int64_t step) {
   }
   const int n = st_.states.id_size();
   std::int64_t agglomerate_count = 0, largest = n > 0 ? 1 : 0;
+  std::vector<Agglomerate> groups;
   if (s_.has_particles) {
-    const auto groups = run_agglomerates(s_, st_);
+    groups = run_agglomerates(s_, st_);
     for (const auto& g : groups) agglomerate_count += g.ids.size() > 1;
     if (!groups.empty()) largest = std::int64_t(groups.front().ids.size());
-    write_agglomerate_rows(step, groups);
   }
   double pvx = 0, pvy = 0, pvz = 0, px = 0, py = 0, pz = 0;
   for (int i = 0; i < n; ++i) {
@@ -304,6 +304,7 @@ void RunRecord::report(std::int64_t step) {
           << ',' << largest << ',' << wall << ',' << mlups << '\n';
   series_.flush();
   if (!series_) throw OutputError((opt_.out_dir / "series.csv").string() + ": write failed");
+  if (s_.has_particles) write_agglomerate_rows(step, groups);  // positions finite: checked above
   if (!opt_.progress) return;
   const double eta = step > 0 ? wall / step * (s_.steps - step) : NAN;
   std::ostringstream line;

@@ -114,7 +114,7 @@ void resolve_fills(const Where& wp, const PlaneList& planes, ResolvedScene& r) {
   double reach = 0;  // the largest sphere (grown by its gap) a surface must clear
   for (const auto& p : P.particle()) reach = std::max(reach, std::isfinite(p.radius()) ? p.radius() : 0.0);
   for (int k = 0; k < P.fill_size(); ++k) {
-    const sc::Fill f = P.fill(k);  // a copy: adding particles below may move the fills
+    const sc::Fill& f = P.fill(k);  // stays valid: the particles added below are another field
     const Where wf = wp.child("fill", k);
     const RadiusRule rule = radius_rule(wf, f);
     require_positive(wf, "density", f.has_density(), f.density(), "kg/m^3");

@@ -149,7 +149,10 @@ time {{ steps: {steps} }}
 # periodic duct of 60 um (the sphere sees its own images 60 um apart along the flow), released
 # at rest off the centreline at (y, z) = centre + (0.25, 0.1) W / 2.
 MIGRATION_LENGTH = 60e-6
-MIGRATION_STEPS = 400000
+# Steps: the a/L = 0.1 sphere at Re 101 reaches its lateral position within 1 % of H in about
+# 80 000 steps (docs/studies.md); the lift on a sphere grows as a^4 and its drag as a, so the
+# a/L = 0.042 one migrates some (0.1 / 0.042)^3 = 13 times slower.
+MIGRATION_STEPS = {0.1: 200000, 0.042: 1000000}
 
 
 def migration_scene(re, a_over_l):
@@ -175,8 +178,8 @@ particles {{
   wall_surface_energy: 0
   particle {{ radius: {radius:.6g} density: 1000 position {{ x: 30e-6 y: {y:.6g} z: {z:.6g} }} }}
 }}
-time {{ steps: {MIGRATION_STEPS} }}
-{output_block(MIGRATION_STEPS, particle_frames=200, reports=400)}
+time {{ steps: {MIGRATION_STEPS[a_over_l]} }}
+{output_block(MIGRATION_STEPS[a_over_l], particle_frames=200, reports=400)}
 """
 
 

@@ -24,6 +24,8 @@ One PNG per command (default DIR/<subcommand>.png; map: DIR/map_<group>.png):
          (2, 4, 6) (Table 6, from tools/make_paper_scenes.CASES); v = series.csv mean_ux of the
          case, v0 that of its clean companion at the same steps (tools/study.py's
          v_over_v0(study_dir, case) when it exists).
+  s10    curved_case1-7: the particles of the last frame in the x-z plane over the channel's walls,
+         coloured by agglomerate (the end states of Fig. S10).
   settling  the duct cases' fraction of particles at 0.3H-0.7H and mean r/H against time, with
          the time from which each stays within its sampling noise of the last quarter's value.
   sizes  agglomerate sizes against time (number of agglomerates of size >= 2, their mean size,
@@ -760,6 +762,53 @@ def cmd_sizes(args, study):
     save(fig, args.output)
 
 
+def cmd_s10(args, study):
+    names = select(study, "s10", args.cases or [curved_name(k) for k, *_ in CURVED_CASES], ["run.h5"])
+    fig, axes = plt.subplots(len(names), 1, figsize=(9, 3.6 * len(names)), squeeze=False)
+    for k, name in enumerate(names):
+        ax = axes[k][0]
+        run = study.file(name, "run.h5")
+        frames = particle_frames(run)
+        with h5py.File(run, "r") as f:
+            dx = float(f.attrs["dx"])
+            origin = np.asarray(f.attrs["origin"], dtype=float)
+            fields = sorted(f["fields"].keys(), key=int) if "fields" in f else []
+            solid = np.asarray(f["fields"][fields[0]]["solid_fraction"]) if fields else None
+        if solid is not None:  # the channel's walls: cells solid across the whole width in y
+            wall = solid.min(axis=1) >= 0.5
+            nz, nx = wall.shape
+            ax.imshow(wall, origin="lower", extent=(0, nx * dx * UM, 0, nz * dx * UM), cmap="Greys", vmin=0,
+                      vmax=2.5, interpolation="nearest")
+        if not frames:
+            note(f"s10: {name}: run.h5 holds no particle frame")
+            continue
+        step, time, fr = frames[-1]
+        if "agglomerate" not in fr:
+            note(f"s10: {name}: the frame has no agglomerate labels")
+            continue
+        labels = np.asarray(fr["agglomerate"], dtype=np.int64)
+        face, edge, sizes = agglomerate_colours(labels, fr.get("wall_contact"))
+        rel = (fr["position"] - origin) * UM
+        discs(ax, rel[:, 0], rel[:, 2], 2 * fr["radius"] * UM, face, edge)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [um] (flow)")
+        ax.set_ylabel("z [um]")
+        case = int(name.replace("curved_case", "")) if name.startswith("curved_case") else None
+        table = {c: (a, g, rf) for c, a, g, rf in CURVED_CASES}
+        label = (f"open angle {table[case][0]} deg, G {table[case][1]} MPa/m, R_F {table[case][2]}"
+                 if case in table else "")
+        walls = int(np.sum(fr["wall_contact"])) if "wall_contact" in fr else 0
+        ax.set_title(f"{name}: {label}\nstep {step} (t = {time * 1e3:.3g} ms): {len(labels)} particles, "
+                     f"{int(np.sum(sizes >= 2))} agglomerates (largest {int(sizes.max())}), {walls} touching a wall",
+                     fontsize=9)
+        print(f"{name}: step {step}, t = {time * 1e3:.3g} ms, {int(np.sum(sizes >= 2))} agglomerates of size >= 2, "
+              f"largest {int(sizes.max())}, {int(np.sum(sizes == 1))} singles, {walls} particles touching a wall")
+    fig.suptitle("Fig. S10: the curved channels' particles at the last frame (x-z; singles grey, black edge: "
+                 "touching a wall)", fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.99))
+    save(fig, args.output)
+
+
 def all_particle_frames(path):
     """Every particle frame of run.h5 with particles: [(time, positions [N][3])]."""
     out = []
@@ -819,7 +868,7 @@ def cmd_settling(args, study):
 
 
 COMMANDS = {"fig7": cmd_fig7, "fig8": cmd_fig8, "map": cmd_map, "fig10": cmd_fig10, "fig12": cmd_fig12,
-            "sizes": cmd_sizes, "settling": cmd_settling}
+            "sizes": cmd_sizes, "settling": cmd_settling, "s10": cmd_s10}
 
 
 def parser():
@@ -850,6 +899,7 @@ def parser():
                    help="v0: the clean companion's mean_ux at the same steps (default) or its last value")
     add("sizes", "agglomerate sizes against time and the final size histogram (agglomerates.csv)")
     add("settling", "when the lateral distribution stops changing: band fraction and mean r/H against time")
+    add("s10", "Fig. S10: the curved channels' particles at the last frame, by agglomerate, with the walls")
     return ap
 
 

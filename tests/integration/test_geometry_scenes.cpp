@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "geometry/stl.hpp"
+#include "inproc_run.hpp"
 #include "process_helpers.hpp"
 #include "checkpoint.hpp"
 #include "run.hpp"
@@ -19,20 +20,13 @@ namespace {
 
 namespace fs = std::filesystem;
 using it::h5_groups;
+using it::inproc;
 using it::out_dir;
 
 std::vector<double> read_doubles(const fs::path& file, const std::string& dataset) {
   return it::read_dataset<double>(file, dataset, H5T_NATIVE_DOUBLE);
 }
 
-// Options of a quiet run over inproc into `out`.
-coord::RunOptions inproc(const fs::path& out) {
-  coord::RunOptions opt;
-  opt.transport = coord::Transport::kInproc;
-  opt.out_dir = out;
-  opt.progress = false;
-  return opt;
-}
 
 bool solid_at(const coord::ResolvedScene& r, double x, double y, double z) {
   const auto& f = r.fluid;
@@ -138,13 +132,8 @@ TEST(GeometryScenes, AChannelRunResumesBitForBit) {
   opt.checkpoint_every = 40;
   std::ostringstream log;
   ASSERT_EQ(coord::run_scene(scene, opt, log), 0) << log.str();
-  fs::copy(dir / "ref", dir / "again", fs::copy_options::recursive);
-  coord::ResolvedScene again;
-  coord::RunOptions ropt = inproc(dir / "again");
-  ropt.resume = coord::read_checkpoint(dir / "again", again, &ropt.checkpoint_every);
-  std::ostringstream rlog;
-  ASSERT_EQ(coord::run_scene(again, ropt, rlog), 0) << rlog.str();
-  EXPECT_NE(rlog.str().find("resumed at step 40 of 60"), std::string::npos) << rlog.str();
+  const std::string resumed = it::resume_a_copy(dir / "ref", dir / "again");
+  EXPECT_NE(resumed.find("resumed at step 40 of 60"), std::string::npos) << resumed;
   it::expect_same_frames(dir / "ref" / "run.h5", dir / "again" / "run.h5");
 }
 

@@ -15,14 +15,13 @@
 #include <string>
 #include <vector>
 
-#include "checkpoint.hpp"
+#include "inproc_run.hpp"
 #include "process_helpers.hpp"
-#include "run.hpp"
-#include "scene.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
+using it::inproc;
 
 // 80 adhesive particles (30 mJ/m^2) placed by a fill, thrown down at 0.2 m/s onto the floor of a
 // box periodic in x and y: they stick to the floor and to each other within the 2000 steps.
@@ -37,14 +36,6 @@ particles {
 time { steps: 2000 dt: 1e-7 }
 output { particle_interval: 1000 report_interval: 500 }
 )";
-
-coord::RunOptions inproc(const fs::path& out) {
-  coord::RunOptions opt;
-  opt.transport = coord::Transport::kInproc;
-  opt.out_dir = out;
-  opt.progress = false;
-  return opt;
-}
 
 struct Row {
   std::int64_t step, agglomerate, size, far_id, near_id, wall_members;
@@ -124,8 +115,12 @@ TEST(StudyReadout, TheAgglomerateTableFollowsTheContactGraph) {
   int on_floor = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const double gap = std::min(x[3 * i + 2], 40e-6 - x[3 * i + 2]) - radius[i];
-    if (gap < 0) EXPECT_EQ(wall[i], 1) << "particle " << ids[i] << " overlaps a wall by " << -gap;
-    if (gap > 1e-6) EXPECT_EQ(wall[i], 0) << "particle " << ids[i] << " is " << gap << " m from the walls";
+    if (gap < 0) {
+      EXPECT_EQ(wall[i], 1) << "particle " << ids[i] << " overlaps a wall by " << -gap;
+    }
+    if (gap > 1e-6) {
+      EXPECT_EQ(wall[i], 0) << "particle " << ids[i] << " is " << gap << " m from the walls";
+    }
     on_floor += wall[i];
   }
 
@@ -141,7 +136,9 @@ TEST(StudyReadout, TheAgglomerateTableFollowsTheContactGraph) {
   for (std::size_t k = 0; k < last.size(); ++k) {
     const Row& r = last[k];
     ASSERT_EQ(r.agglomerate, std::int64_t(k));
-    if (k > 0) EXPECT_LE(r.size, last[k - 1].size);
+    if (k > 0) {
+      EXPECT_LE(r.size, last[k - 1].size);
+    }
     std::vector<std::size_t> members;
     for (std::size_t i = 0; i < n; ++i)
       if (label[i] == r.agglomerate) members.push_back(i);
@@ -203,13 +200,8 @@ TEST(StudyReadout, TheTableSurvivesAResume) {
   std::ostringstream log;
   ASSERT_EQ(coord::run_scene(scene, opt, log), 0) << log.str();
   const std::string reference = it::slurp(dir / "ref" / "agglomerates.csv");
-  fs::copy(dir / "ref", dir / "again", fs::copy_options::recursive);
-  coord::ResolvedScene again;
-  coord::RunOptions ropt = inproc(dir / "again");
-  ropt.resume = coord::read_checkpoint(dir / "again", again, &ropt.checkpoint_every);
-  std::ostringstream rlog;
-  ASSERT_EQ(coord::run_scene(again, ropt, rlog), 0) << rlog.str();
-  EXPECT_NE(rlog.str().find("resumed at step"), std::string::npos) << rlog.str();
+  const std::string resumed = it::resume_a_copy(dir / "ref", dir / "again");
+  EXPECT_NE(resumed.find("resumed at step 1500 of 2000"), std::string::npos) << resumed;
   EXPECT_EQ(it::slurp(dir / "again" / "agglomerates.csv"), reference);
   it::expect_same_frames(dir / "ref" / "run.h5", dir / "again" / "run.h5");
 }

@@ -119,14 +119,15 @@ class PipelineTest(unittest.TestCase):
         # The map's count against the limits of paper_duct for the last report's agglomerates.
         last = [r for r in rows(os.path.join(self.duct, DUCT, "agglomerates.csv")) if int(r["step"]) == 300]
         outside = 0
+        cap = paper_duct.member_distance_cap(58e-6, 58e-6, 2.5e-6)  # centres beyond it are not judged
         for r in last:
-            if int(r["size"]) < 2:
-                continue
             c = float(r["box_distance"])
+            if int(r["size"]) < 2 or c > cap:
+                continue
             lo, hi = paper_duct.stable_limits(c, 10e6, 1e-3, 3e-3, 58e-6, 58e-6, 2.5e-6)
             for s in (float(r["far_distance"]), float(r["near_distance"])):
-                outside += not (lo <= s <= hi)
-        self.assertIn(f"{outside} outside", out)
+                outside += not (lo[0] <= s <= hi[0])
+        self.assertIn(f"outside the stable band: {outside} (", out)
 
     def test_the_curved_channel_and_its_clean_flow(self):
         index = study.load_index(self.curved)
@@ -140,6 +141,8 @@ class PipelineTest(unittest.TestCase):
         # taking momentum from the fluid; v/v0 is below 1 and positive once the flow has started.
         self.assertTrue(np.all((np.asarray(ratio[1:]) > 0) & (np.asarray(ratio[1:]) <= 1)), ratio)
         self.plot(self.curved, "fig12", "--cases", CURVED)
+        out = self.plot(self.curved, "s10", "--cases", CURVED)
+        self.assertIn(f"{CURVED}: step 60", out)
 
 
 if __name__ == "__main__":
