@@ -793,10 +793,9 @@ def cmd_s10(args, study):
         ax.set_aspect("equal")
         ax.set_xlabel("x [um] (flow)")
         ax.set_ylabel("z [um]")
-        case = int(name.replace("curved_case", "")) if name.startswith("curved_case") else None
-        table = {c: (a, g, rf) for c, a, g, rf in CURVED_CASES}
-        label = (f"open angle {table[case][0]} deg, G {table[case][1]} MPa/m, R_F {table[case][2]}"
-                 if case in table else "")
+        table = {curved_name(c): (a, g, rf) for c, a, g, rf in CURVED_CASES}
+        label = (f"open angle {table[name][0]} deg, G {table[name][1]} MPa/m, R_F {table[name][2]}"
+                 if name in table else "")
         walls = int(np.sum(fr["wall_contact"])) if "wall_contact" in fr else 0
         ax.set_title(f"{name}: {label}\nstep {step} (t = {time * 1e3:.3g} ms): {len(labels)} particles, "
                      f"{int(np.sum(sizes >= 2))} agglomerates (largest {int(sizes.max())}), {walls} touching a wall",

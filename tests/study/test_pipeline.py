@@ -32,7 +32,7 @@ import study  # noqa: E402
 
 BUILD = None
 DUCT = "duct_case9-domain.size.x=4e-05-output.particle_interval=50-output.report_interval=50"
-CURVED = "curved_case7"
+CURVED = "curved_case7-output.report_interval=10-output.particle_interval=20"
 
 
 def rows(path):
@@ -53,7 +53,8 @@ class PipelineTest(unittest.TestCase):
         for out, extra in ((cls.duct, ["--steps", "300", "--sweep", "domain.size.x=4e-05",
                                        "--sweep", "output.particle_interval=50", "--sweep", "output.report_interval=50",
                                        os.path.join(ROOT, "scenes", "paper", "duct_case9.pbtxt")]),
-                           (cls.curved, ["--steps", "60", "--clean",
+                           (cls.curved, ["--steps", "60", "--clean", "--sweep", "output.report_interval=10",
+                                         "--sweep", "output.particle_interval=20",
                                          os.path.join(ROOT, "scenes", "paper", "curved_case7.pbtxt")])):
             r = subprocess.run([sys.executable, os.path.join(TOOLS, "study.py"), "run", "--out", out, "--build",
                                 cls.build, "--progress", "5", *extra], capture_output=True, text=True, timeout=300)
