@@ -50,7 +50,7 @@ TEST(PythonDemCoupled, WritesTheSameFramesOnTheHubAndOnTheDirectPath) {
     EXPECT_NE(log.str().find(k == 0 ? "coupling over the hub" : "coupling over the direct path"), std::string::npos)
         << log.str();
   }
-  EXPECT_EQ(it::frames(dirs[1] / "run.h5").size(), 3u * 3 + 7u * 8);  // 3 field and 7 particle frames
+  EXPECT_EQ(it::frames(dirs[1] / "run.h5").size(), 3u * 3 + 7u * 11);  // 3 field and 7 particle frames
   it::expect_same_frames(dirs[0] / "run.h5", dirs[1] / "run.h5");
 }
 

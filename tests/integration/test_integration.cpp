@@ -818,7 +818,7 @@ TEST(DirectPath, WritesTheHubsFramesBitForBitWithOneRequestPerEvent) {
   // No batch time: the fluid server answers after every step, short of the event (no health,
   // no contact pairs asked), and the next request goes on from there.
   ASSERT_EQ(run_inproc(kAdhesiveDuct, coord::CouplingPath::kDirect, stepwise, &log, 0, 0.0), 0) << log;
-  EXPECT_EQ(it::frames(direct / "run.h5").size(), 3u * 3 + 5u * 8);  // 3 field and 5 particle frames
+  EXPECT_EQ(it::frames(direct / "run.h5").size(), 3u * 3 + 5u * 11);  // 3 field and 5 particle frames
   for (const fs::path& other : {direct, stepwise}) {
     it::expect_same_frames(hub / "run.h5", other / "run.h5");
     EXPECT_EQ(series_without_timing(hub / "series.csv"), series_without_timing(other / "series.csv"));
