@@ -164,26 +164,8 @@ void resolve_fills(const Where& wp, const PlaneList& planes, ResolvedScene& r) {
     reach = std::max(reach, radii.front() + space.gap);
     std::optional<SurfaceClearance> clearance;
     if (!r.surfaces.empty() || !r.obstacle_surfaces.empty()) clearance.emplace(r, reach);
-    const auto& box_obstacles = r.scene.domain().obstacles();
     space.clear = [&](const std::array<double, 3>& x, double rad) {
-      for (int a = 0; a < 3; ++a)
-        if (!r.particle_periodic[a] && (x[a] - rad < r.origin[a] || x[a] + rad > r.origin[a] + r.size[a])) return false;
-      for (const auto& [pt, nrm] : planes)
-        if ((x[0] - pt[0]) * nrm[0] + (x[1] - pt[1]) * nrm[1] + (x[2] - pt[2]) * nrm[2] < rad) return false;
-      for (const auto& ob : box_obstacles) {
-        if (!ob.has_box()) continue;
-        bool inside = true;
-        for (int a = 0; a < 3; ++a) inside = inside && x[a] > arr(ob.box().lo())[a] && x[a] < arr(ob.box().hi())[a];
-        if (inside) return false;
-      }
-      if (r.has_fluid && !r.fluid.solid.empty()) {
-        const std::array<int, 3> n{r.fluid.nx, r.fluid.ny, r.fluid.nz};
-        std::array<int, 3> c{};
-        for (int a = 0; a < 3; ++a)
-          c[a] = std::clamp(static_cast<int>(std::floor((x[a] - r.origin[a]) / r.fluid.dx)), 0, n[a] - 1);
-        if (r.fluid.solid[(std::size_t(c[2]) * n[1] + c[1]) * n[0] + c[0]]) return false;
-      }
-      return !(clearance && clearance->cut(x, rad));
+      return !sphere_obstructed(r, planes, clearance ? &*clearance : nullptr, x, rad);
     };
     const FillResult placed = place_spheres(random, space, radii, existing);
     double placed_volume = 0;

@@ -231,6 +231,42 @@ std::vector<Plane> resolve_walls(const Where& root, const Where& wp, const sc::P
   return planes;
 }
 
+}  // namespace
+
+std::optional<std::string> sphere_obstructed(const ResolvedScene& r, const PlaneList& planes,
+                                             const SurfaceClearance* clearance, const std::array<double, 3>& x,
+                                             double radius) {
+  for (int a = 0; a < 3; ++a)
+    if (!r.particle_periodic[a] && (x[a] - radius < r.origin[a] || x[a] + radius > r.origin[a] + r.size[a]))
+      return "the sphere cuts the wall at the " + std::string(1, "xyz"[a]) + " face";
+  for (const auto& [pt, nrm] : planes) {
+    const double dist = (x[0] - pt[0]) * nrm[0] + (x[1] - pt[1]) * nrm[1] + (x[2] - pt[2]) * nrm[2];
+    if (dist < radius) return std::string("the sphere cuts (or lies behind) a particles.wall plane");
+  }
+  if (clearance)
+    if (const auto cut = clearance->cut(x, radius)) return "the sphere cuts " + *cut;
+  for (int k = 0; k < r.scene.domain().obstacles_size(); ++k) {
+    const auto& ob = r.scene.domain().obstacles(k);
+    if (!ob.has_box()) continue;
+    const auto lo = arr(ob.box().lo()), hi = arr(ob.box().hi());
+    bool inside = true;
+    for (int a = 0; a < 3; ++a) inside = inside && x[a] > lo[a] && x[a] < hi[a];
+    if (inside) return "lies inside the obstacle box domain.obstacles[" + std::to_string(k) + "]";
+  }
+  if (r.has_fluid && !r.fluid.solid.empty()) {
+    std::array<int, 3> c;
+    const std::array<int, 3> n{r.fluid.nx, r.fluid.ny, r.fluid.nz};
+    for (int a = 0; a < 3; ++a)
+      c[a] = std::clamp(static_cast<int>(std::floor((x[a] - r.origin[a]) / r.fluid.dx)), 0, n[a] - 1);
+    if (r.fluid.solid[(std::size_t(c[2]) * n[1] + c[1]) * n[0] + c[0]])
+      return "lies inside the solid (its lattice cell (" + std::to_string(c[0]) + ", " + std::to_string(c[1]) + ", " +
+             std::to_string(c[2]) + ") is an obstacle's or behind a surface)";
+  }
+  return std::nullopt;
+}
+
+namespace {
+
 // Each particle checked (inside the box, clear of the walls, resolved by the lattice, and every
 // quantity the DEM derives from it finite and in range: dem::particle_problem) and added to the
 // setup's states; a repeated id refused; the kinetic energy of all of them finite.
@@ -268,36 +304,12 @@ ParticleList resolve_particle_list(const Where& root, const Where& wp, const sc:
       if (x[a] < lo || x[a] >= hi)
         w.fail("position",
                "lies outside the domain along " + std::string(1, "xyz"[a]) + " ([" + num(lo) + ", " + num(hi) + ") m)");
-      if (!r.particle_periodic[a] && (x[a] - p.radius() < lo || x[a] + p.radius() > hi))
-        w.fail("position", "the sphere cuts the wall at the " + std::string(1, "xyz"[a]) + " face");
       if (r.particle_periodic[a] && 4 * p.radius() > r.size[a])
         w.fail("radius", "exceeds a quarter of the periodic box along " + std::string(1, "xyz"[a]) +
                              " (a pair must touch through one periodic image only)");
     }
-    for (const auto& [pt, nrm] : planes) {
-      const double dist = (x[0] - pt[0]) * nrm[0] + (x[1] - pt[1]) * nrm[1] + (x[2] - pt[2]) * nrm[2];
-      if (dist < p.radius()) w.fail("position", "the sphere cuts (or lies behind) a particles.wall plane");
-    }
-    if (clearance)
-      if (const auto cut = clearance->cut(x, p.radius())) w.fail("position", "the sphere cuts " + *cut);
-    for (int k = 0; k < r.scene.domain().obstacles_size(); ++k) {
-      const auto& ob = r.scene.domain().obstacles(k);
-      if (!ob.has_box()) continue;
-      const auto lo = arr(ob.box().lo()), hi = arr(ob.box().hi());
-      bool inside = true;
-      for (int a = 0; a < 3; ++a) inside = inside && x[a] > lo[a] && x[a] < hi[a];
-      if (inside) w.fail("position", "lies inside the obstacle box domain.obstacles[" + std::to_string(k) + "]");
-    }
-    if (r.has_fluid && !r.fluid.solid.empty()) {
-      std::array<int, 3> c;
-      const std::array<int, 3> n{r.fluid.nx, r.fluid.ny, r.fluid.nz};
-      for (int a = 0; a < 3; ++a)
-        c[a] = std::clamp(static_cast<int>(std::floor((x[a] - r.origin[a]) / r.fluid.dx)), 0, n[a] - 1);
-      if (r.fluid.solid[(std::size_t(c[2]) * n[1] + c[1]) * n[0] + c[0]])
-        w.fail("position", "lies inside the solid (its lattice cell (" + std::to_string(c[0]) + ", " +
-                               std::to_string(c[1]) + ", " + std::to_string(c[2]) +
-                               ") is an obstacle's or behind a surface)");
-    }
+    if (const auto why = sphere_obstructed(r, planes, clearance ? &*clearance : nullptr, x, p.radius()))
+      w.fail("position", *why);
     if (r.has_fluid && 2 * p.radius() / r.fluid.dx < 4)
       w.fail("radius", "the particle is " + num(2 * p.radius() / r.fluid.dx) +
                            " cells across; resolved coupling needs at least 4 cells per diameter");

@@ -48,6 +48,13 @@ void resolve_fluid(const Where& root, ResolvedScene& r);
 // Planes as the particles meet them: (a point, the unit normal into the free side).
 using PlaneList = std::vector<std::pair<std::array<double, 3>, std::array<double, 3>>>;
 
+// scene_particles.cpp: what a sphere at x of the radius meets at the start (a closed box face,
+// a particles.wall or half-space plane, a surface, inside an obstacle box or a solid cell), as the
+// message the scene gives, or nullopt; the particle list's check and particles.fill's.
+std::optional<std::string> sphere_obstructed(const ResolvedScene& r, const PlaneList& planes,
+                                             const SurfaceClearance* clearance, const std::array<double, 3>& x,
+                                             double radius);
+
 // scene_fill.cpp: the particles of particles.fill placed and appended to r.scene's particle list
 // (r.listed_particles: those listed before them; r.filled_by: the fill of each placed one).
 void resolve_fills(const Where& wp, const PlaneList& planes, ResolvedScene& r);
