@@ -73,7 +73,6 @@ FIG8_ORDER = [8, 9, 10, 4, 6, 5, 7]  # Fig. 8 (a)-(g)
 MAP_GROUPS = {"gamma": [8, 9, 10], "re": [4, 6, 9], "cp": [5, 6, 7]}  # Fig. 9, S4, S5
 MAP_TITLES = {"gamma": "Fig. 9: surface energy", "re": "Fig. S4: Reynolds number", "cp": "Fig. S5: concentration"}
 ANGLES = [60, 90, 120, 180]  # Fig. 10 (a)-(d)
-CONTACT_SLACK = 0.01  # fallback clustering: centres within (r_i + r_j)(1 + slack) touch
 
 
 class NoCases(Exception):
@@ -236,8 +235,6 @@ class DuctSetup:
         self.radius = float(np.median(radii))
         listed = sum(4 / 3 * math.pi * q.radius ** 3 for q in p.particle) / float(np.prod(self.size))
         self.cp = fill_fraction + listed
-        self.periodic_x = float(self.size[0]) if (sc.domain.periodic_x and not (
-            p.HasField("periodic_x") and not p.periodic_x)) else None
         self.re = paper_duct.reynolds_number(self.G, self.mu, self.rho, self.width_y, self.width_z) if self.G else 0.0
         m = re.match(r"duct_case(\d+)$", name)
         self.case = int(m.group(1)) if m else None  # Table 5's case (labels only)
@@ -278,70 +275,22 @@ def particle_frames(path, last=1):
     return frames[::-1]
 
 
-def contact_clusters(pos, radius, period_x=None, slack=CONTACT_SLACK):
-    """Agglomerate labels from touching centres (fallback where run.h5 has no `agglomerate`):
-    0 = largest, ties by smallest member index."""
-    n = len(pos)
-    d = pos[:, None, :] - pos[None, :, :]
-    if period_x:
-        d[..., 0] -= period_x * np.round(d[..., 0] / period_x)
-    touch = np.linalg.norm(d, axis=-1) <= (radius[:, None] + radius[None, :]) * (1 + slack)
-    labels = np.arange(n)
-    while True:
-        new = np.where(touch, labels[None, :], n).min(axis=1)
-        if np.array_equal(new, labels):
-            break
-        labels = new
-    roots, inverse, counts = np.unique(labels, return_inverse=True, return_counts=True)
-    order = sorted(range(len(roots)), key=lambda k: (-counts[k], roots[k]))
-    rank = np.empty(len(roots), dtype=np.int64)
-    rank[order] = np.arange(len(roots))
-    return rank[inverse]
-
-
-def frame_labels(frame, setup, name):
+def frame_labels(frame, name):
+    """The frame's agglomerate labels (run.h5 `agglomerate`); None, with a note, without them."""
     if "agglomerate" in frame:
         return np.asarray(frame["agglomerate"], dtype=np.int64)
-    note(f"{name}: run.h5 has no agglomerate labels; clustering touching particles here "
-         f"(centres within (r_i + r_j)(1 + {CONTACT_SLACK:g}))")
-    return contact_clusters(frame["position"], frame["radius"], setup.periodic_x)
+    note(f"{name}: the particle frame has no agglomerate labels (written by an older coordinator)")
+    return None
 
 
-def frame_agglomerates(frame, setup, name):
-    """agglomerates.csv's columns (those the map needs) computed from one particle frame."""
-    labels = frame_labels(frame, setup, name)
-    pos, rad = frame["position"].astype(float), frame["radius"].astype(float)
-    rows = {k: [] for k in ("agglomerate", "size", "box_distance", "far_distance", "near_distance")}
-    for lab in np.unique(labels):
-        idx = np.flatnonzero(labels == lab)
-        p = pos[idx].copy()
-        if setup.periodic_x:  # unwrap x around the first member
-            p[:, 0] -= setup.periodic_x * np.round((p[:, 0] - p[0, 0]) / setup.periodic_x)
-        box = 0.5 * ((p - rad[idx, None]).min(axis=0) + (p + rad[idx, None]).max(axis=0))
-        dist = setup.distance(p)
-        for k, v in (("agglomerate", lab), ("size", len(idx)), ("box_distance", setup.distance(box[None])[0]),
-                     ("far_distance", dist.max()), ("near_distance", dist.min())):
-            rows[k].append(v)
-    return {k: np.asarray(v, dtype=float) for k, v in rows.items()}
-
-
-def last_report_agglomerates(study, name, setup):
-    """(step, columns) of the last report step of agglomerates.csv (fallback: the last particle
-    frame of run.h5)."""
-    path = study.file(name, "agglomerates.csv")
-    if os.path.isfile(path):
-        cols = read_csv(path)
-        if cols.get("step") is not None and cols["step"].size:
-            last = cols["step"].max()
-            keep = cols["step"] == last
-            return int(last), {k: v[keep] for k, v in cols.items()}
+def last_report_agglomerates(study, name):
+    """(step, columns) of the last report step of agglomerates.csv, or (None, None)."""
+    cols = read_csv(study.file(name, "agglomerates.csv"))
+    if cols.get("step") is None or not cols["step"].size:
         return None, None
-    frames = particle_frames(study.file(name, "run.h5"))
-    if not frames:
-        return None, None
-    note(f"{name}: no agglomerates.csv; the agglomerates of run.h5's last particle frame instead")
-    step, _, frame = frames[-1]
-    return step, frame_agglomerates(frame, setup, name)
+    last = cols["step"].max()
+    keep = cols["step"] == last
+    return int(last), {k: v[keep] for k, v in cols.items()}
 
 
 # --- drawing helpers ---------------------------------------------------------------------------
@@ -460,7 +409,9 @@ def cmd_fig8(args, study):
             a_yz.set_title(f"({letter}) {name}: no particles")
             continue
         step, _, fr = frames[-1]
-        labels = frame_labels(fr, s, name)
+        labels = frame_labels(fr, name)
+        if labels is None:
+            continue
         face, edge, sizes = agglomerate_colours(labels, fr.get("wall_contact"))
         order = np.argsort(sizes[labels], kind="stable")  # singles first, agglomerates drawn over them
         face = [face[i] for i in order]
@@ -504,7 +455,7 @@ def map_counts(setup, cols):
 def cmd_map(args, study):
     group = args.group
     names = select(study, "map", args.cases or [duct_name(k) for k in MAP_GROUPS[group]],
-                   [("agglomerates.csv", "run.h5")])
+                   ["agglomerates.csv"])
     fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 5.4), squeeze=False)
     for k, (ax, name) in enumerate(zip(axes[0], names)):
         s = DuctSetup(study, name)
@@ -523,7 +474,7 @@ def cmd_map(args, study):
                 ax.plot(cd * UM, lod * UM, color="tab:gray", lw=0.8)
         else:
             note(f"map: {name}: gamma {s.gamma:g}, G {s.G:g}: no stable band to draw")
-        step, cols = last_report_agglomerates(study, name, s)
+        step, cols = last_report_agglomerates(study, name)
         if cols is None:
             note(f"map: {name}: no agglomerate rows")
         else:
@@ -783,10 +734,9 @@ def cmd_s10(args, study):
             note(f"s10: {name}: run.h5 holds no particle frame")
             continue
         step, time, fr = frames[-1]
-        if "agglomerate" not in fr:
-            note(f"s10: {name}: the frame has no agglomerate labels")
+        labels = frame_labels(fr, name)
+        if labels is None:
             continue
-        labels = np.asarray(fr["agglomerate"], dtype=np.int64)
         face, edge, sizes = agglomerate_colours(labels, fr.get("wall_contact"))
         rel = (fr["position"] - origin) * UM
         discs(ax, rel[:, 0], rel[:, 2], 2 * fr["radius"] * UM, face, edge)

@@ -256,9 +256,10 @@ class PlotPaper(unittest.TestCase):
         png = os.path.join(self.tmp, "fig8.png")
         out, err = self.plot("fig8", "--study", self.study, "-o", png)
         self.assert_png(png)
-        # every case: the triple and the pair (labels from run.h5; case 7 clustered here)
-        self.assertEqual(out.count("2 agglomerates of size >= 2, largest 3, 19 singles"), 7, out)
-        self.assertIn("duct_case7: run.h5 has no agglomerate labels", err)
+        # every case with labels: the triple and the pair; case 7's frame has none: skipped, said so
+        self.assertEqual(out.count("2 agglomerates of size >= 2, largest 3, 19 singles"), 6, out)
+        self.assertNotIn("duct_case7: step", out)
+        self.assertIn("duct_case7: the particle frame has no agglomerate labels", err)
 
     def test_map_counts_points_outside(self):
         png = os.path.join(self.tmp, "map_gamma.png")
@@ -340,22 +341,6 @@ class PlotPaper(unittest.TestCase):
             self.assertIn(f"plot_paper: {cmd}: ", err)
         _, err = self.plot("fig7", "--study", os.path.join(self.tmp, "nowhere"), expect=2)
         self.assertIn("study.json not found", err)
-
-    def test_fallback_clusters_and_agglomerates(self):
-        # A chain of 3 touching along y, an isolated one, a pair touching across the periodic x face.
-        pos = np.array([[10, 20, 29], [10, 25, 29], [10, 30, 29], [100, 29, 29], [1, 29, 40], [199, 29, 40.0]]) * UM
-        rad = np.full(6, R)
-        lab = plot_paper.contact_clusters(pos, rad, period_x=LX)
-        self.assertEqual(list(lab), [0, 0, 0, 2, 1, 1])
-        self.assertEqual(list(plot_paper.contact_clusters(pos, rad)), [0, 0, 0, 1, 2, 3])
-        setup = plot_paper.DuctSetup(plot_paper.Study(self.study), "duct_case9")
-        a = plot_paper.frame_agglomerates({"position": pos, "radius": rad, "agglomerate": lab}, setup, "x")
-        # agglomerate 0: members at y = 20, 25, 30 um, z = 29 (centreline y = z = 29 um): box centre
-        # y = 25 um -> 4 um; far 9 um (y = 20), near 1 um (y = 30). Pair: z = 40: 11 um each.
-        np.testing.assert_allclose(a["box_distance"][:2] / UM, [4.0, 11.0], atol=1e-9)
-        np.testing.assert_allclose(a["far_distance"][:2] / UM, [9.0, 11.0], atol=1e-9)
-        np.testing.assert_allclose(a["near_distance"][:2] / UM, [1.0, 11.0], atol=1e-9)
-        np.testing.assert_array_equal(a["size"], [3, 2, 1])
 
     def test_cli_help(self):
         r = subprocess.run([sys.executable, os.path.join(TOOLS, "plot_paper.py"), "map", "--help"],
